@@ -1,0 +1,66 @@
+"""`lfd-daemon` command line: argv → config → command. The only place that picks exit codes.
+
+Exit status: 0 success, 2 bad usage or bad input (one line on stderr, no traceback),
+1 internal error after startup. Each command module in `lfd_daemon.commands` provides
+`add_parser(subparsers)` and `run(args) -> int` and keeps heavy imports inside `run`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+import typing
+from collections.abc import Sequence
+
+from lfd_daemon.errors import LfdError
+
+COMMANDS = ("process",)
+
+PROG = "lfd-daemon"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> typing.NoReturn:  # one line, exit 2
+        raise _UsageError(message)
+
+
+class _UsageError(Exception):
+    pass
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Teach a robot arm by demonstration.")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"lfd_daemon.commands.{name}").add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    logging.basicConfig(
+        level=(logging.WARNING, logging.INFO, logging.DEBUG)[min(args.verbose, 2)],
+        format="%(asctime)s %(name)s %(levelname)s: %(message)s",
+    )
+    try:
+        return int(args.func(args) or 0)
+    except LfdError as e:
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except Exception:
+        logging.getLogger(PROG).exception("internal error")
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,219 @@
+"""Typed configuration: `configs/default.toml` → one frozen dataclass per stage.
+
+Everything is validated before any device opens. A wrong key or value raises `ConfigError`
+naming the key and the valid keys or values. Environment variables override paths.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from lfd_daemon.errors import ConfigError
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG = REPO_ROOT / "configs" / "default.toml"
+
+TrackedPoint = Literal["index_tip", "pinch", "palm", "wrist"]
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    hfov_deg: float = 60.0  # webcam/video field of view when no intrinsics are given
+    fps: float = 30.0  # image folders without timestamps
+    max_depth_m: float = 1.0  # the source paper's clip distance
+    width: int = 640
+    height: int = 480
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    point: TrackedPoint = "index_tip"
+    max_num_hands: int = 2
+    model_complexity: int = 1
+    min_detection_confidence: float = 0.5
+    min_tracking_confidence: float = 0.5
+    hand_size_m: float = 0.085  # wrist → middle MCP of an adult hand, for monocular depth
+    depth_band_m: float = 0.03  # keep pixels within ± this of the hand's median depth
+    depth_percentile: float = 20.0
+    tip_fraction: float = 0.25  # sample the tip a quarter of the way from TIP to DIP
+    outlier_m: float = 0.05  # a landmark depth this far from the hand's is not used
+
+
+@dataclass(frozen=True)
+class KalmanConfig:
+    accel_std: float = 8.0  # m/s², white-acceleration process noise
+    meas_std_m: float = 0.004  # depth measurement std at 1 m (grows with z²)
+    px_std_m: float = 0.002  # lateral std from pixel noise at 1 m
+    monocular_std_m: float = 0.03  # monocular depth std
+    other_landmarks_std_m: float = 0.012
+    gate_chi2: float = 16.27  # χ²(3) at p = 0.001
+    max_coast_s: float = 0.3  # predict-only this long without a detection, then lose the track
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    T_base_camera: tuple[tuple[float, ...], ...] = (
+        (0.0, 0.0, 1.0, -0.3),
+        (-1.0, 0.0, 0.0, 0.0),
+        (0.0, -1.0, 0.0, 0.6),
+        (0.0, 0.0, 0.0, 1.0),
+    )
+
+
+@dataclass(frozen=True)
+class RerunConfig:
+    depth_hz: float = 5.0
+    image_hz: float = 15.0
+    jpeg_quality: int = 75
+
+
+@dataclass(frozen=True)
+class PathsConfig:
+    data_dir: str = "~/.local/share/lfd-daemon"  # LFD_DATA_DIR
+    runs_dir: str = "~/.local/share/lfd-daemon/runs"  # LFD_RUNS_DIR
+
+
+@dataclass(frozen=True)
+class Config:
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    rerun: RerunConfig = field(default_factory=RerunConfig)
+    paths: PathsConfig = field(default_factory=PathsConfig)
+
+
+ENV_OVERRIDES = {"LFD_DATA_DIR": ("paths", "data_dir"), "LFD_RUNS_DIR": ("paths", "runs_dir")}
+
+
+def _check(key: str, value: Any, tp: Any) -> Any:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            valid = ", ".join(map(repr, choices))
+            raise ConfigError(f"{key} = {value!r}: valid values are {valid}")
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _check(key, value, a)
+            except ConfigError as e:
+                errors.append(str(e))
+        raise ConfigError(errors[0])
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key} = {value!r}: expected a list")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_check(f"{key}[{i}]", v, args[0]) for i, v in enumerate(value))
+        if len(args) != len(value):
+            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}")
+        pairs = enumerate(zip(value, args, strict=True))
+        return tuple(_check(f"{key}[{i}]", v, a) for i, (v, a) in pairs)
+    if origin is dict:
+        kt, vt = typing.get_args(tp)
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a table")
+        return {_check(key, k, kt): _check(f"{key}.{k}", v, vt) for k, v in value.items()}
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key} = {value!r}: expected a number")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r}: expected an integer")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r}: expected true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r}: expected a string")
+        return value
+    raise ConfigError(f"{key}: unsupported type {tp}")
+
+
+def _build(cls: type, table: dict[str, Any], prefix: str) -> Any:
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kwargs = {}
+    for k, v in table.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if k not in names:
+            kind = "section" if not prefix else "key"
+            raise ConfigError(f"unknown {kind} '{key}': valid are {', '.join(names)}")
+        tp = hints[k]
+        if dataclasses.is_dataclass(tp):
+            if not isinstance(v, dict):
+                raise ConfigError(f"[{key}] must be a table")
+            kwargs[k] = _build(tp, v, key)
+        else:
+            kwargs[k] = _check(key, v, tp)
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict[str, Any]) -> Config:
+    cfg = _build(Config, data, "")
+    _validate(cfg)
+    return cfg
+
+
+def _validate(cfg: Config) -> None:
+    T = cfg.calibration.T_base_camera
+    if len(T) != 4 or any(len(r) != 4 for r in T):
+        raise ConfigError("calibration.T_base_camera must be a 4×4 matrix")
+    if cfg.camera.max_depth_m <= 0:
+        raise ConfigError("camera.max_depth_m must be positive")
+    if not 1 <= cfg.tracking.max_num_hands <= 4:
+        raise ConfigError("tracking.max_num_hands must be 1..4")
+
+
+def load_config(path: str | os.PathLike[str] | None = None) -> Config:
+    """Load the default config, then `path` (or $LFD_CONFIG) over it, then env overrides."""
+    path = path or os.environ.get("LFD_CONFIG")
+    data: dict[str, Any] = _read_toml(DEFAULT_CONFIG) if DEFAULT_CONFIG.exists() else {}
+    if path:
+        _merge(data, _read_toml(Path(path)))
+    for env, (section, key) in ENV_OVERRIDES.items():
+        if os.environ.get(env):
+            data.setdefault(section, {})[key] = os.environ[env]
+    return config_from_dict(data)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"config file {path} is not valid TOML: {e}") from None
+    except OSError as e:
+        raise ConfigError(f"cannot read config file {path}: {e.strerror}") from None
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> None:
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            _merge(base[k], v)
+        else:
+            base[k] = v
+
+
+def expand(path: str) -> Path:
+    return Path(os.path.expandvars(os.path.expanduser(path)))

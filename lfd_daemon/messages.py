@@ -1,0 +1,116 @@
+"""Frozen messages that cross stage boundaries. Times are float64 seconds on the run clock."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+ColorOrder = Literal["rgb", "bgr"]
+DepthSource = Literal["depth", "other-landmarks", "monocular", "none"]
+DEPTH_SOURCES: tuple[DepthSource, ...] = ("depth", "other-landmarks", "monocular", "none")
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole colour intrinsics (pixels) and image size; distortion as OpenCV's k1,k2,p1,p2,k3."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+    dist: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, hfov_deg: float) -> Intrinsics:
+        f = 0.5 * width / np.tan(np.radians(hfov_deg) / 2.0)
+        return cls(f, f, (width - 1) / 2.0, (height - 1) / 2.0, width, height)
+
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One colour frame, with depth (metres, float32, aligned to colour) when the source has it."""
+
+    index: int
+    t: float
+    color: np.ndarray  # (H, W, 3) uint8
+    color_order: ColorOrder
+    depth: np.ndarray | None  # (H, W) float32 metres, 0 = no reading
+    intrinsics: Intrinsics
+
+    def rgb(self) -> np.ndarray:
+        return self.color if self.color_order == "rgb" else self.color[..., ::-1]
+
+
+@dataclass(frozen=True, eq=False)
+class HandObservation:
+    """What the hand tracker saw in one frame (NaN where missing)."""
+
+    index: int
+    t: float
+    detected: bool
+    px: np.ndarray  # (21, 2) pixel coordinates
+    xyz: np.ndarray  # (21, 3) camera frame C, metres
+    world: np.ndarray  # (21, 3) MediaPipe world landmarks, metres
+    score: float
+    handedness: int  # 0 left, 1 right, -1 unknown
+    depth_source: DepthSource
+    meas_std: np.ndarray  # (21,) per-landmark measurement std (m) for the filter
+
+
+@dataclass(frozen=True, eq=False)
+class HandState:
+    """Kalman-filtered hand: all 21 landmarks and the tracked point, with velocity."""
+
+    index: int
+    t: float
+    valid: bool
+    pos: np.ndarray  # (3,) tracked point in C
+    vel: np.ndarray  # (3,) m/s in C
+    landmarks: np.ndarray  # (21, 3) filtered landmarks in C
+    coasting: bool
+
+
+class TargetKind:
+    """`lfd/<robot>/target` kinds (DESIGN.md, Zenoh)."""
+
+    POSE = 1
+    HOLD = 2
+    GRIPPER = 3
+
+
+@dataclass(frozen=True, eq=False)
+class Target:
+    """A robot target in the base frame W; encoded by `transport.codec` (little-endian v1)."""
+
+    seq: int
+    t_sent: float
+    kind: int  # TargetKind
+    position: np.ndarray  # (3,) m
+    quat_wxyz: np.ndarray  # (4,)
+    velocity: np.ndarray  # (3,) m/s
+    gripper_width: float  # m; NaN = unchanged
+    flags: int = 0
+
+
+@dataclass(frozen=True, eq=False)
+class RobotState:
+    """What the sim reports on `lfd/<robot>/state`; `last_seq` echoes the last target applied."""
+
+    last_seq: int
+    t: float
+    q: np.ndarray  # (7,)
+    dq: np.ndarray  # (7,)
+    tau: np.ndarray  # (7,)
+    ee_position: np.ndarray  # (3,)
+    ee_quat_wxyz: np.ndarray  # (4,)
+    gripper_width: float
+    accepted: int
+    rejected: int
+    dropped: int
