@@ -114,3 +114,50 @@ class RobotState:
     accepted: int
     rejected: int
     dropped: int
+
+
+MTM_LABELS = ("reach", "grasp", "move", "position", "release")
+MtmLabel = Literal["reach", "grasp", "move", "position", "release"]
+
+
+@dataclass(frozen=True)
+class VoiceEvent:
+    """A keyword event on the run clock; `word` is the event name, `spoken` the form heard."""
+
+    word: str
+    t_start: float
+    t_end: float
+    t: float  # = t_start, the onset
+    conf: float
+    engine: str
+    spoken: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Segment:
+    """One MTM motion. Discrete ones (grasp, release) have t_start == t_end and no samples.
+
+    Continuous ones carry their samples in camera frame C: times, RTS-smoothed position and
+    velocity, so skills learn from the same data the segmenter cut.
+    """
+
+    label: MtmLabel
+    t_start: float
+    t_end: float
+    cycle: int = 0
+    t_s: np.ndarray | None = None  # (N,)
+    pos: np.ndarray | None = None  # (N, 3) m
+    vel: np.ndarray | None = None  # (N, 3) m/s
+
+    @property
+    def discrete(self) -> bool:
+        return self.label in ("grasp", "release")
+
+
+@dataclass(frozen=True)
+class Notice:
+    """Something a stage reports without failing: out-of-order words, a lost track, a reject."""
+
+    kind: str
+    t: float
+    message: str
