@@ -1,0 +1,50 @@
+"""`lfd-daemon process`: one recording as fast as possible; writes the run files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from lfd_daemon.errors import InputError
+from lfd_daemon.messages import Intrinsics
+
+
+def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
+    try:
+        fx, fy, cx, cy = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"--intrinsics wants FX,FY,CX,CY, got {text!r}") from None
+    if fx <= 0 or fy <= 0:
+        raise InputError("--intrinsics: focal lengths must be positive")
+    return fx, fy, cx, cy
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("process", help="process one recording as fast as possible",
+                       description=__doc__)
+    p.add_argument("--source", required=True, help="recording, video, bundle dir or images:DIR")
+    p.add_argument("--config", help="TOML file merged over configs/default.toml")
+    p.add_argument("--max-depth", type=float, metavar="M", help="clip depth beyond M metres")
+    p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="colour intrinsics in pixels")
+    p.add_argument("--fps", type=float, help="frame rate of an image folder")
+    p.add_argument("--out", required=True, type=Path, help="directory for the run files")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lfd_daemon.config import load_config
+
+    cfg = load_config(args.config)
+    intr = None
+    if args.intrinsics:
+        fx, fy, cx, cy = parse_intrinsics(args.intrinsics)
+        intr = Intrinsics(fx, fy, cx, cy, 0, 0)
+    if args.max_depth is not None and args.max_depth <= 0:
+        raise InputError("--max-depth must be positive")
+    from lfd_daemon.pipeline.process import process
+
+    s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
+                max_depth_m=args.max_depth)
+    print(f"{s['frames']} frames, detected {s['detection_rate']:.1%}, valid "
+          f"{s['valid_rate']:.1%}, {s['wall_s']:.1f} s → {args.out}")
+    return 0

@@ -1,0 +1,1 @@
+"""Rerun logging: entity paths (DESIGN.md, Rerun), the blueprint, one log call per message."""

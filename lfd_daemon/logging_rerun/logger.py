@@ -1,0 +1,111 @@
+"""Logs a run to Rerun under DESIGN.md's entity paths, on the `time` and `frame` timelines.
+
+Images are JPEG-encoded and depth decimated (rate and size) so a run file stays small.
+"""
+
+from __future__ import annotations
+
+import uuid
+from pathlib import Path
+
+import cv2
+import numpy as np
+import rerun as rr
+
+from lfd_daemon.config import RerunConfig
+from lfd_daemon.logging_rerun import paths
+from lfd_daemon.logging_rerun.blueprint import default_blueprint
+from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics, Segment, VoiceEvent
+from lfd_daemon.perception.landmarks import CONNECTIONS, NAMES
+
+_SEGMENT_COLORS = {
+    "reach": (66, 135, 245), "grasp": (245, 66, 66), "move": (66, 245, 111),
+    "position": (245, 200, 66), "release": (190, 66, 245),
+}  # fmt: skip
+
+
+def open_recording(save_path: Path | None, *, app_id: str = "lfd-daemon",
+                   recording_id: str | None = None) -> rr.RecordingStream:
+    rec = rr.RecordingStream(app_id, recording_id=recording_id or str(uuid.uuid4()))
+    if save_path is not None:
+        rec.save(str(save_path), default_blueprint=default_blueprint())
+    return rec
+
+
+class RunLogger:
+    def __init__(self, rec: rr.RecordingStream, cfg: RerunConfig) -> None:
+        self.rec = rec
+        self.cfg = cfg
+        self._t_depth = -np.inf
+        self._t_image = -np.inf
+        self._pinhole: Intrinsics | None = None
+
+    def log_static(self, T_base_cam: np.ndarray) -> None:
+        rec = self.rec
+        rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log(paths.CAMERA, rr.Transform3D(translation=T_base_cam[:3, 3],
+                                             mat3x3=T_base_cam[:3, :3]), static=True)
+        rec.log(paths.CAMERA, rr.AnnotationContext([rr.ClassDescription(
+            info=rr.AnnotationInfo(id=0, label="hand"),
+            keypoint_annotations=[rr.AnnotationInfo(id=i, label=n) for i, n in enumerate(NAMES)],
+            keypoint_connections=CONNECTIONS,
+        )]), static=True)
+
+    def _time(self, index: int, t: float) -> None:
+        self.rec.set_time("frame", sequence=index)
+        self.rec.set_time("time", duration=t)
+
+    def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
+                  raw_tip: np.ndarray) -> None:
+        rec = self.rec
+        self._time(frame.index, frame.t)
+        k = frame.intrinsics
+        if self._pinhole != k:
+            rec.log(paths.IMAGE, rr.Pinhole(focal_length=[k.fx, k.fy],
+                                            principal_point=[k.cx, k.cy],
+                                            width=k.width, height=k.height,
+                                            camera_xyz=rr.ViewCoordinates.RDF), static=True)
+            self._pinhole = k
+        if frame.t - self._t_image >= 1.0 / self.cfg.image_hz - 1e-6:
+            self._t_image = frame.t
+            bgr = frame.color if frame.color_order == "bgr" else frame.color[..., ::-1]
+            ok, jpg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
+            if ok:
+                rec.log(paths.COLOR, rr.EncodedImage(contents=jpg.tobytes(),
+                                                     media_type="image/jpeg"))
+        if frame.depth is not None and frame.t - self._t_depth >= 1.0 / self.cfg.depth_hz - 1e-6:
+            self._t_depth = frame.t
+            d = frame.depth[::2, ::2]
+            rec.log(paths.DEPTH, rr.DepthImage((d * 1000).astype(np.uint16), meter=1000.0))
+        if obs.detected:
+            kp = np.arange(21)
+            rec.log(paths.LANDMARKS2D, rr.Points2D(obs.px, class_ids=0, keypoint_ids=kp))
+            rec.log(paths.LANDMARKS3D, rr.Points3D(obs.xyz, class_ids=0, keypoint_ids=kp))
+        else:
+            rec.log(paths.LANDMARKS2D, rr.Clear(recursive=False))
+            rec.log(paths.LANDMARKS3D, rr.Clear(recursive=False))
+        if np.all(np.isfinite(raw_tip)):
+            rec.log(paths.TIP_RAW, rr.Points3D(raw_tip[None], radii=0.005, colors=(0, 160, 255)))
+        if state.valid:
+            rec.log(paths.TIP_FILTERED, rr.Points3D(state.pos[None], radii=0.008,
+                                                    colors=(255, 80, 0)))
+            rec.log(paths.HAND_SPEED, rr.Scalars(float(np.linalg.norm(state.vel))))
+        else:
+            rec.log(paths.TIP_FILTERED, rr.Clear(recursive=False))
+
+    def log_voice(self, ev: VoiceEvent) -> None:
+        self.rec.set_time("time", duration=ev.t)
+        self.rec.log(paths.VOICE_WORDS, rr.TextLog(
+            f"{ev.word} ('{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
+            level=rr.TextLogLevel.INFO))
+
+    def log_segment(self, seg: Segment) -> None:
+        color = _SEGMENT_COLORS[seg.label]
+        path = f"{paths.SEGMENTS}/{seg.label}"
+        self.rec.set_time("time", duration=seg.t_start)
+        if seg.discrete or seg.pos is None:
+            self.rec.log(path, rr.TextLog(f"{seg.label} at {seg.t_start:.3f} s"))
+            return
+        self.rec.log(f"{paths.HAND}/{path}", rr.LineStrips3D([seg.pos], colors=color))
+        self.rec.log(path, rr.TextLog(
+            f"{seg.label} {seg.t_start:.3f}–{seg.t_end:.3f} s (cycle {seg.cycle})"))

@@ -1,0 +1,69 @@
+"""Depth at the hand surface, and deprojection (pure).
+
+A landmark pixel often sits on the hand's silhouette (the fingertip, landmark 8, most of all),
+so its own depth pixel may belong to the background. We sample a small patch a quarter of the
+way from each TIP towards its DIP, keep only pixels within a band around the hand's median
+depth, and take a low percentile (the hand is the nearest surface there). A landmark whose
+reading still disagrees with the hand is dropped.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from lfd_daemon.messages import Intrinsics
+from lfd_daemon.perception.landmarks import DIPS, TIPS
+
+_R = 3  # patch half-size, pixels
+_OFFS = np.stack(np.meshgrid(np.arange(-_R, _R + 1), np.arange(-_R, _R + 1)), -1).reshape(-1, 2)
+
+
+def sample_points(px: np.ndarray, tip_fraction: float) -> np.ndarray:
+    """(21, 2) pixels where each landmark's depth is read: tips moved towards their DIPs."""
+    out = px.copy()
+    out[TIPS] = px[TIPS] + tip_fraction * (px[DIPS] - px[TIPS])
+    return out
+
+
+def landmark_depths(
+    depth_m: np.ndarray,
+    px: np.ndarray,
+    *,
+    tip_fraction: float = 0.25,
+    band_m: float = 0.03,
+    percentile: float = 20.0,
+    outlier_m: float = 0.05,
+) -> tuple[np.ndarray, float]:
+    """Per-landmark depth (21,) in metres (NaN where unusable) and the hand's median depth.
+
+    `depth_m` is (H, W) metres aligned to colour, 0 where there is no reading.
+    """
+    h, w = depth_m.shape
+    centres = np.rint(sample_points(px, tip_fraction)).astype(np.int64)
+    uv = centres[:, None, :] + _OFFS[None, :, :]  # (21, P, 2)
+    inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
+    u = np.clip(uv[..., 0], 0, w - 1)
+    v = np.clip(uv[..., 1], 0, h - 1)
+    z = depth_m[v, u].astype(np.float64)
+    z[~inside | ~np.isfinite(z) | (z <= 0)] = np.nan
+    if np.all(np.isnan(z)):
+        return np.full(21, np.nan), float("nan")
+    # Hand depth: median of the per-landmark nearest-surface readings, robust to a few
+    # landmarks whose patch falls entirely on the background.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN patches are expected
+        near = np.nanpercentile(z, percentile, axis=1)
+        z_hand = float(np.nanmedian(near))
+        z[np.abs(z - z_hand) > band_m] = np.nan
+        zl = np.nanpercentile(z, percentile, axis=1)
+    zl[np.abs(zl - z_hand) > outlier_m] = np.nan
+    return zl, z_hand
+
+
+def deproject(px: np.ndarray, z: np.ndarray, k: Intrinsics) -> np.ndarray:
+    """Pixels (N, 2) at depths (N,) → points (N, 3) in camera frame C (pinhole, undistorted)."""
+    x = (px[:, 0] - k.cx) / k.fx * z
+    y = (px[:, 1] - k.cy) / k.fy * z
+    return np.stack([x, y, z], axis=-1)
