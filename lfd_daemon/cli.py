@@ -16,7 +16,10 @@ from collections.abc import Sequence
 
 from lfd_daemon.errors import LfdError
 
-COMMANDS = ("process",)
+COMMANDS = (
+    "process",
+    "bench",
+)
 
 PROG = "lfd-daemon"
 

@@ -55,6 +55,19 @@ class KalmanConfig:
     other_landmarks_std_m: float = 0.012
     gate_chi2: float = 16.27  # χ²(3) at p = 0.001
     max_coast_s: float = 0.3  # predict-only this long without a detection, then lose the track
+    init_vel_std_mps: float = 1.0  # velocity std of a new track (it starts at rest)
+    reinit_frames: int = 3  # a landmark gated out this many frames in a row restarts there
+    reinit_s: float = 0.15  # ... or gated out for this long
+
+
+@dataclass(frozen=True)
+class SegmentationConfig:
+    smooth_accel_std: float = 1.0  # m/s², RTS smoother's white-acceleration noise
+    smooth_meas_std_m: float = 0.01  # std the smoother gives each filtered position (hand jitter)
+    prominence_frac: float = 0.3  # move/position split: peak prominence ≥ this × window peak
+    min_samples: int = 3  # tracked samples a continuous segment needs
+    max_gap_s: float = 1.0  # a longer track gap inside grasp→release drops move and position
+    max_window_s: float = 120.0  # state history kept; a longer segment keeps its last part
 
 
 @dataclass(frozen=True)
@@ -75,6 +88,80 @@ class RerunConfig:
 
 
 @dataclass(frozen=True)
+class ZenohConfig:
+    prefix: str = "lfd"  # first key chunk(s) of every key (DESIGN.md, Zenoh)
+    robot: str = "panda"  # one key chunk: lfd/<robot>/target
+    listen: str = "tcp/127.0.0.1:7447"  # where the sim listens
+    connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)  # where every other node connects
+    retry_init_ms: int = 100  # connect retry period, doubling up to retry_max_ms
+    retry_max_ms: int = 500
+    state_hz: float = 250.0  # sim → lfd/<robot>/state (plus one right after a new target)
+    health_hz: float = 1.0  # sim → lfd/health/sim (rates, real-time factor, counters)
+    config_file: str = ""  # optional zenoh JSON5 (router mode, TLS, access control) as the base
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The simulated Panda's 1 kHz loop: impedance gains, target safety, scene defaults."""
+
+    stiffness_trans_npm: float = 1500.0  # K_t, N/m (DESIGN.md starting point)
+    stiffness_rot_nmprad: float = 150.0  # K_r, Nm/rad
+    nullspace_stiffness_nmprad: float = 10.0  # posture spring towards home_q, in the null space
+    lambda_eps: float = 1e-4  # damped inverse of the task inertia: (J M⁻¹ Jᵀ + eps·I)⁻¹;
+    # larger values leak the posture torque into the task (~1 mm static error at 1e-3)
+    lambda_refresh_steps: int = 4  # refresh Λ, sqrtm(Λ) and the null-space projector at 250 Hz
+    torque_rate_nm_per_s: float = 1000.0  # 1 Nm per ms on the torque excluding gravity
+    joint_limit_margin_rad: float = 0.15  # a repulsive spring acts within this of a joint limit
+    joint_limit_stiffness_nmprad: float = 100.0
+    max_speed_mps: float = 1.0  # reference limits, well below Franka's 1.7 m/s,
+    max_accel_mps2: float = 4.0  # 13 m/s²,
+    max_jerk_mps3: float = 1000.0  # 6500 m/s³
+    max_angular_speed_radps: float = 1.0  # and 2.5 rad/s
+    workspace_min_m: tuple[float, float, float] = (0.2, -0.5, 0.015)  # base frame box the
+    workspace_max_m: tuple[float, float, float] = (0.8, 0.5, 0.7)  # TCP reference stays in
+    workspace_reject_m: float = 0.1  # targets farther than this outside the box are rejected
+    max_target_speed_mps: float = 3.0  # a target velocity above this is rejected
+    deadman_s: float = 0.2  # no valid pose target this long → decelerate, then hold
+    max_target_age_s: float = 0.1  # received longer ago than this (sim clock) → dropped
+    target_period_s: float = 1.0 / 30.0  # first guess of the target period, then measured
+    gripper_speed_mps: float = 0.1  # width command rate limit
+    gripper_max_width_m: float = 0.08
+    home_q: tuple[float, ...] = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
+    gripper_down_quat_wxyz: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
+    object_pos_m: tuple[float, float, float] = (0.5, 0.0, 0.02)  # reset's default, on the table
+
+
+@dataclass(frozen=True)
+class SkillsConfig:
+    """DMP learning (DESIGN.md, Skills): weights per skill, statistics in a canonical frame."""
+
+    n_weights: int = 50  # Gaussians per dimension, evenly spaced in time
+    n_samples: int = 200  # every segment is resampled onto this many samples
+    alpha_y: float = 25.0  # D of the transformation system; K = alpha_y * beta_y
+    beta_y: float = 6.25  # alpha_y / 4: critically damped
+    ridge: float = 1e-6  # added once to the accumulated Phi^T Phi
+    dt_s: float = 0.001  # rollout step
+    min_duration_s: float = 0.25  # shorter segments are rejected
+    min_samples: int = 8  # segments with fewer samples are rejected
+
+
+@dataclass(frozen=True)
+class SynthConfig:
+    width: int = 424
+    height: int = 240
+    fps: float = 15.0
+    hfov_deg: float = 69.4  # a D435-class colour camera
+    distance_m: float = 0.65  # the hand's typical depth; it varies ± 8 cm about this
+    cycles: int = 1  # pick-and-place cycles
+    depth_noise_mm: float = 2.5  # σ(z) = this × z² (z in m)
+    dropout_s: float = 0.3  # fingertip depth missing while the hand stays visible
+    misregistration_s: float = 0.4  # depth shifted against colour ...
+    misregistration_px: tuple[float, float] = (20.0, 30.0)  # ... by this many pixels
+    no_hand_s: float = 0.15  # no hand in the image
+    snr_db: float = 20.0  # speech over room noise
+
+
+@dataclass(frozen=True)
 class PathsConfig:
     data_dir: str = "~/.local/share/lfd-daemon"  # LFD_DATA_DIR
     runs_dir: str = "~/.local/share/lfd-daemon/runs"  # LFD_RUNS_DIR
@@ -85,9 +172,14 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     rerun: RerunConfig = field(default_factory=RerunConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
+    zenoh: ZenohConfig = field(default_factory=ZenohConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    skills: SkillsConfig = field(default_factory=SkillsConfig)
+    synth: SynthConfig = field(default_factory=SynthConfig)
 
 
 ENV_OVERRIDES = {"LFD_DATA_DIR": ("paths", "data_dir"), "LFD_RUNS_DIR": ("paths", "runs_dir")}
@@ -181,6 +273,13 @@ def _validate(cfg: Config) -> None:
         raise ConfigError("camera.max_depth_m must be positive")
     if not 1 <= cfg.tracking.max_num_hands <= 4:
         raise ConfigError("tracking.max_num_hands must be 1..4")
+    if cfg.kalman.reinit_frames < 1:
+        raise ConfigError("kalman.reinit_frames must be at least 1")
+    if not 0.0 < cfg.segmentation.prominence_frac <= 1.0:
+        raise ConfigError("segmentation.prominence_frac must be in (0, 1]")
+    if cfg.segmentation.min_samples < 3:
+        raise ConfigError("segmentation.min_samples must be at least 3 (move and position "
+                          "share the split sample)")
 
 
 def load_config(path: str | os.PathLike[str] | None = None) -> Config:

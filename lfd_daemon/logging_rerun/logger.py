@@ -10,6 +10,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pyarrow as pa
 import rerun as rr
 
 from lfd_daemon.config import RerunConfig
@@ -32,6 +33,17 @@ def open_recording(save_path: Path | None, *, app_id: str = "lfd-daemon",
     return rec
 
 
+def _hand_skeleton() -> pa.Array:
+    """The 21-point annotation context, built as Arrow directly: rerun 0.23.1 converts
+    `ClassDescription` ids with `np.asarray(copy=...)`, which numpy 1.26 lacks (DECISIONS.md)."""
+    desc = {"info": {"id": 0, "label": "hand", "color": None},
+            "keypoint_annotations": [{"id": i, "label": n, "color": None}
+                                     for i, n in enumerate(NAMES)],
+            "keypoint_connections": [{"keypoint0": a, "keypoint1": b} for a, b in CONNECTIONS]}
+    return pa.array([[{"class_id": 0, "class_description": desc}]],
+                    type=rr.components.AnnotationContextBatch._ARROW_DATATYPE)
+
+
 class RunLogger:
     def __init__(self, rec: rr.RecordingStream, cfg: RerunConfig) -> None:
         self.rec = rec
@@ -45,11 +57,8 @@ class RunLogger:
         rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log(paths.CAMERA, rr.Transform3D(translation=T_base_cam[:3, 3],
                                              mat3x3=T_base_cam[:3, :3]), static=True)
-        rec.log(paths.CAMERA, rr.AnnotationContext([rr.ClassDescription(
-            info=rr.AnnotationInfo(id=0, label="hand"),
-            keypoint_annotations=[rr.AnnotationInfo(id=i, label=n) for i, n in enumerate(NAMES)],
-            keypoint_connections=CONNECTIONS,
-        )]), static=True)
+        rec.log(paths.CAMERA, rr.AnnotationContext.from_fields(context=_hand_skeleton()),
+                static=True)
 
     def _time(self, index: int, t: float) -> None:
         self.rec.set_time("frame", sequence=index)

@@ -9,8 +9,6 @@ reading still disagrees with the hand is dropped.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from lfd_daemon.messages import Intrinsics
@@ -52,14 +50,25 @@ def landmark_depths(
         return np.full(21, np.nan), float("nan")
     # Hand depth: median of the per-landmark nearest-surface readings, robust to a few
     # landmarks whose patch falls entirely on the background.
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN patches are expected
-        near = np.nanpercentile(z, percentile, axis=1)
-        z_hand = float(np.nanmedian(near))
-        z[np.abs(z - z_hand) > band_m] = np.nan
-        zl = np.nanpercentile(z, percentile, axis=1)
+    near = _row_percentile(z, percentile)
+    z_hand = float(np.median(near[np.isfinite(near)]))
+    z[np.abs(z - z_hand) > band_m] = np.nan
+    zl = _row_percentile(z, percentile)
     zl[np.abs(zl - z_hand) > outlier_m] = np.nan
     return zl, z_hand
+
+
+def _row_percentile(z: np.ndarray, q: float) -> np.ndarray:
+    """Lower q-th percentile of each row, ignoring NaN (NaN for an empty row).
+
+    A sort beats `np.nanpercentile` tenfold on these small patches.
+    """
+    n = np.count_nonzero(~np.isnan(z), axis=1)
+    zs = np.sort(np.where(np.isnan(z), np.inf, z), axis=1)  # NaN-free rows first
+    idx = np.floor(q / 100.0 * np.maximum(n - 1, 0)).astype(np.int64)
+    out = zs[np.arange(len(z)), idx]
+    out[n == 0] = np.nan
+    return out
 
 
 def deproject(px: np.ndarray, z: np.ndarray, k: Intrinsics) -> np.ndarray:

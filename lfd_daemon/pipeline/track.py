@@ -35,9 +35,9 @@ class HandTrack:
         obs = self.observer.build(index, t, hands, depth_m, k)
         out = (self.kalman.step(t, obs.xyz, obs.meas_std) if obs.detected
                else self.kalman.step(t, None, None))
-        if out.valid:
-            state = HandState(index, t, True, self.point(out.pos), self.point(out.vel),
-                              out.pos, out.coasting)
+        pos = self.point(out.pos)
+        if out.valid and np.isfinite(pos).all():  # the tracked point itself has a state
+            state = HandState(index, t, True, pos, self.point(out.vel), out.pos, out.coasting)
         else:
             state = HandState(index, t, False, _NAN3, _NAN3, np.full((21, 3), np.nan), False)
         return obs, state

@@ -31,7 +31,9 @@ def test_unknown_key_in_file_exits_2(tmp_path, capsys):
 
     bad = tmp_path / "bad.toml"
     bad.write_text("[kalman]\nmax_coast = 1\n")
-    rc = main(["process", "--source", "nothing.mp4", "--out", str(tmp_path / "o"), "--config", str(bad)])
+    rc = main(["process", "--source", "nothing.mp4", "--out", str(tmp_path / "o"),
+               "--config", str(bad)])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
-    assert len(err) == 1 and "kalman.max_coast" in err[0] and err[0].startswith("lfd-daemon: error:")
+    assert len(err) == 1 and "kalman.max_coast" in err[0]
+    assert err[0].startswith("lfd-daemon: error:")

@@ -1,0 +1,34 @@
+"""`lfd-daemon bench`: the performance benchmarks of every stage, as one table."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from pathlib import Path
+
+AREAS = ("pipeline", "filtering", "segmentation", "skills", "robot", "transport", "voice")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="run the performance benchmarks", description=__doc__)
+    p.add_argument("--json", type=Path, metavar="F", help="also write the figures as JSON")
+    p.add_argument("--only", choices=AREAS, action="append", help="run only these areas")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    results: dict[str, dict[str, float]] = {}
+    for area in args.only or AREAS:
+        try:
+            mod = importlib.import_module(f"lfd_daemon.{area}.bench")
+        except ModuleNotFoundError:
+            continue
+        figures = mod.run_benchmarks()
+        results[area] = figures
+        for name, value in figures.items():
+            print(f"{area:<13} {name:<36} {value:>12.4g}", flush=True)
+    if args.json:
+        from lfd_daemon.files import atomic_write_json
+
+        atomic_write_json(args.json, results)
+    return 0

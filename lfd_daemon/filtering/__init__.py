@@ -1,0 +1,1 @@
+"""Filtering: the batched constant-velocity Kalman filter for hand landmarks."""

@@ -1,0 +1,81 @@
+"""Per-frame cost of filtering all 21 landmarks: the batched filter against 21 filterpy filters."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from lfd_daemon.config import KalmanConfig
+from lfd_daemon.filtering.kalman import HandKalman
+
+N_LANDMARKS = 21
+
+
+def random_stream(
+    rng: np.random.Generator, n: int, frames: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A smooth random hand motion at about 30 Hz with jittered dt and per-axis noise.
+
+    Returns times (F,), measurements (F, n, 3) in metres and their per-axis std (F, n, 3).
+    """
+    ts = np.cumsum(rng.uniform(0.025, 0.042, frames))
+    offsets = rng.uniform(-0.08, 0.08, (n, 3))
+    centre = np.stack([0.15 * np.sin(1.3 * ts), 0.1 * np.sin(0.7 * ts + 1.0),
+                       0.8 + 0.1 * np.sin(0.5 * ts)], axis=1)
+    truth = centre[:, None, :] + offsets[None]
+    stds = np.empty_like(truth)
+    stds[..., :2] = 0.002 * truth[..., 2:3]
+    stds[..., 2] = 0.004 * truth[..., 2] ** 2
+    return ts, truth + stds * rng.standard_normal(truth.shape), stds
+
+
+def _median_ms(step, ts: np.ndarray, zs: np.ndarray, stds: np.ndarray, warmup: int) -> float:
+    dts = []
+    for k, (t, z, std) in enumerate(zip(ts, zs, stds, strict=True)):
+        t0 = time.perf_counter()
+        step(t, z, std)
+        if k >= warmup:
+            dts.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(dts))
+
+
+def batched_ms_per_frame(frames: int = 2000, warmup: int = 100, seed: int = 0) -> float:
+    """Median wall time of one `HandKalman.step` over all 21 landmarks (ms)."""
+    ts, zs, stds = random_stream(np.random.default_rng(seed), N_LANDMARKS, frames + warmup)
+    kf = HandKalman(KalmanConfig(), N_LANDMARKS)
+    return _median_ms(kf.step, ts, zs, stds, warmup)
+
+
+def filterpy_ms_per_frame(frames: int = 500, warmup: int = 20, seed: int = 0) -> float:
+    """The same with 21 separate filterpy filters (the reference the issue quotes)."""
+    from filterpy.kalman import KalmanFilter
+
+    cfg = KalmanConfig()
+    ts, zs, stds = random_stream(np.random.default_rng(seed), N_LANDMARKS, frames + warmup)
+    filters = []
+    for i in range(N_LANDMARKS):
+        f = KalmanFilter(dim_x=6, dim_z=3)
+        f.x = np.concatenate([zs[0, i], np.zeros(3)])
+        f.P = np.diag(np.concatenate([stds[0, i] ** 2, np.full(3, cfg.init_vel_std_mps**2)]))
+        f.H = np.hstack([np.eye(3), np.zeros((3, 3))])
+        filters.append(f)
+    last = [ts[0]]
+    q_unit = np.array([[0.25, 0.5], [0.5, 1.0]])
+
+    def step(t: float, z: np.ndarray, std: np.ndarray) -> None:
+        dt = t - last[0]
+        last[0] = t
+        F = np.eye(6)
+        F[:3, 3:] = dt * np.eye(3)
+        Q = np.kron(cfg.accel_std**2 * q_unit * np.array([[dt**4, dt**3], [dt**3, dt**2]]),
+                    np.eye(3))
+        for i, f in enumerate(filters):
+            f.predict(F=F, Q=Q)
+            f.update(z[i], R=np.diag(std[i] ** 2))
+
+    return _median_ms(step, ts[1:], zs[1:], stds[1:], warmup)
+
+
+def run_benchmarks() -> dict[str, float]:
+    return {"kalman_21_ms": batched_ms_per_frame(), "filterpy_21_ms": filterpy_ms_per_frame()}

@@ -1,0 +1,73 @@
+"""Per-frame cost of each perception stage at 640×480 (medians, ms)."""
+
+from __future__ import annotations
+
+import glob
+import os
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from lfd_daemon.config import load_config
+from lfd_daemon.messages import Intrinsics
+
+K = Intrinsics(554.25, 554.25, 320.5, 240.5, 640, 480)
+
+
+def _median_ms(fn: Callable[[], object], n: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts) * 1e3)
+
+
+def _frames() -> list[tuple[np.ndarray, np.ndarray]]:
+    root = Path(os.environ.get("LFD_SHARED_DATA",
+                               Path(__file__).resolve().parents[2].parent / "shared" / "data"))
+    out = []
+    for f in sorted(glob.glob(str(root / "rgbd" / "hrt1_task_1" / "rgb" / "*.jpg")))[:30]:
+        bgr = cv2.imread(f)
+        d = cv2.imread(f.replace("/rgb/", "/depth/").replace(".jpg", ".png"), cv2.IMREAD_UNCHANGED)
+        out.append((bgr, d.astype(np.float32) / 1000.0))
+    return out
+
+
+def run_benchmarks() -> dict[str, float]:
+    from lfd_daemon.filtering.kalman import HandKalman
+    from lfd_daemon.perception.depth import landmark_depths
+    from lfd_daemon.perception.hands import HandDetector
+    from lfd_daemon.perception.landmarks import point_weights
+    from lfd_daemon.perception.monocular import monocular_landmarks
+    from lfd_daemon.perception.observe import ObservationBuilder
+
+    cfg = load_config()
+    frames = _frames()
+    if not frames:
+        return {}
+    det = HandDetector(cfg.tracking)
+    rgbs = [f[0][..., ::-1] for f in frames]
+    hands = [det.detect(r) for r in rgbs]
+    i = iter(range(10**9))
+    res = {"mediapipe_ms": _median_ms(lambda: det.detect(rgbs[next(i) % len(rgbs)]), 30)}
+    det.close()
+    seen = [(h[0], d) for h, (_, d) in zip(hands, frames, strict=True) if h]
+    h, depth = seen[0]
+    res["depth_sample_ms"] = _median_ms(lambda: landmark_depths(depth, h.px), 500)
+    res["monocular_ms"] = _median_ms(lambda: monocular_landmarks(h.px, h.world, K, 0.085), 500)
+    ob = ObservationBuilder(cfg.tracking, cfg.kalman, point_weights("index_tip"))
+    t = iter(np.arange(10**6) * 0.033)
+    res["observation_ms"] = _median_ms(lambda: ob.build(0, next(t), [h], depth, K), 500)
+    o = ob.build(0, 1e5, [h], depth, K)
+    kf = HandKalman(cfg.kalman)
+    t2 = iter(np.arange(10**6) * 0.033)
+    res["kalman21_ms"] = _median_ms(lambda: kf.step(next(t2), o.xyz, o.meas_std), 2000)
+    bgr = frames[0][0]
+    res["jpeg_encode_ms"] = _median_ms(lambda: cv2.imencode(".jpg", bgr), 100)
+    return res

@@ -1,0 +1,198 @@
+"""The recording bundle of DESIGN.md: a directory with `meta.json`, `color.mp4`, lossless 16-bit
+`depth.mkv`, `timestamps.csv` and optional `audio.wav`, `transcript.csv`, `truth.json`.
+
+The schema is documented in docs/bundle.md. Readers stream frame by frame; the writer writes
+`meta.json` last and atomically, so a bundle cut off mid-write is recognisably incomplete.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from lfd_daemon.errors import InputError
+from lfd_daemon.files import atomic_write_json
+from lfd_daemon.messages import Frame, Intrinsics
+from lfd_daemon.sources.base import FrameSource, clip_depth
+
+FORMAT = "lfd-bundle"
+VERSION = 1
+COLOR, DEPTH, TIMESTAMPS = "color.mp4", "depth.mkv", "timestamps.csv"
+AUDIO, TRANSCRIPT, TRUTH, META = "audio.wav", "transcript.csv", "truth.json", "meta.json"
+_DEPTH_PARAMS = [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0]
+
+
+class BundleWriter:
+    """Write frames `(t, bgr, depth_m | None)` into a bundle directory."""
+
+    def __init__(self, out: Path, fps: float, intrinsics: Intrinsics, *,
+                 depth_scale: float = 0.001, generator: str = "lfd-daemon",
+                 extra_meta: dict[str, Any] | None = None) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        self.out, self.fps, self.k = out, float(fps), intrinsics
+        self.depth_scale = depth_scale
+        self.generator, self.extra = generator, dict(extra_meta or {})
+        size = (intrinsics.width, intrinsics.height)
+        self.color = cv2.VideoWriter(str(out / COLOR), cv2.CAP_FFMPEG,
+                                     cv2.VideoWriter_fourcc(*"mp4v"), self.fps, size)
+        self.depth: cv2.VideoWriter | None = None
+        self.stamps = open(out / TIMESTAMPS, "w", newline="")  # noqa: SIM115 - closed in close()
+        self.stamps.write("index,t\n")
+        self.n = 0
+        self.has_depth: bool | None = None
+        if not self.color.isOpened():
+            raise InputError(f"{out / COLOR}: OpenCV cannot write mp4v video")
+
+    def write(self, t: float, bgr: np.ndarray, depth_m: np.ndarray | None = None) -> None:
+        if self.has_depth is None:
+            self.has_depth = depth_m is not None
+            if self.has_depth:
+                self.depth = cv2.VideoWriter(str(self.out / DEPTH), cv2.CAP_FFMPEG,
+                                             cv2.VideoWriter_fourcc(*"FFV1"), self.fps,
+                                             (self.k.width, self.k.height), _DEPTH_PARAMS)
+        if (depth_m is not None) != self.has_depth:
+            raise ValueError("every frame of a bundle has depth, or none does")
+        self.color.write(np.ascontiguousarray(bgr))
+        if self.depth is not None and depth_m is not None:
+            raw = np.clip(np.rint(np.nan_to_num(depth_m) / self.depth_scale), 0, 65535)
+            self.depth.write(raw.astype(np.uint16))
+        self.stamps.write(f"{self.n},{t!r}\n")
+        self.n += 1
+
+    def close(self, audio_offset_s: float = 0.0) -> None:
+        self.color.release()
+        if self.depth is not None:
+            self.depth.release()
+        self.stamps.close()
+        k = self.k
+        meta = {
+            "format": FORMAT, "version": VERSION, "fps": self.fps,
+            "width": k.width, "height": k.height, "frames": self.n,
+            "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "dist": list(k.dist)},
+            "depth": bool(self.has_depth), "depth_scale": self.depth_scale,
+            "audio_offset_s": audio_offset_s, "generator": self.generator,
+            "created": datetime.now(UTC).isoformat(timespec="seconds"),
+            **self.extra,
+        }
+        atomic_write_json(self.out / META, meta)
+
+    def __enter__(self) -> BundleWriter:
+        return self
+
+    def __exit__(self, exc_type: object, *_: object) -> None:
+        if exc_type is None:
+            self.close()
+
+
+def read_meta(root: Path) -> dict[str, Any]:
+    """`meta.json`, checked: every problem is one line naming the file and the field."""
+    path = root / META
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{root}: not a recording bundle (no {META})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise InputError(f"{path}: 'format' must be {FORMAT!r}")
+    if meta.get("version") != VERSION:
+        raise InputError(f"{path}: unsupported version {meta.get('version')!r} "
+                         f"(this build reads {VERSION})")
+
+    def number(d: dict, key: str, where: str = "") -> float:
+        v = d.get(key)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise InputError(f"{path}: '{where}{key}' must be a number, got {v!r}")
+        return float(v)
+
+    for key in ("fps", "width", "height", "depth_scale"):
+        if number(meta, key) <= 0:
+            raise InputError(f"{path}: '{key}' must be positive")
+    intr = meta.get("intrinsics")
+    if not isinstance(intr, dict):
+        raise InputError(f"{path}: 'intrinsics' must be an object with fx, fy, cx, cy")
+    for key in ("fx", "fy", "cx", "cy"):
+        number(intr, key, "intrinsics.")
+    if "audio_offset_s" in meta:
+        number(meta, "audio_offset_s")
+    return meta
+
+
+class BundleSource(FrameSource):
+    """Stream a bundle: colour and depth videos in step, timestamps from `timestamps.csv`."""
+
+    kind = "bundle"
+
+    def __init__(self, root: Path, max_depth_m: float | None) -> None:
+        self.root = root
+        meta = self.meta = read_meta(root)
+        i = meta["intrinsics"]
+        dist = tuple(float(d) for d in i.get("dist", (0.0,) * 5))
+        self.intrinsics = Intrinsics(float(i["fx"]), float(i["fy"]), float(i["cx"]),
+                                     float(i["cy"]), int(meta["width"]), int(meta["height"]),
+                                     dist)
+        self.fps = float(meta["fps"])
+        self.depth_scale = float(meta["depth_scale"])
+        self.max_depth_m = max_depth_m
+        self.has_depth = bool(meta.get("depth", (root / DEPTH).exists()))
+        self.n_frames = int(meta["frames"]) if isinstance(meta.get("frames"), int) else None
+        self.audio_offset_s = float(meta.get("audio_offset_s", 0.0))
+        self.audio_path = root / AUDIO if (root / AUDIO).exists() else None
+        self.transcript_path = root / TRANSCRIPT if (root / TRANSCRIPT).exists() else None
+        self.truth_path = root / TRUTH if (root / TRUTH).exists() else None
+        for name in (COLOR, TIMESTAMPS) + ((DEPTH,) if self.has_depth else ()):
+            if not (root / name).is_file():
+                raise InputError(f"{root}: bundle is missing {name}")
+        self.color = cv2.VideoCapture(str(root / COLOR), cv2.CAP_FFMPEG)
+        if not self.color.isOpened():
+            raise InputError(f"{root / COLOR}: not a readable video")
+        self.depth = None
+        if self.has_depth:
+            self.depth = cv2.VideoCapture(str(root / DEPTH), cv2.CAP_FFMPEG,
+                                          [cv2.CAP_PROP_CONVERT_RGB, 0])
+            if not self.depth.isOpened():
+                raise InputError(f"{root / DEPTH}: not a readable 16-bit video")
+
+    def _stamps(self) -> Iterator[float]:
+        path = self.root / TIMESTAMPS
+        with open(path, newline="") as f:
+            rows = csv.reader(f)
+            if next(rows, None) != ["index", "t"]:
+                raise InputError(f"{path}: header must be 'index,t'")
+            for n, row in enumerate(rows, start=2):
+                try:
+                    yield float(row[1])
+                except (IndexError, ValueError):
+                    raise InputError(f"{path}:{n}: not an 'index,t' row") from None
+
+    def frames(self) -> Iterator[Frame]:
+        shape = (self.intrinsics.height, self.intrinsics.width)
+        t0 = None
+        for i, t in enumerate(self._stamps()):
+            ok, img = self.color.read()
+            if not ok:
+                return
+            if img.shape[:2] != shape:
+                raise InputError(f"{self.root / COLOR}: frame size {img.shape[1]}x"
+                                 f"{img.shape[0]} differs from meta.json")
+            depth = None
+            if self.depth is not None:
+                ok, raw = self.depth.read()
+                if ok and raw.dtype == np.uint16 and raw.shape == shape:
+                    depth = clip_depth(raw.astype(np.float32) * self.depth_scale,
+                                       self.max_depth_m)
+            t0 = t if t0 is None else t0
+            yield Frame(i, t - t0, img, "bgr", depth, self.intrinsics)
+
+    def close(self) -> None:
+        self.color.release()
+        if self.depth is not None:
+            self.depth.release()

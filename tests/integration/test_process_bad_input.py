@@ -1,0 +1,94 @@
+"""Bad input to `process`: exit status 2 and one line on stderr, never a traceback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lfd_daemon.cli import main
+
+
+def _run(capsys, argv):
+    rc = main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    return rc, err
+
+
+def _assert_one_line(rc, err, fragment):
+    assert rc == 2
+    assert len(err) == 1, err
+    assert err[0].startswith("lfd-daemon: error: ")
+    assert "Traceback" not in err[0]
+    assert fragment.lower() in err[0].lower(), err[0]
+
+
+def test_missing_path(tmp_path, capsys):
+    rc, err = _run(capsys, ["process", "--source", str(tmp_path / "nope.mp4"),
+                            "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "nope.mp4")
+
+
+def test_file_that_is_not_a_video(tmp_path, capsys):
+    bad = tmp_path / "notes.mp4"
+    bad.write_text("this is not a video\n" * 100)
+    rc, err = _run(capsys, ["process", "--source", str(bad), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "notes.mp4")
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage"])
+def test_corrupt_db3(tmp_path, capsys, damage):
+    bad = tmp_path / "rec.db3"
+    if damage == "garbage":
+        bad.write_bytes(b"\x00\x01garbage" * 1000)
+    else:
+        from lfd_daemon.messages import Intrinsics
+        from lfd_daemon.sources.rs_writer import write_db3
+
+        good = tmp_path / "good.db3"
+        k = Intrinsics(300.0, 300.0, 212.0, 120.0, 424, 240)
+        frames = [(i / 15, np.full((240, 424, 3), i * 10, np.uint8),
+                   np.full((240, 424), 0.5, np.float32)) for i in range(10)]
+        write_db3(good, frames, k, 15.0)
+        data = good.read_bytes()
+        bad.write_bytes(data[: len(data) // 2])
+    rc, err = _run(capsys, ["process", "--source", str(bad), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "rec.db3")
+
+
+def test_bundle_with_broken_meta(tmp_path, capsys):
+    from lfd_daemon.messages import Intrinsics
+    from lfd_daemon.sources.bundle import BundleWriter
+
+    bundle = tmp_path / "bundle"
+    k = Intrinsics(300.0, 300.0, 212.0, 120.0, 424, 240)
+    with BundleWriter(bundle, 15.0, k, generator="test") as w:
+        for i in range(5):
+            w.write(i / 15, np.full((240, 424, 3), 40 * i, np.uint8),
+                    np.full((240, 424), 0.6, np.float32))
+    (bundle / "meta.json").write_text('{"format": "lfd-bundle", "fps": ')
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "meta.json")
+
+
+def test_config_with_unknown_key(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[tracking]\npoint = 'index_tip'\nfingers = 5\n")
+    rc, err = _run(capsys, ["process", "--source", "x.mp4", "--config", str(cfg),
+                            "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "tracking.fingers")
+
+
+def test_bad_intrinsics_argument(tmp_path, capsys):
+    rc, err = _run(capsys, ["process", "--source", "x.mp4", "--intrinsics", "1,2",
+                            "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "intrinsics")
+
+
+def test_unknown_source_spec(tmp_path, capsys):
+    rc, err = _run(capsys, ["process", "--source", "telescope:3", "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "telescope")
+
+
+def test_missing_required_argument(capsys):
+    rc, err = _run(capsys, ["process", "--source", "x.mp4"])
+    _assert_one_line(rc, err, "--out")
