@@ -19,6 +19,8 @@ from lfd_daemon.errors import LfdError
 COMMANDS = (
     "process",
     "bench",
+    "rollout",
+    "report",
 )
 
 PROG = "lfd-daemon"

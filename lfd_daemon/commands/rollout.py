@@ -1,0 +1,68 @@
+"""`lfd-daemon rollout`: roll one learned skill out in W to a CSV (t,x,y,z,vx,vy,vz)."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import math
+from pathlib import Path
+
+from lfd_daemon.errors import InputError
+from lfd_daemon.files import atomic_write
+
+CSV_HEADER = "t,x,y,z,vx,vy,vz"
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "rollout", help="roll a learned skill out to new start/goal (base frame)",
+        epilog="Write a vector with a leading minus as --start=-0.1,0.2,0.3.")
+    p.add_argument("skills", metavar="SKILLS", help="skills.json written by process or run")
+    p.add_argument("--skill", required=True, help="reach, move or position")
+    p.add_argument("--start", required=True, metavar="X,Y,Z", help="start position (m, W)")
+    p.add_argument("--goal", required=True, metavar="X,Y,Z", help="goal position (m, W)")
+    p.add_argument("--goal-velocity", metavar="VX,VY,VZ", help="final velocity (m/s), move only")
+    p.add_argument("--duration", type=str, metavar="T", help="duration (s); default: the demos'")
+    p.add_argument("--out", required=True, metavar="F.csv", help="output CSV")
+    p.set_defaults(func=run)
+
+
+def _vector(name: str, text: str) -> tuple[float, float, float]:
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise InputError(f"--{name} {text!r}: expected three numbers X,Y,Z") from None
+    if len(v) != 3 or not all(math.isfinite(x) for x in v):
+        raise InputError(f"--{name} {text!r}: expected three finite numbers X,Y,Z")
+    return v  # type: ignore[return-value]
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from lfd_daemon.skills import DMP_SKILLS, TaskModel
+
+    start = _vector("start", args.start)
+    goal = _vector("goal", args.goal)
+    goal_velocity = None if args.goal_velocity is None else _vector(
+        "goal-velocity", args.goal_velocity)
+    duration = None
+    if args.duration is not None:
+        try:
+            duration = float(args.duration)
+        except ValueError:
+            raise InputError(f"--duration {args.duration!r}: expected seconds") from None
+        if not (math.isfinite(duration) and duration > 0.0):
+            raise InputError(f"--duration {args.duration!r}: expected a positive duration")
+    if args.skill not in DMP_SKILLS:
+        raise InputError(f"--skill {args.skill!r}: valid are {', '.join(DMP_SKILLS)}")
+    out = Path(args.out)
+    if not out.parent.is_dir() or out.is_dir():
+        raise InputError(f"--out {out}: not a file in an existing directory")
+    task = TaskModel.load(args.skills)
+    ro = task.skills[args.skill].rollout(start, goal, duration, None, goal_velocity)
+    buf = io.BytesIO()
+    np.savetxt(buf, np.column_stack([ro.t_s, ro.pos, ro.vel]), delimiter=",",
+               header=CSV_HEADER, comments="", fmt="%.17g")
+    atomic_write(out, lambda f: f.write(buf.getvalue()))
+    return 0

@@ -1,0 +1,195 @@
+"""The online MTM segmenter: hand states + keyword events → reach, grasp, move, position, release.
+
+Voice events arrive late (Vosk's final results come about a second after the word), so the
+segmenter keeps the recent hand states and cuts at each keyword's onset, not at its arrival.
+An event is acted on once the state stream has passed its onset, so every window holds the
+same samples however late the event came; events are handled in onset order.
+
+Choices for words out of order or without a track (each one also produces a `Notice`):
+- a keyword whose onset is not after the last handled event's is dropped (`out_of_order`);
+- a second grasp before release is dropped, the first one stands (`duplicate_grasp`);
+- a release without a grasp restarts the cycle there, emitting nothing (`release_without_grasp`);
+- grasp and release are always emitted; a continuous motion is emitted only when its window
+  has `min_samples` tracked samples (`no_track`, `too_few_samples`);
+- reach starts at the last release, or at the latest track start after it: a track lost
+  before grasp restarts the reach (`track_lost`);
+- a track lost between grasp and release is bridged by the smoother when the gap is at most
+  `max_gap_s`, otherwise move and position of that cycle are dropped (`track_gap`);
+- at the end of the stream a grasp without release is reported (`unfinished_cycle`).
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections import deque
+
+import numpy as np
+
+from lfd_daemon.config import SegmentationConfig
+from lfd_daemon.messages import HandState, MtmLabel, Notice, Segment, VoiceEvent
+from lfd_daemon.segmentation.smooth import rts_smooth
+from lfd_daemon.segmentation.split import split_index
+
+Output = list[Segment | Notice]
+EVENTS = ("grasp", "release")
+
+
+class OnlineSegmenter:
+    """Feed states and voice events as they come; each call returns what became known."""
+
+    def __init__(self, cfg: SegmentationConfig) -> None:
+        self.cfg = cfg
+        self._states: deque[HandState] = deque()
+        self._pending: list[tuple[float, int, VoiceEvent]] = []  # sorted by onset
+        self._arrivals = 0
+        self._t_now = -np.inf  # latest state time
+        self._t_event = -np.inf  # onset of the last handled event
+        self._held = False  # between grasp and release
+        self._t_phase = -np.inf  # onset that started the current phase (release or grasp)
+        self._cycle = 0
+        self._tracking = False
+        self._truncated = False
+
+    def on_state(self, s: HandState) -> Output:
+        if not s.t > self._t_now:
+            return [Notice("stale_state", s.t, f"state at t={s.t:.3f} s is not after "
+                           f"t={self._t_now:.3f} s; dropped")]
+        out: Output = []
+        tracked = _tracked(s)
+        if self._tracking and not tracked:
+            where = "between grasp and release" if self._held else "before grasp"
+            out.append(Notice("track_lost", s.t, f"hand track lost {where}"))
+        self._tracking = tracked
+        self._states.append(s)
+        self._t_now = s.t
+        out += self._run(final=False)
+        self._prune(out)
+        return out
+
+    def on_voice(self, ev: VoiceEvent) -> Output:
+        if ev.word not in EVENTS:
+            return [Notice("unknown_word", ev.t_start,
+                           f"event {ev.word!r} is not one of {', '.join(EVENTS)}; ignored")]
+        if not np.isfinite(ev.t_start):
+            return [Notice("bad_time", ev.t_start, f"{ev.word} without a finite onset; ignored")]
+        bisect.insort(self._pending, (ev.t_start, self._arrivals, ev))
+        self._arrivals += 1
+        return self._run(final=False)
+
+    def finish(self) -> Output:
+        """End of stream: handle the remaining events and report an unfinished cycle."""
+        out = self._run(final=True)
+        if self._held:
+            out.append(Notice("unfinished_cycle", self._t_now,
+                              f"grasp at t={self._t_phase:.3f} s without release: move and "
+                              f"position of cycle {self._cycle} not emitted"))
+        return out
+
+    def _run(self, final: bool) -> Output:
+        out: Output = []
+        while self._pending and (final or self._pending[0][0] < self._t_now):
+            _, _, ev = self._pending.pop(0)
+            out += self._handle(ev)
+        return out
+
+    def _handle(self, ev: VoiceEvent) -> Output:
+        te = ev.t_start
+        if not te > self._t_event:
+            return [Notice("out_of_order", te, f"{ev.word} at t={te:.3f} s is not after the "
+                           f"previous event at t={self._t_event:.3f} s; dropped")]
+        self._t_event = te
+        return self._grasp(te) if ev.word == "grasp" else self._release(te)
+
+    def _grasp(self, te: float) -> Output:
+        if self._held:
+            return [Notice("duplicate_grasp", te, f"grasp at t={te:.3f} s while already "
+                           f"holding since t={self._t_phase:.3f} s; dropped")]
+        out: Output = []
+        ts, valid, measured = self._arrays()
+        w = np.flatnonzero((ts >= self._t_phase) & (ts <= te))
+        lost = w[~valid[w]]
+        run = w[w > lost[-1]] if lost.size else w
+        before = np.flatnonzero(ts < self._t_phase)
+        continuous = not lost.size and before.size > 0 and bool(valid[before[-1]])
+        if not run.size:
+            out.append(Notice("no_track", te, f"grasp at t={te:.3f} s with no hand track: "
+                              f"no reach in cycle {self._cycle}"))
+        else:
+            t_start = self._t_phase if continuous else float(ts[run[0]])
+            out += self._continuous(("reach",), ts, measured, run, t_start, te)
+        out.append(Segment("grasp", te, te, self._cycle))
+        self._held, self._t_phase, self._truncated = True, te, False
+        return out
+
+    def _release(self, te: float) -> Output:
+        if not self._held:
+            self._t_phase, self._truncated = te, False
+            return [Notice("release_without_grasp", te, f"release at t={te:.3f} s without a "
+                           f"grasp; cycle {self._cycle} restarts here")]
+        out: Output = []
+        ts, valid, measured = self._arrays()
+        run = np.flatnonzero((ts >= self._t_phase) & (ts <= te) & valid)
+        edges = np.r_[self._t_phase, ts[run], te]
+        gap = float(np.max(np.diff(edges)))
+        if run.size and gap > self.cfg.max_gap_s:
+            out.append(Notice("track_gap", te, f"hand track missing for {gap:.2f} s between "
+                              f"grasp and release: no move/position in cycle {self._cycle}"))
+        elif not run.size:
+            out.append(Notice("no_track", te, f"no hand track between grasp and release: "
+                              f"no move/position in cycle {self._cycle}"))
+        else:
+            out += self._continuous(("move", "position"), ts, measured, run, self._t_phase, te)
+        out.append(Segment("release", te, te, self._cycle))
+        self._cycle += 1
+        self._held, self._t_phase, self._truncated = False, te, False
+        return out
+
+    def _continuous(
+        self, labels: tuple[MtmLabel, ...], ts: np.ndarray, measured: np.ndarray, run: np.ndarray,
+        t_start: float, t_end: float,
+    ) -> Output:
+        """Smooth the samples `run` and emit them as one segment, or split as move/position."""
+        if run.size < self.cfg.min_samples:
+            return [Notice("too_few_samples", t_end, f"{run.size} tracked samples for "
+                           f"{'/'.join(labels)} in cycle {self._cycle}; not emitted")]
+        t_s = ts[run]
+        pos, vel = rts_smooth(t_s, np.array([self._states[i].pos for i in run]), measured[run],
+                              self.cfg.smooth_accel_std, self.cfg.smooth_meas_std_m)
+        c = self._cycle
+        if len(labels) == 1:
+            return [Segment(labels[0], t_start, t_end, c, t_s, pos, vel)]
+        n = len(t_s)
+        k = split_index(np.linalg.norm(vel, axis=1), self.cfg.prominence_frac)
+        k = min(max(k, 1), n - 2)  # both parts keep at least two samples
+        t_split = float(t_s[k])
+        first, second = slice(0, k + 1), slice(k, n)
+        return [
+            Segment(labels[0], t_start, t_split, c, t_s[first], pos[first], vel[first]),
+            Segment(labels[1], t_split, t_end, c, t_s[second], pos[second], vel[second]),
+        ]
+
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """History as arrays: times, valid (a finite tracked point), measured (not coasting)."""
+        n = len(self._states)
+        ts = np.fromiter((s.t for s in self._states), float, n)
+        valid = np.fromiter((_tracked(s) for s in self._states), bool, n)
+        coasting = np.fromiter((s.coasting for s in self._states), bool, n)
+        return ts, valid, valid & ~coasting
+
+    def _prune(self, out: Output) -> None:
+        """Keep the current phase (and the state just before it), at most `max_window_s`."""
+        limit = self._t_now - self.cfg.max_window_s
+        states = self._states
+        while len(states) > 1 and states[1].t <= self._t_phase:
+            states.popleft()
+        if limit > self._t_phase and states and states[0].t < limit:
+            if not self._truncated:
+                self._truncated = True
+                out.append(Notice("window_truncated", self._t_now, f"phase longer than "
+                                  f"{self.cfg.max_window_s:.0f} s: only its last part is kept"))
+            while states and states[0].t < limit:
+                states.popleft()
+
+
+def _tracked(s: HandState) -> bool:
+    return bool(s.valid and np.isfinite(s.pos).all())

@@ -1,0 +1,57 @@
+"""The move/position boundary (DESIGN.md, Segmentation), shared with the synthetic truth.
+
+Between grasp and release the hand first transports the object (move) and then brings it
+into place (position). The split is the last speed maximum whose prominence is at least
+`prominence_frac` of the window's peak speed; position is the decreasing stretch after it and
+runs to release, so a pause before release (near-zero speed, tiny bumps of small prominence)
+does not cut it short.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import find_peaks
+
+PROMINENCE_FRAC = 0.3
+
+
+def split_index(speed: np.ndarray, prominence_frac: float = PROMINENCE_FRAC) -> int:
+    """Index of the last prominent speed maximum; the global maximum when there is none.
+
+    `find_peaks` only reports interior maxima, so a speed profile that is monotonic over the
+    window (no interior maximum) falls back to its largest sample.
+    """
+    speed = np.asarray(speed, float)
+    if speed.ndim != 1 or speed.size == 0:
+        raise ValueError("speed must be a non-empty 1-D array")
+    peak = float(np.max(speed))
+    if not peak > 0.0:
+        return 0
+    peaks, _ = find_peaks(speed, prominence=prominence_frac * peak)
+    return int(peaks[-1]) if peaks.size else int(np.argmax(speed))
+
+
+def split_move_position(
+    t: np.ndarray, speed: np.ndarray, prominence_frac: float = PROMINENCE_FRAC
+) -> float:
+    """The time (s) where move ends and position begins, from speed samples at times `t`."""
+    t = np.asarray(t, float)
+    if t.shape != np.shape(speed):
+        raise ValueError("t and speed must have the same shape")
+    return float(t[split_index(speed, prominence_frac)])
+
+
+def central_speed(t_s: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """|v| by (second-order, non-uniform) central differences of positions (N, 3)."""
+    t_s = np.asarray(t_s, float)
+    pos = np.asarray(pos, float)
+    if len(t_s) < 2:
+        return np.zeros(len(t_s))
+    return np.linalg.norm(np.gradient(pos, t_s, axis=0), axis=1)
+
+
+def move_position_boundary(
+    t_s: np.ndarray, pos: np.ndarray, prominence_frac: float = PROMINENCE_FRAC
+) -> float:
+    """The same boundary on a noise-free grasp→release path (the synthetic ground truth)."""
+    return split_move_position(t_s, central_speed(t_s, pos), prominence_frac)

@@ -1,0 +1,159 @@
+"""One learned skill: its sufficient statistics, the demonstrations it absorbed, rollouts.
+
+A rollout maps the canonical shape onto the new start -> goal by the same similarity that
+took each demonstration into its canonical frame, then steps the transformation system at
+`dt_s` (forcing term precomputed on the whole phase grid, Euler steps in block closed form).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lfd_daemon.errors import InputError
+from lfd_daemon.skills._frame import canonical_frame
+from lfd_daemon.skills._integrate import euler_linear
+from lfd_daemon.skills._learn import DmpParams, Statistics, demo_statistics, ridge_weights
+from lfd_daemon.skills._resample import Demo
+from lfd_daemon.skills._transform import Variant, rollout_input
+
+SETTLE_POS_M = 1e-3  # DESIGN.md, Skills: settled when |y - g| < 1 mm and |y'| < 1 mm/s
+SETTLE_VEL_MPS = 1e-3
+SETTLE_EXTRA_S = 1.0  # ... or at T + 1 s
+
+
+@dataclass(frozen=True, eq=False)
+class DemoRecord:
+    """What a skill keeps of one demonstration it absorbed (W, SI units)."""
+
+    demo: int  # index of the demonstration (its demos/NNN.npz)
+    start: np.ndarray
+    goal: np.ndarray
+    start_velocity: np.ndarray
+    goal_velocity: np.ndarray
+    duration_s: float
+
+    @classmethod
+    def of(cls, demo: Demo, index: int) -> DemoRecord:
+        p, v = demo.pos, demo.vel  # copies: a record must not alias the stored demonstration
+        return cls(index, p[0].copy(), p[-1].copy(), v[0].copy(), v[-1].copy(), demo.duration_s)
+
+    def canonical_velocities(self) -> tuple[np.ndarray, np.ndarray]:
+        """tau * velocity in the canonical frame: dimensionless, so it transfers."""
+        frame = canonical_frame(self.start, self.goal)
+        k = self.duration_s
+        return k * frame.vector_to(self.start_velocity), k * frame.vector_to(self.goal_velocity)
+
+
+@dataclass(frozen=True, eq=False)
+class Rollout:
+    t_s: np.ndarray  # (n,) from 0
+    pos: np.ndarray  # (n, 3) m, W
+    vel: np.ndarray  # (n, 3) m/s, W
+
+
+@dataclass(eq=False)
+class Skill:
+    """A DMP of one MTM motion: "goal" for reach/position, "goal_velocity" for move."""
+
+    name: str
+    variant: Variant
+    params: DmpParams
+    stats: Statistics = field(init=False)
+    records: list[DemoRecord] = field(default_factory=list)
+    _weights: np.ndarray | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self.stats = Statistics.empty(self.params.n_weights)
+
+    @property
+    def count(self) -> int:
+        return self.stats.count
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Forcing-term weights (n_weights, 3) in the canonical frame."""
+        if self._weights is None:
+            self._weights = ridge_weights(self.stats, self.params.ridge)
+        return self._weights
+
+    def absorb(self, demo: Demo, index: int) -> None:
+        A, b = demo_statistics(demo, self.variant, self.params)
+        self.set_state(self.stats.plus(A, b), [*self.records, DemoRecord.of(demo, index)])
+
+    def set_state(self, stats: Statistics, records: list[DemoRecord]) -> None:
+        self.stats, self.records, self._weights = stats, records, None
+
+    def reset(self) -> None:
+        self.set_state(Statistics.empty(self.params.n_weights), [])
+
+    def defaults(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """Mean duration and mean dimensionless (tau v) start and goal velocities."""
+        if not self.records:
+            raise InputError(f"skill {self.name!r} has not absorbed any demonstration")
+        vs = np.array([r.canonical_velocities() for r in self.records])
+        duration = float(np.mean([r.duration_s for r in self.records]))
+        return duration, vs[:, 0].mean(axis=0), vs[:, 1].mean(axis=0)
+
+    def rollout(
+        self,
+        start: np.ndarray,
+        goal: np.ndarray,
+        duration_s: float | None = None,
+        start_velocity: np.ndarray | None = None,
+        goal_velocity: np.ndarray | None = None,
+    ) -> Rollout:
+        """Roll out from `start` (at `start_velocity`) to `goal`; defaults from the demos.
+
+        goal: runs until settled or T + 1 s. goal_velocity: ends at T with `goal_velocity`.
+        """
+        mean_T, v0_c, gv_c = self.defaults()
+        tau = mean_T if duration_s is None else float(duration_s)
+        start = np.asarray(start, dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        if not (math.isfinite(tau) and tau > 0.0):
+            raise InputError(f"duration must be a positive number of seconds, got {tau}")
+        if not (np.all(np.isfinite(start)) and np.all(np.isfinite(goal))):
+            raise InputError("start and goal must be finite")
+        if goal_velocity is not None and self.variant == "goal":
+            raise InputError(f"skill {self.name!r} ends at rest; it takes no goal velocity")
+        frame = canonical_frame(start, goal)
+        v0 = frame.vector_from(v0_c) / tau if start_velocity is None else start_velocity
+        gv = frame.vector_from(gv_c) / tau if goal_velocity is None else goal_velocity
+        if self.variant == "goal":
+            gv = np.zeros(3)
+        v0, gv = np.asarray(v0, dtype=float), np.asarray(gv, dtype=float)
+
+        p = self.params
+        n = max(1, math.ceil(tau / p.dt_s - 1e-9))
+        h = tau / n
+        n_total = n + (math.ceil(SETTLE_EXTRA_S / h - 1e-9) if self.variant == "goal" else 0)
+        t = h * np.arange(n_total + 1)
+        z, Phi = p.design(t[1:] / tau)  # Euler takes the phase at the end of each step
+        forcing = frame.vector_from(Phi @ self.weights)
+        u = rollout_input(self.variant, t[1:], tau, forcing, z, (start, v0), (goal, gv),
+                          p.alpha_y, p.beta_y)
+        y, v = euler_linear(start, v0, u, h, p.alpha_y * p.beta_y / tau**2, p.alpha_y / tau)
+        if self.variant == "goal":
+            settled = (np.linalg.norm(y[n:] - goal, axis=1) < SETTLE_POS_M) & (
+                np.linalg.norm(v[n:], axis=1) < SETTLE_VEL_MPS
+            )
+            end = n + int(np.argmax(settled)) if settled.any() else n_total
+            t, y, v = t[: end + 1], y[: end + 1], v[: end + 1]
+        return Rollout(t, y, v)
+
+    def reproduction_rmse(self, demos: dict[int, Demo]) -> float:
+        """RMS distance (m) between each stored demonstration and the rollout to its start,
+        goal, velocities and duration, at the demonstration's samples."""
+        sq: list[np.ndarray] = []
+        for r in self.records:
+            demo = demos.get(r.demo)
+            if demo is None:
+                continue
+            gv = r.goal_velocity if self.variant == "goal_velocity" else None
+            ro = self.rollout(r.start, r.goal, r.duration_s, r.start_velocity, gv)
+            fit = np.column_stack([np.interp(demo.t_s, ro.t_s, ro.pos[:, d]) for d in range(3)])
+            sq.append(np.sum((fit - demo.pos) ** 2, axis=1))
+        return float(np.sqrt(np.mean(np.concatenate(sq)))) if sq else float("nan")

@@ -1,0 +1,187 @@
+"""`skills.json` and the demonstrations beside it (`demos/NNN.npz`): write atomically, read
+back strictly. Floats are written by `json` with repr, so they round-trip exactly."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lfd_daemon.errors import InputError
+from lfd_daemon.files import atomic_write, atomic_write_text
+from lfd_daemon.skills._learn import DmpParams, Statistics
+from lfd_daemon.skills._resample import Demo
+from lfd_daemon.skills.skill import DemoRecord
+from lfd_daemon.skills.task import GRIPPER_SKILLS, Demonstration, TaskModel
+
+VERSION = 1
+CANONICAL_FRAME = (
+    "per demonstration: origin at its start, x along start->goal, y = normalise(up x x), "
+    "z = x × y, up = base z (base x when start->goal is within 10 deg of z), scaled by "
+    "|goal-start|; when |goal-start| < 0.02 m: base axes, scale 0.02 m. Weights and "
+    "statistics are in this frame; velocities in 'demos' are in the base frame (m/s)."
+)
+
+
+def _arr(x: np.ndarray) -> list[Any]:
+    return np.asarray(x, dtype=float).tolist()
+
+
+def task_to_dict(task: TaskModel) -> dict[str, Any]:
+    skills: dict[str, Any] = {}
+    for name in task.order:
+        if name in GRIPPER_SKILLS:
+            skills[name] = {"kind": "gripper", "action": GRIPPER_SKILLS[name],
+                            "count": task.gripper_counts[name]}
+            continue
+        sk = task.skills[name]
+        skills[name] = {
+            "kind": "dmp",
+            "variant": sk.variant,
+            "count": sk.count,
+            "weights": _arr(sk.weights) if sk.count else None,
+            "statistics": {"A": _arr(sk.stats.A), "b": _arr(sk.stats.b)},
+            "demos": [
+                {"demo": r.demo, "start": _arr(r.start), "goal": _arr(r.goal),
+                 "start_velocity": _arr(r.start_velocity), "goal_velocity": _arr(r.goal_velocity),
+                 "duration_s": r.duration_s}
+                for r in sk.records
+            ],
+        }
+    return {
+        "version": VERSION,
+        "frame": "base",
+        "T_base_camera": _arr(task.T_base_cam),
+        "canonical_frame": CANONICAL_FRAME,
+        "dmp": dataclasses.asdict(task.params),
+        "segment_limits": {"min_duration_s": task.min_duration_s,
+                           "min_samples": task.min_samples},
+        "order": list(task.order),
+        "skills": skills,
+        "demonstrations": [{"index": d.index, "cycle": d.cycle, "file": _demo_name(d.index),
+                            "labels": sorted(d.segments)} for d in task.demos],
+    }
+
+
+def _demo_name(index: int) -> str:
+    return f"demos/{index:03d}.npz"
+
+
+def save_task(task: TaskModel, path: str | os.PathLike[str]) -> None:
+    path = Path(path)
+    (path.parent / "demos").mkdir(parents=True, exist_ok=True)
+    for d in task.demos:
+        arrays = {"cycle": np.array(d.cycle)}
+        for label, demo in d.segments.items():
+            arrays.update({f"{label}_t_s": demo.t_s, f"{label}_pos": demo.pos,
+                           f"{label}_vel": demo.vel, f"{label}_acc": demo.acc})
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write(path.parent / _demo_name(d.index), lambda f, b=buf: f.write(b.getvalue()))
+    atomic_write_text(path, json.dumps(task_to_dict(task), indent=1, allow_nan=False) + "\n")
+
+
+def load_task(path: str | os.PathLike[str]) -> TaskModel:
+    """Read `skills.json` and its demonstrations; anything missing or malformed is an
+    `InputError` naming the file, so the CLI reports it in one line."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"skills file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise InputError(f"cannot read skills file {path}: {e}") from None
+    if not isinstance(data, dict):
+        raise InputError(f"skills file {path} is malformed: not a JSON object")
+    if data.get("version") != VERSION or data.get("frame") != "base":
+        raise InputError(f"unsupported skills file {path}: version {data.get('version')!r}, "
+                         f"frame {data.get('frame')!r} (expected {VERSION}, 'base')")
+    try:
+        return _task_from_dict(data, path.parent)
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+        raise InputError(f"skills file {path} is malformed: {type(e).__name__}: {e}") from None
+
+
+def _params(d: dict[str, Any]) -> DmpParams:
+    params = DmpParams(**d)
+    for f in dataclasses.fields(params):
+        v = getattr(params, f.name)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"dmp.{f.name} = {v!r} is not a finite number")
+        if f.type in (int, "int") and not isinstance(v, int):
+            raise ValueError(f"dmp.{f.name} = {v!r} is not an integer")
+    if params.n_weights < 2 or params.n_samples < 2 or params.dt_s <= 0.0 or params.ridge < 0.0:
+        raise ValueError("dmp: need n_weights >= 2, n_samples >= 2, dt_s > 0, ridge >= 0")
+    if not (0.0 < params.final_phase < 1.0 and 0.0 < params.overlap < 1.0):
+        raise ValueError("dmp: final_phase and overlap must be in (0, 1)")
+    return params
+
+
+def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    a = np.array(x, dtype=float)
+    if a.shape != shape or not np.all(np.isfinite(a)):
+        raise ValueError(f"{what}: expected {shape} finite numbers, got shape {a.shape}")
+    return a
+
+
+def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
+    params = _params(data["dmp"])
+    T = _finite(data["T_base_camera"], (4, 4), "T_base_camera")
+    limits = data["segment_limits"]
+    task = TaskModel(params, T, float(limits["min_duration_s"]), int(limits["min_samples"]))
+    nw = params.n_weights
+    for name, entry in data["skills"].items():
+        if name in GRIPPER_SKILLS:
+            task.gripper_counts[name] = int(entry["count"])
+            continue
+        if name not in task.skills:
+            raise ValueError(f"unknown skill {name!r}")
+        A = _finite(entry["statistics"]["A"], (nw, nw), f"{name}.statistics.A")
+        b = _finite(entry["statistics"]["b"], (nw, 3), f"{name}.statistics.b")
+        records = [
+            DemoRecord(int(r["demo"]), _finite(r["start"], (3,), f"{name}.start"),
+                       _finite(r["goal"], (3,), f"{name}.goal"),
+                       _finite(r["start_velocity"], (3,), f"{name}.start_velocity"),
+                       _finite(r["goal_velocity"], (3,), f"{name}.goal_velocity"),
+                       float(r["duration_s"]))
+            for r in entry["demos"]
+        ]
+        if int(entry["count"]) != len(records) or any(
+                not r.duration_s > 0.0 for r in records):
+            raise ValueError(f"{name}: count {entry['count']!r} does not match its "
+                             f"{len(records)} demonstrations, or a duration is not positive")
+        task.skills[name].set_state(Statistics(A, b, len(records)), records)
+    for d in data["demonstrations"]:
+        index = int(d["index"])
+        if d["file"] != _demo_name(index):
+            raise ValueError(f"demonstration {index}: file {d['file']!r}, "
+                             f"expected {_demo_name(index)!r}")
+        task.demos.append(_load_demo(folder / d["file"], index, int(d["cycle"])))
+    return task
+
+
+def _load_demo(path: Path, index: int, cycle: int) -> Demonstration:
+    try:
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        raise InputError(f"cannot read demonstration {path}: {e}") from None
+    demo = Demonstration(index, cycle)
+    for key in arrays:
+        if key.endswith("_t_s"):
+            label = key[: -len("_t_s")]
+            t = _finite(arrays[key], arrays[key].shape[:1], f"{path.name}: {key}")
+            n = (len(t), 3)
+            demo.segments[label] = Demo(
+                label, t, *(_finite(arrays[f"{label}_{k}"], n, f"{path.name}: {label}_{k}")
+                            for k in ("pos", "vel", "acc")))
+    return demo
