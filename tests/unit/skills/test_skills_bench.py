@@ -1,0 +1,37 @@
+"""The skills benchmarks: fit and rollout side by side with movement_primitives. Goals to
+report (issue 5), not gates: fit at most half of mp's imitate, a 1.5 s rollout within 5 ms."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from lfd_daemon.skills.bench import run_benchmarks
+
+NAMES = ("fit_300x50", "rollout_move_1p5s_1khz")
+
+
+def test_benchmark_figures_are_complete():
+    pytest.importorskip("movement_primitives")
+    result = run_benchmarks(runs=1)
+    for name in NAMES:
+        for key in (f"skills_{name}_ms", f"skills_{name}_ms_per_s", f"mp_{name}_ms",
+                    f"mp_{name}_ms_per_s", f"{name}_speedup_vs_mp"):
+            assert result[key] > 0.0, key
+        assert result[f"skills_{name}_ms_per_s"] == pytest.approx(
+            result[f"skills_{name}_ms"] / 1.5)
+
+
+@pytest.mark.bench
+def test_skills_benchmarks_through_the_cli(tmp_path, capsys, figures):
+    from lfd_daemon.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--only", "skills", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())["skills"]
+    assert "skills_fit_300x50_ms" in capsys.readouterr().out
+    goals = {"skills_fit_300x50_ms": f"<= {result['mp_fit_300x50_ms'] / 2:.3g} (half of mp)",
+             "skills_rollout_move_1p5s_1khz_ms": "<= 5"}
+    for key, value in result.items():
+        figures.record(key, value, "" if "speedup" in key else "ms", goals.get(key, ""))
