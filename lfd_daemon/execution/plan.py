@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.skills import TaskModel
-from lfd_daemon.skills._frame import canonical_frame
+from lfd_daemon.skills import TaskModel, canonical_frame
 
 
 @dataclass(frozen=True)

@@ -60,8 +60,10 @@ def test_plain_dmp_matches_movement_primitives(tau, n_weights, figures):
     figures.record(f"repro_ours_T{tau}_mm", err_ours * 1e3, "mm", "<= mp's")
     figures.record(f"repro_mp_T{tau}_mm", err_ref * 1e3, "mm")
     assert agree <= 1e-4
-    # Same equations on the same data: equal up to the end-sample convention (mp zeroes the last
-    # velocity and acceleration), which moves the figure in its fourth digit.
+    # Same equations on the same data, so the two errors are equal up to the least-squares
+    # solve: ours adds the configured ridge (1e-6) to a solve, mp's pinv has none. That moves the
+    # figure in its fourth digit (2e-4 relative here; 3e-5 with ridge 0), either way.
+    figures.record(f"repro_ours_over_mp_T{tau}", err_ours / err_ref, "", "<= 1 + 1e-3")
     assert err_ours <= err_ref * (1 + 1e-3)
 
 

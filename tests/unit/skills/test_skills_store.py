@@ -178,3 +178,16 @@ def test_missing_or_corrupt_demonstration_file(tmp_path):
         TaskModel.load(path)
     with pytest.raises(InputError, match="not found"):
         TaskModel.load(tmp_path / "nope.json")
+
+
+def test_learn_task_takes_the_config_section():
+    from lfd_daemon.config import SkillsConfig
+
+    cfg = SkillsConfig(n_weights=20, n_samples=120, min_samples=20)
+    segs = pick_and_place(fps=25.0, T_base_cam=T_BASE_CAM)  # position: 0.49 s, 13 samples
+    task, notices = learn_task(segs, T_BASE_CAM, cfg)
+    assert (task.params.n_weights, task.params.n_samples, task.min_samples) == (20, 120, 20)
+    assert task.skills["reach"].weights.shape == (20, 3)
+    assert len(task.demos[0].segments["reach"].t_s) == 120
+    assert [n.kind for n in notices] == ["skill-updated", "skill-updated", "skill-rejected"]
+    assert "position segment" in notices[2].message and "need at least 20" in notices[2].message
