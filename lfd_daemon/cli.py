@@ -19,8 +19,11 @@ from lfd_daemon.errors import LfdError
 COMMANDS = (
     "process",
     "bench",
+    "sim",
     "rollout",
     "report",
+    "execute",
+    "models",
 )
 
 PROG = "lfd-daemon"

@@ -107,18 +107,26 @@ class RobotConfig:
     stiffness_trans_npm: float = 1500.0  # K_t, N/m (DESIGN.md starting point)
     stiffness_rot_nmprad: float = 150.0  # K_r, Nm/rad
     nullspace_stiffness_nmprad: float = 10.0  # posture spring towards home_q, in the null space
-    lambda_eps: float = 1e-4  # damped inverse of the task inertia: (J M⁻¹ Jᵀ + eps·I)⁻¹;
-    # larger values leak the posture torque into the task (~1 mm static error at 1e-3)
+    max_task_inertia: float = 200.0  # cap on Λ's eigenvalues (kg, kg·m²) near singularities
     lambda_refresh_steps: int = 4  # refresh Λ, sqrtm(Λ) and the null-space projector at 250 Hz
     torque_rate_nm_per_s: float = 1000.0  # 1 Nm per ms on the torque excluding gravity
     joint_limit_margin_rad: float = 0.15  # a repulsive spring acts within this of a joint limit
-    joint_limit_stiffness_nmprad: float = 100.0
+    joint_limit_stiffness_nmprad: float = 1000.0
+    joint_limit_damping_nmsprad: float = 10.0
+    max_error_trans_m: float = 0.05  # the pose error is saturated: an unreachable reference
+    max_error_rot_rad: float = 0.5  # pulls with at most K·this, not into a joint limit
+    max_feedforward_force_n: float = 60.0  # saturation of Λ·(a_ref − J̇·q̇): ~3× what a path
+    max_feedforward_torque_nm: float = 6.0  # at the speed limits needs
+    singular_inertia: float = 50.0  # kg: along directions of Λ heavier than this (near a
+    # singularity) the damping design uses this much and the feed-forward fades out (gone at 2×)
     max_speed_mps: float = 1.0  # reference limits, well below Franka's 1.7 m/s,
     max_accel_mps2: float = 4.0  # 13 m/s²,
     max_jerk_mps3: float = 1000.0  # 6500 m/s³
     max_angular_speed_radps: float = 1.0  # and 2.5 rad/s
-    workspace_min_m: tuple[float, float, float] = (0.2, -0.5, 0.015)  # base frame box the
-    workspace_max_m: tuple[float, float, float] = (0.8, 0.5, 0.7)  # TCP reference stays in
+    # the base-frame box the TCP reference stays in: all of it reachable gripper down with
+    # 0.15 rad to spare at every joint (the arm's reach, not the table's, bounds it)
+    workspace_min_m: tuple[float, float, float] = (0.3, -0.35, 0.015)
+    workspace_max_m: tuple[float, float, float] = (0.6, 0.35, 0.5)
     workspace_reject_m: float = 0.1  # targets farther than this outside the box are rejected
     max_target_speed_mps: float = 3.0  # a target velocity above this is rejected
     deadman_s: float = 0.2  # no valid pose target this long → decelerate, then hold
@@ -161,6 +169,37 @@ class SynthConfig:
     snr_db: float = 20.0  # speech over room noise
 
 
+VoiceEngine = Literal["auto", "vosk", "pocketsphinx", "transcript"]
+
+
+def _default_keywords() -> dict[str, dict[str, tuple[str, ...]]]:
+    return {"en": {"grasp": ("grasp",), "release": ("release",)},
+            "ko": {"grasp": ("잡아",), "release": ("놓아",)}}
+
+
+def _default_fillers() -> dict[str, tuple[str, ...]]:
+    return {"en": ("the", "a", "and", "it", "now", "okay", "this", "that", "here", "there"),
+            "ko": ("네", "아니", "사람", "학교", "그래", "지금", "여기", "이거", "오늘", "시간")}
+
+
+@dataclass(frozen=True)
+class VoiceConfig:
+    """Keyword spotting (DESIGN.md, Voice). Thresholds: smaller = more permissive."""
+
+    engine: VoiceEngine = "auto"  # auto: vosk when vosk_model is set, else pocketsphinx
+    language: str = "en"  # which keywords table to use
+    keywords: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=_default_keywords)
+    debounce_s: float = 1.0  # hits of one event closer than this are one event
+    min_conf: float = 0.0  # hits below this confidence are logged and dropped
+    chunk_s: float = 0.1  # audio block fed to the engine (file or microphone)
+    vosk_model: str = ""  # model directory; $LFD_VOSK_MODEL
+    vosk_fillers: dict[str, tuple[str, ...]] = field(default_factory=_default_fillers)
+    vosk_partial_hold_s: float = 0.1  # a keyword partial stable this long ends the utterance
+    pocketsphinx_thresholds: dict[str, float] = field(default_factory=dict)  # form or form(n)
+    mic_latency_s: float = -1.0  # input latency; < 0: the one PortAudio reports
+    mic_queue: int = 50  # blocks buffered between the audio callback and the spotter
+
+
 @dataclass(frozen=True)
 class PathsConfig:
     data_dir: str = "~/.local/share/lfd-daemon"  # LFD_DATA_DIR
@@ -180,9 +219,11 @@ class Config:
     robot: RobotConfig = field(default_factory=RobotConfig)
     skills: SkillsConfig = field(default_factory=SkillsConfig)
     synth: SynthConfig = field(default_factory=SynthConfig)
+    voice: VoiceConfig = field(default_factory=VoiceConfig)
 
 
-ENV_OVERRIDES = {"LFD_DATA_DIR": ("paths", "data_dir"), "LFD_RUNS_DIR": ("paths", "runs_dir")}
+ENV_OVERRIDES = {"LFD_DATA_DIR": ("paths", "data_dir"), "LFD_RUNS_DIR": ("paths", "runs_dir"),
+                 "LFD_VOSK_MODEL": ("voice", "vosk_model")}
 
 
 def _check(key: str, value: Any, tp: Any) -> Any:

@@ -27,6 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-depth", type=float, metavar="M", help="clip depth beyond M metres")
     p.add_argument("--intrinsics", metavar="FX,FY,CX,CY", help="colour intrinsics in pixels")
     p.add_argument("--fps", type=float, help="frame rate of an image folder")
+    p.add_argument("--voice", metavar="V", help="mic[:DEVICE], a .wav, a transcript (.csv t,word "
+                   "or .jsonl), or none; default: the recording's own audio or transcript")
     p.add_argument("--out", required=True, type=Path, help="directory for the run files")
     p.set_defaults(func=run)
 
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.pipeline.process import process
 
     s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
-                max_depth_m=args.max_depth)
+                max_depth_m=args.max_depth, voice=args.voice)
     print(f"{s['frames']} frames, detected {s['detection_rate']:.1%}, valid "
           f"{s['valid_rate']:.1%}, {s['wall_s']:.1f} s → {args.out}")
     return 0

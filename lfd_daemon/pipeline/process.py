@@ -20,11 +20,12 @@ from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
-from lfd_daemon.messages import Frame, Intrinsics
+from lfd_daemon.messages import Frame, Intrinsics, VoiceEvent
 from lfd_daemon.perception.hands import HandDetector
+from lfd_daemon.pipeline.learn import TaskLearner
 from lfd_daemon.pipeline.runfiles import LandmarkLog, TrajectoryWriter
 from lfd_daemon.pipeline.track import HandTrack
-from lfd_daemon.sources import open_source
+from lfd_daemon.sources import FrameSource, open_source
 
 _END = object()
 
@@ -100,9 +101,24 @@ class _Progress:
             sys.stderr.write("\n")
 
 
+def _voice_events(voice: str | None, cfg: Config, src: FrameSource) -> list[VoiceEvent]:
+    """All keyword events of the recording, in the order a live run would emit them.
+
+    `voice` None means the recording's own audio (else its transcript, else nothing).
+    """
+    from lfd_daemon.voice.stream import open_voice
+
+    if voice is not None and voice.split(":")[0] == "mic":
+        raise InputError("process reads recordings: --voice takes a .wav, a transcript or none "
+                         "(a live microphone is for `run`)")
+    with open_voice(voice, cfg, src.audio_path, src.transcript_path, src.audio_offset_s) as vs:
+        events = list(vs)
+    return sorted(events, key=lambda e: e.t_end)
+
+
 def process(
     cfg: Config, source: str, out: Path, *, intrinsics: Intrinsics | None = None,
-    fps: float | None = None, max_depth_m: float | None = None,
+    fps: float | None = None, max_depth_m: float | None = None, voice: str | None = None,
 ) -> dict:
     """Run one recording; write the run files into `out`; return the summary."""
     try:
@@ -118,11 +134,14 @@ def process(
     t_wall = time.monotonic()
     with open_source(source, cfg.camera, intrinsics=intrinsics, fps=fps,
                      max_depth_m=max_depth_m) as src, HandDetector(cfg.tracking) as detector:
+        events = _voice_events(voice, cfg, src)
         rec = open_recording(out / "run.rrd")
         logger = RunLogger(rec, cfg.rerun)
         logger.log_static(T_base_cam)
         traj = TrajectoryWriter(out / "trajectory.csv")
+        learner = TaskLearner(cfg, out, logger, T_base_cam)
         progress = _Progress(src.n_frames)
+        next_event = 0
         try:
             t_prev = time.perf_counter()
             for frame in _prefetch(iter(src)):
@@ -138,9 +157,16 @@ def process(
                 traj.write(state)
                 landmarks.add(obs)
                 t3 = time.perf_counter()
+                # a word reaches the segmenter once it has been spoken, as it would live
+                while next_event < len(events) and events[next_event].t_end <= frame.t:
+                    learner.on_voice(events[next_event])
+                    next_event += 1
+                learner.on_state(state)
+                t4 = time.perf_counter()
                 times.add("hands", t1 - t0)
                 times.add("track", t2 - t1)
                 times.add("log", t3 - t2)
+                times.add("learn", t4 - t3)
                 n += 1
                 n_detected += obs.detected
                 n_valid += state.valid
@@ -148,6 +174,9 @@ def process(
                     tip_depths.append(float(state.pos[2]))
                 progress.update(n)
                 t_prev = time.perf_counter()
+            for ev in events[next_event:]:
+                learner.on_voice(ev)
+            learned = learner.finish()
         finally:
             progress.done()
             traj.close()
@@ -164,6 +193,7 @@ def process(
         "tracked_point": cfg.tracking.point,
         "tip_depth_m": ({"min": min(tip_depths), "max": max(tip_depths),
                          "median": float(np.median(tip_depths))} if tip_depths else None),
+        **learned,
         "latency": times.summary(),
         "drops": 0,
         "wall_s": time.monotonic() - t_wall,

@@ -1,0 +1,77 @@
+"""`lfd-daemon sim`: the headless MuJoCo Panda impedance loop, talking Zenoh.
+
+Prints one readiness line on stdout once every key is declared, so a parent process (a test,
+`execute`, `demo`) can wait for it instead of sleeping. SIGTERM or SIGINT stops it in order
+with exit status 0; a second signal aborts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+from types import FrameType
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="the headless MuJoCo Panda, talking Zenoh")
+    p.add_argument("--config", metavar="F", help="TOML config merged over the defaults")
+    p.add_argument("--robot", metavar="NAME", help="robot name in the keys (default: config)")
+    p.add_argument(
+        "--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447"
+    )
+    p.add_argument("--fast", action="store_true", help="run unpaced, as fast as possible")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lfd_daemon.config import load_config
+    from lfd_daemon.robot.sim import PandaSim
+    from lfd_daemon.transport.keys import Keys
+    from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
+    from lfd_daemon.transport.sim_node import SimNode
+
+    cfg = load_config(args.config)
+    zc = cfg.zenoh
+    if args.robot is not None:
+        zc = dataclasses.replace(zc, robot=args.robot)
+    keys = Keys(zc.prefix, zc.robot)
+    zcfg = session_config(zc, "sim", listen=None if args.listen is None else [args.listen])
+    with _StopFlag() as stop:
+        sim = PandaSim(cfg.robot)
+        with open_session(zcfg) as session:
+            node = SimNode(
+                sim, session, keys, state_hz=zc.state_hz, health_hz=zc.health_hz, fast=args.fast
+            )
+            endpoints = " ".join(listen_endpoints(zcfg))
+            print(f"lfd-daemon sim: ready on {endpoints} robot={keys.robot}", flush=True)
+            try:
+                node.run(stop.is_set)
+            finally:
+                node.close()
+    return 0
+
+
+class _StopFlag:
+    """Signal handlers only set a flag; the second signal raises KeyboardInterrupt."""
+
+    def __init__(self) -> None:
+        self._set = False
+        self._old: dict[int, object] = {}
+
+    def is_set(self) -> bool:
+        return self._set
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:  # noqa: ARG002
+        if self._set:
+            raise KeyboardInterrupt
+        self._set = True
+
+    def __enter__(self) -> _StopFlag:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)  # type: ignore[arg-type]

@@ -1,0 +1,190 @@
+"""`execute` (shell): the learned task reproduced on the simulated Panda.
+
+Over Zenoh, paced to the wall clock, on a running sim (found by its liveliness token) or on
+one started for the run; with `fast`, on a `PandaSim` stepped in lock-step in this process
+(an unpaced sim over Zenoh would outrun the targets and trip its deadman; DECISIONS.md).
+Writes `robot.csv`, `summary.json` and `run.rrd`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import dataclasses
+import logging
+import time
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import rerun as rr
+
+from lfd_daemon.config import Config
+from lfd_daemon.errors import DeviceError, InputError
+from lfd_daemon.execution.plan import Plan, PlanConfig, plan_task
+from lfd_daemon.files import atomic_write_json
+from lfd_daemon.logging_rerun import paths
+from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.messages import RobotState, Target, TargetKind
+from lfd_daemon.skills import TaskModel
+
+log = logging.getLogger(__name__)
+ROBOT_HEADER = ["t", "target_x", "target_y", "target_z", "ee_x", "ee_y", "ee_z",
+                "gripper_width", "phase"]
+SETTLE_S = 0.5  # hold at the end so the released object comes to rest
+
+
+class _Robot(Protocol):
+    """What `execute` needs of a robot: reset the scene, take a target, report a state."""
+
+    def reset(self, object_pos: np.ndarray) -> np.ndarray: ...
+    def send(self, target: Target, t_plan: float) -> RobotState: ...
+    def object_position(self) -> np.ndarray: ...
+    def close(self) -> None: ...
+
+
+class _InProcess:
+    def __init__(self, cfg: Config) -> None:
+        from lfd_daemon.robot.sim import PandaSim
+
+        self.sim = PandaSim(cfg.robot)
+        self.t0 = 0.0
+
+    def reset(self, object_pos: np.ndarray) -> np.ndarray:
+        self.sim.reset(object_pos=object_pos)
+        self.t0 = self.sim.t
+        return self.sim.state().ee_position
+
+    def send(self, target: Target, t_plan: float) -> RobotState:
+        sim = self.sim
+        sim.submit(dataclasses.replace(target, t_sent=sim.t), sim.t)
+        n = int(round((self.t0 + t_plan - sim.t) / sim.dt))
+        if n > 0:
+            sim.step(n)
+        return sim.state()
+
+    def object_position(self) -> np.ndarray:
+        return self.sim.object_position()
+
+    def close(self) -> None:
+        pass
+
+
+class _OverZenoh:
+    def __init__(self, cfg: Config, robot: str | None) -> None:
+        from lfd_daemon.transport.keys import Keys
+        from lfd_daemon.transport.link import RobotLink, wait_alive
+        from lfd_daemon.transport.session import open_session, session_config
+        from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
+
+        zc = cfg.zenoh if robot is None else dataclasses.replace(cfg.zenoh, robot=robot)
+        self.keys = Keys(zc.prefix, zc.robot)
+        self.proc: SimProcess | None = None
+        self.session = open_session(session_config(zc, "node"))
+        if not wait_alive(self.session, self.keys, "sim", 1.0):
+            self.session.close()
+            endpoint = free_tcp_endpoint()
+            log.info("no running sim for robot %s; starting one on %s", zc.robot, endpoint)
+            self.proc = SimProcess(listen=endpoint, robot=zc.robot)
+            self.proc.start()
+            zc = dataclasses.replace(zc, connect=(endpoint,))
+            self.session = open_session(session_config(zc, "node"))
+            if not wait_alive(self.session, self.keys, "sim", 10.0):
+                self.close()
+                raise DeviceError(f"the started sim on {endpoint} did not come up")
+        self.link = RobotLink(self.session, self.keys)
+        self.t0 = 0.0
+
+    def reset(self, object_pos: np.ndarray) -> np.ndarray:
+        reply = self.link.command("reset", {"object": [float(v) for v in object_pos]})
+        self.link.wait_for(lambda s: s.last_seq == 0 or s.t < 1.0, 5.0)
+        self.t0 = time.monotonic()
+        return np.asarray(reply["ee_position"], dtype=float)
+
+    def send(self, target: Target, t_plan: float) -> RobotState:
+        wait = self.t0 + t_plan - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+        self.link.send(dataclasses.replace(target, t_sent=time.monotonic()))
+        state, _ = self.link.latest()
+        if state is None:
+            raise DeviceError(f"no state on {self.keys.state}")
+        return state
+
+    def object_position(self) -> np.ndarray:
+        return np.asarray(self.link.command("hold", {})["object"], dtype=float)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.link.close()
+        with contextlib.suppress(Exception):
+            self.session.close()
+        if self.proc is not None:
+            self.proc.stop()
+
+
+def _targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float, Target, str]]:
+    """The plan as pose targets, then its last pose held for `settle_s` (still "release")."""
+    out = [(float(plan.t[i]), Target(i + 1, 0.0, TargetKind.POSE, plan.pos[i], quat,
+                                     plan.vel[i], float(plan.width[i])), str(plan.phase[i]))
+           for i in range(plan.t.size)]
+    dt = float(plan.t[1] - plan.t[0]) if plan.t.size > 1 else 0.01
+    t_end, last, phase = out[-1]
+    for k in range(1, int(settle_s / dt) + 1):
+        out.append((t_end + k * dt,
+                    dataclasses.replace(last, seq=last.seq + k, velocity=np.zeros(3)), phase))
+    return out
+
+
+def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out: Path, *,
+            fast: bool = False, robot: str | None = None) -> dict:
+    task = TaskModel.load(skills)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+    bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot)
+    rec = open_recording(out / "run.rrd")
+    rows: list[list] = []
+    try:
+        start = bot.reset(pick)
+        plan = plan_task(task, start, pick, place, PlanConfig())
+        close_at = open_at = None
+        for t, target, phase in _targets(plan, quat, SETTLE_S):
+            s = bot.send(target, t)
+            rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
+            if phase == "grasp" and close_at is None:
+                close_at = s.ee_position.copy()
+            if phase == "release" and open_at is None:
+                open_at = s.ee_position.copy()
+            rec.set_time("time", duration=t)
+            rec.log(f"{paths.ROBOT}/target", rr.Points3D([target.position], radii=0.006,
+                                                          colors=(255, 140, 0)))
+            rec.log(f"{paths.ROBOT}/ee", rr.Points3D([s.ee_position], radii=0.006,
+                                                      colors=(0, 160, 255)))
+            rec.log(f"{paths.ROBOT}/tracking_error",
+                    rr.Scalars(float(np.linalg.norm(target.position - s.ee_position))))
+        obj = bot.object_position()
+    finally:
+        bot.close()
+        rec.flush()
+    with open(out / "robot.csv", "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(ROBOT_HEADER)
+        for r in rows:
+            w.writerow([repr(float(v)) for v in r[:8]] + [r[8]])
+    summary = {
+        "skills": str(skills), "pick": pick.tolist(), "place": place.tolist(),
+        "fast": fast, "duration_s": rows[-1][0],
+        "gripper_close_position": None if close_at is None else close_at.tolist(),
+        "gripper_open_position": None if open_at is None else open_at.tolist(),
+        "close_error_m": None if close_at is None else float(np.linalg.norm(close_at - pick)),
+        "open_error_m": None if open_at is None else float(np.linalg.norm(open_at - place)),
+        "object_final_position": obj.tolist(),
+        "object_error_m": float(np.linalg.norm(obj - place)),
+        "tracking_error_rms_m": float(np.sqrt(np.mean(
+            [np.sum((np.array(r[1:4]) - np.array(r[4:7])) ** 2) for r in rows]))),
+    }
+    atomic_write_json(out / "summary.json", summary)
+    return summary

@@ -1,0 +1,279 @@
+"""Target safety for the 1 kHz loop: validation, staleness, workspace clamp, motion limits.
+
+Pure (numpy + messages); every time is an argument on the sim clock.
+
+- `check_target` rejects what must never move the robot: non-finite numbers, wrong shapes,
+  unknown kinds, a quaternion far from unit norm, a velocity above `max_target_speed_mps`,
+  a position more than `workspace_reject_m` outside the workspace box.
+- `TargetGate` drops what is merely late: received longer than `max_target_age_s` ago, or a
+  sequence number not newer than the last accepted one. A stream that has been silent for
+  the deadman time may restart its numbering (a new daemon starts at 1).
+- `ReferenceShaper` moves the Cartesian reference towards the interpolated one within the
+  speed, acceleration and jerk limits (below Franka's 1.7 m/s, 13 m/s², 6500 m/s³), stays in
+  the workspace box (a clamped axis gets no feed-forward velocity) and, for the deadman or a
+  hold, decelerates at the acceleration limit and then holds.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+
+import numpy as np
+
+from lfd_daemon.config import RobotConfig
+from lfd_daemon.messages import Target, TargetKind
+
+KINDS = (TargetKind.POSE, TargetKind.HOLD, TargetKind.GRIPPER)
+
+
+class Verdict(Enum):
+    ACCEPTED = "accepted"
+    REJECTED = "rejected"
+    DROPPED = "dropped"
+
+
+def _vec(x: object, n: int) -> np.ndarray | None:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        return None
+    return a
+
+
+def check_target(target: Target, cfg: RobotConfig) -> str | None:
+    """The reason a target must be rejected, or None when it is usable."""
+    if target.kind not in KINDS:
+        return f"unknown kind {target.kind!r}"
+    if not isinstance(target.seq, int | np.integer) or target.seq < 0:
+        return "bad sequence number"
+    if not math.isfinite(target.t_sent):
+        return "non-finite t_sent"
+    w = target.gripper_width
+    if not isinstance(w, float | int | np.floating) or math.isinf(w):
+        return "bad gripper width"
+    if not math.isnan(w) and not -0.01 <= w <= cfg.gripper_max_width_m + 0.01:
+        return f"gripper width {w} m out of range"
+    if target.kind == TargetKind.GRIPPER:
+        return None
+    p, q, v = _vec(target.position, 3), _vec(target.quat_wxyz, 4), _vec(target.velocity, 3)
+    if p is None or q is None or v is None:
+        return "position, quaternion or velocity not finite or of the wrong size"
+    if target.kind == TargetKind.HOLD:
+        return None
+    lo = np.asarray(cfg.workspace_min_m) - cfg.workspace_reject_m
+    hi = np.asarray(cfg.workspace_max_m) + cfg.workspace_reject_m
+    if np.any(p < lo) or np.any(p > hi):
+        return f"position {p.round(3).tolist()} m far outside the workspace"
+    if abs(float(np.linalg.norm(q)) - 1.0) > 0.1:
+        return "quaternion not of unit norm"
+    if float(np.linalg.norm(v)) > cfg.max_target_speed_mps:
+        return f"target speed {float(np.linalg.norm(v)):.3g} m/s too high"
+    return None
+
+
+class TargetGate:
+    """Sequence-number and receive-time staleness; counts what it accepts, rejects, drops."""
+
+    def __init__(self, cfg: RobotConfig) -> None:
+        self.cfg = cfg
+        self.reset()
+
+    def reset(self) -> None:
+        self.last_seq = 0
+        self.t_last = -math.inf  # receive time of the last accepted target
+        self.accepted = 0
+        self.rejected = 0
+        self.dropped = 0
+
+    def judge(self, target: Target, t_recv: float, t_now: float) -> Verdict:
+        if check_target(target, self.cfg) is not None or not math.isfinite(t_recv):
+            self.rejected += 1
+            return Verdict.REJECTED
+        stream_alive = t_now - self.t_last < self.cfg.deadman_s
+        late = t_recv < t_now - self.cfg.max_target_age_s
+        if late or (stream_alive and target.seq <= self.last_seq):
+            self.dropped += 1
+            return Verdict.DROPPED
+        self.last_seq = int(target.seq)
+        self.t_last = min(t_recv, t_now)
+        self.accepted += 1
+        return Verdict.ACCEPTED
+
+
+def clamp_to_box(
+    p: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray, a: np.ndarray | None = None
+) -> None:
+    """Clamp p into [lo, hi] in place; on a clamped axis zero v (and a)."""
+    out = (p < lo) | (p > hi)
+    if out.any():
+        np.clip(p, lo, hi, out=p)
+        v[out] = 0.0
+        if a is not None:
+            a[out] = 0.0
+
+
+def _clip_norm(x: np.ndarray, limit: float) -> None:
+    n2 = float(x @ x)
+    if n2 > limit * limit:
+        x *= limit / math.sqrt(n2)
+
+
+class ReferenceShaper:
+    """The Cartesian reference (x, v, a) that the controller tracks, limited and in the box.
+
+    Tracking: v_des = v_h + ω·(x_h − x − v·dt), its correction capped so the reference can still
+    brake at half the acceleration limit; a = a_h + k_v·(v_des − v). Then |a| ≤ a_max,
+    |Δa| ≤ j_max·dt, |v| ≤ v_max. When the reference starts on the interpolated path and the
+    path is within limits, x follows it exactly.
+    """
+
+    OMEGA = 30.0  # 1/s, position correction bandwidth
+    K_V = 60.0  # 1/s, velocity tracking gain
+    STOPPED_MPS = 1e-4
+
+    def __init__(self, cfg: RobotConfig, dt: float) -> None:
+        self.dt = dt
+        self.v_max = cfg.max_speed_mps
+        self.a_max = cfg.max_accel_mps2
+        self.da_max = cfg.max_jerk_mps3 * dt
+        self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
+        self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
+        self.x = np.zeros(3)
+        self.v = np.zeros(3)
+        self.a = np.zeros(3)
+        self._dx = np.zeros(3)
+        self._cmd = np.zeros(3)
+        self.stopped = True
+
+    def reset(self, x: np.ndarray) -> None:
+        self.x[:] = x
+        clamp_to_box(self.x, self.v, self.lo, self.hi)
+        self.v[:] = 0.0
+        self.a[:] = 0.0
+        self.stopped = True
+
+    def track(self, x_h: np.ndarray, v_h: np.ndarray, a_h: np.ndarray) -> None:
+        """One step towards the interpolated (x_h, v_h, a_h); they are clamped in place."""
+        clamp_to_box(x_h, v_h, self.lo, self.hi, a_h)
+        dx = self._dx  # ω·(x_h − where the reference lands this step at its present speed)
+        np.multiply(self.v, -self.dt, out=dx)
+        dx += x_h
+        dx -= self.x
+        dx *= self.OMEGA
+        n = math.sqrt(float(dx @ dx))
+        if n > 0.0:
+            cap = math.sqrt(self.a_max * n / self.OMEGA)  # √(2·(a_max/2)·|x_h − x|)
+            if n > cap:
+                dx *= cap / n
+        dx += v_h
+        _clip_norm(dx, self.v_max)
+        cmd = self._cmd
+        np.subtract(dx, self.v, out=cmd)
+        cmd *= self.K_V
+        cmd += a_h
+        self._integrate(cmd)
+        self.stopped = False
+
+    def brake(self) -> None:
+        """One step of decelerating at the acceleration limit; then hold still."""
+        if self.stopped:
+            return
+        cmd = self._cmd
+        np.multiply(self.v, -self.K_V, out=cmd)
+        self._integrate(cmd)
+        if float(self.v @ self.v) < self.STOPPED_MPS**2 and float(self.a @ self.a) < 1e-2:
+            self.v[:] = 0.0
+            self.a[:] = 0.0
+            self.stopped = True
+
+    def _integrate(self, a_cmd: np.ndarray) -> None:
+        _clip_norm(a_cmd, self.a_max)
+        a_cmd -= self.a
+        _clip_norm(a_cmd, self.da_max)
+        self.a += a_cmd
+        v_prev = self.v.copy()
+        self.v += self.a * self.dt
+        n2 = float(self.v @ self.v)
+        if n2 > self.v_max**2:
+            self.v *= self.v_max / math.sqrt(n2)
+            self.a[:] = (self.v - v_prev) / self.dt
+        self.x += self.v * self.dt
+        clamp_to_box(self.x, self.v, self.lo, self.hi, self.a)
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def quat_error(q_to: np.ndarray, q_from: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector r with exp(r) ⊗ q_from = q_to (shortest way)."""
+    conj = q_from * np.array([1.0, -1.0, -1.0, -1.0])
+    e = quat_mul(q_to, conj)
+    if e[0] < 0.0:
+        e = -e
+    s = math.sqrt(float(e[1:] @ e[1:]))
+    if s < 1e-12:
+        return 2.0 * e[1:]
+    return e[1:] * (2.0 * math.atan2(s, e[0]) / s)
+
+
+def quat_exp(r: np.ndarray) -> np.ndarray:
+    """The unit quaternion of rotation vector r."""
+    angle = math.sqrt(float(r @ r))
+    if angle < 1e-12:
+        return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]])
+    s = math.sin(0.5 * angle) / angle
+    return np.array([math.cos(0.5 * angle), s * r[0], s * r[1], s * r[2]])
+
+
+class OrientationShaper:
+    """The orientation reference: turns towards the target at ≤ ω_max, slowing within τ."""
+
+    TAU_S = 0.1
+
+    def __init__(self, cfg: RobotConfig, dt: float) -> None:
+        self.dt = dt
+        self.w_max = cfg.max_angular_speed_radps
+        self.q = np.array([1.0, 0.0, 0.0, 0.0])
+        self.q_goal = self.q.copy()
+        self.w = np.zeros(3)
+        self.at_goal = True
+
+    def reset(self, q: np.ndarray) -> None:
+        self.q[:] = q / np.linalg.norm(q)
+        self.q_goal[:] = self.q
+        self.w[:] = 0.0
+        self.at_goal = True
+
+    def set_goal(self, q: np.ndarray) -> None:
+        q = q / np.linalg.norm(q)
+        if not np.array_equal(q, self.q_goal):
+            self.q_goal[:] = q
+            self.at_goal = False
+
+    def step(self) -> None:
+        if self.at_goal:
+            return
+        r = quat_error(self.q_goal, self.q)
+        angle = math.sqrt(float(r @ r))
+        if angle < 1e-9:
+            self.q[:] = self.q_goal
+            self.w[:] = 0.0
+            self.at_goal = True
+            return
+        speed = min(self.w_max, angle / self.TAU_S)
+        self.w[:] = r * (speed / angle)
+        q = quat_mul(quat_exp(self.w * self.dt), self.q)
+        self.q[:] = q / math.sqrt(float(q @ q))

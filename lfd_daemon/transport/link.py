@@ -1,0 +1,148 @@
+"""The daemon's side of one robot over Zenoh (shell): targets out, states in, commands.
+
+Zenoh calls back on its own threads. A state is decoded and validated there and kept as the
+latest (a reader wants the newest state, never a backlog); a thread can wait for a condition
+on it, and an asyncio loop can have each state handed over with `call_soon_threadsafe` into a
+size-1 latest-wins queue. Malformed states are counted, never raised in Zenoh's thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from lfd_daemon.errors import DeviceError, ProtocolError
+from lfd_daemon.messages import RobotState, Target
+from lfd_daemon.transport.codec import decode_state, encode_target
+from lfd_daemon.transport.keys import Keys
+
+
+class RobotLink:
+    """Publish targets to `<prefix>/<robot>/target`, follow `/state`, call `/cmd/<verb>`."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+        self._session = session
+        self.keys = keys
+        self._cond = threading.Condition()
+        self._state: RobotState | None = None
+        self._t_state: float = float("nan")
+        self.bad_states = 0
+        self.states = 0
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._queue: asyncio.Queue[RobotState] | None = None
+        # DROP + express: a late target is worth less than the next one; never queue behind
+        self._pub = session.declare_publisher(
+            keys.target, congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.REAL_TIME, express=True,
+        )
+        self._sub = session.declare_subscriber(keys.state, self._on_state)
+
+    def __enter__(self) -> RobotLink:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
+
+    def send(self, target: Target) -> None:
+        """Encode (validating first: ProtocolError for a bad target) and publish."""
+        self._pub.put(encode_target(target))
+
+    def latest(self) -> tuple[RobotState | None, float]:
+        """The newest state and its local receive time (time.monotonic)."""
+        with self._cond:
+            return self._state, self._t_state
+
+    def wait_for(
+        self, pred: Callable[[RobotState], bool], timeout_s: float
+    ) -> tuple[RobotState, float]:
+        """Block until a state satisfies `pred`; DeviceError after `timeout_s`."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._state is None or not pred(self._state):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise DeviceError(
+                        f"no matching state on {self.keys.state} within {timeout_s:g} s"
+                    )
+                self._cond.wait(left)
+            return self._state, self._t_state
+
+    def attach(self, loop: asyncio.AbstractEventLoop) -> asyncio.Queue[RobotState]:
+        """Hand every further state to `loop` through a size-1 latest-wins queue."""
+        queue: asyncio.Queue[RobotState] = asyncio.Queue(maxsize=1)
+        with self._cond:
+            self._loop, self._queue = loop, queue
+        return queue
+
+    def command(self, verb: str, request: dict[str, Any], timeout_s: float = 2.0) -> dict:
+        """Call `<prefix>/<robot>/cmd/<verb>` with a JSON request; the JSON reply.
+
+        DeviceError when nobody answers, ProtocolError when the sim answers with an error.
+        """
+        key = self.keys.cmd(verb)
+        replies = self._session.get(key, payload=json.dumps(request), timeout=timeout_s)
+        for reply in replies:
+            if reply.ok is not None:
+                return _json(reply.ok.payload.to_bytes(), key)
+            err = _json(reply.err.payload.to_bytes(), key)
+            raise ProtocolError(f"{key}: {err.get('error', err)}")
+        raise DeviceError(f"no reply from {key} within {timeout_s:g} s (is the sim running?)")
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        t_recv = time.monotonic()
+        try:
+            state = decode_state(sample.payload.to_bytes())
+        except ProtocolError:
+            with self._cond:
+                self.bad_states += 1
+            return
+        with self._cond:
+            self._state, self._t_state = state, t_recv
+            self.states += 1
+            self._cond.notify_all()
+            loop, queue = self._loop, self._queue
+        if loop is not None and queue is not None and not loop.is_closed():
+            loop.call_soon_threadsafe(_put_latest, queue, state)
+
+
+def node_alive(session: zenoh.Session, keys: Keys, node: str, timeout_s: float = 1.0) -> bool:
+    """Whether a liveliness token `<prefix>/health/<node>` exists (e.g. a running sim)."""
+    replies = session.liveliness().get(keys.health(node), timeout=timeout_s)
+    return any(r.ok is not None for r in replies)
+
+
+def wait_alive(session: zenoh.Session, keys: Keys, node: str, timeout_s: float) -> bool:
+    """Poll `node_alive` until it holds or `timeout_s` passes (connecting takes a moment)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if node_alive(session, keys, node, timeout_s=min(0.5, timeout_s)):
+            return True
+        if time.monotonic() >= deadline:
+            return False
+        time.sleep(0.05)
+
+
+def _put_latest(queue: asyncio.Queue[RobotState], state: RobotState) -> None:
+    if queue.full():
+        queue.get_nowait()
+    queue.put_nowait(state)
+
+
+def _json(raw: bytes, key: str) -> dict:
+    try:
+        value = json.loads(raw)
+    except ValueError:
+        raise ProtocolError(f"{key}: reply is not JSON") from None
+    if not isinstance(value, dict):
+        raise ProtocolError(f"{key}: reply is not a JSON object")
+    return value

@@ -1,0 +1,231 @@
+"""The sim's Zenoh node (shell): one loop thread owns the simulation, Zenoh only feeds it.
+
+Zenoh's threads decode and validate targets (a malformed one is counted and dropped there,
+never raised) and append them to an inbox; commands arrive on a queryable channel. The loop
+thread drains both between batches of steps, so MuJoCo is only ever touched from one thread
+and a flood of garbage costs the loop nothing but the inbox lock.
+
+Startup: queryables, subscriber, publishers, liveliness token, then the readiness line.
+Shutdown (reverse): stop taking targets, hold, publish a last state, drop the token, close.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Protocol
+
+import numpy as np
+import zenoh
+
+from lfd_daemon.errors import LfdError, ProtocolError
+from lfd_daemon.messages import RobotState, Target
+from lfd_daemon.transport.codec import decode_target, encode_state
+from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.pacing import Pacer
+
+INBOX_MAX = 1024  # targets waiting for the loop; beyond it the oldest are dropped and counted
+FAST_BATCH = 10  # steps between inbox drains when free-running
+
+
+class Simulation(Protocol):
+    """What the node needs from `lfd_daemon.robot.sim.PandaSim`."""
+
+    dt: float
+    t: float
+
+    def reset(self, object_pos: np.ndarray | None = None) -> None: ...
+    def submit(self, target: Target, t_recv: float) -> bool: ...
+    def hold(self) -> None: ...
+    def step(self, n: int) -> None: ...
+    def state(self) -> RobotState: ...
+    def object_position(self) -> np.ndarray: ...
+
+
+class SimNode:
+    """Serve one simulation on `keys` over an open session."""
+
+    def __init__(
+        self, sim: Simulation, session: zenoh.Session, keys: Keys, *, state_hz: float,
+        health_hz: float, fast: bool = False,
+    ) -> None:
+        self.sim = sim
+        self.keys = keys
+        self.fast = fast
+        self._session = session
+        self._state_every = max(1, round(1.0 / (state_hz * sim.dt)))
+        self._health_period_s = 1.0 / health_hz
+        self._lock = threading.Lock()
+        self._inbox: deque[tuple[Target, float]] = deque()  # with time.monotonic() at receipt
+        self._wake = threading.Event()
+        self.codec_rejected = 0
+        self.inbox_dropped = 0
+        self.received = 0
+        self.last_reject = ""
+        self.states_sent = 0
+        self._cmds = {
+            verb: session.declare_queryable(keys.cmd(verb)) for verb in ("reset", "hold")
+        }
+        self._sub = session.declare_subscriber(keys.target, self._on_target)
+        self._state_pub = session.declare_publisher(
+            keys.state, congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.REAL_TIME, express=True,
+        )
+        self._health_pub = session.declare_publisher(keys.health("sim"))
+        self._token = session.liveliness().declare_token(keys.health("sim"))
+
+    def run(self, stop: Callable[[], bool]) -> None:
+        """Step until `stop()`; paced to time.monotonic unless fast."""
+        sim = self.sim
+        pacer = Pacer(sim.dt, time.monotonic())
+        since_state = 0
+        wall0 = health_wall = time.monotonic()
+        health_steps = 0
+        while not stop():
+            self._serve_commands()
+            self._wake.clear()
+            if self._drain():  # echo an accepted seq at once: latency is measured on it
+                self._publish_state()
+                since_state = 0
+            if self.fast:
+                n = FAST_BATCH
+            else:
+                now = time.monotonic()
+                n = pacer.due(now)
+                if n == 0:
+                    self._wake.wait(max(0.0, pacer.wake_at() - now))  # a target ends the nap
+                    continue
+            sim.step(n)
+            pacer.ran(n)
+            since_state += n
+            if since_state >= self._state_every:
+                self._publish_state()
+                since_state = 0
+            now = time.monotonic()
+            if now - health_wall >= self._health_period_s:
+                window_s = now - health_wall
+                rtf = (pacer.steps - health_steps) * sim.dt / window_s
+                self._publish_health(rtf, pacer, now - wall0)
+                health_wall, health_steps = now, pacer.steps
+
+    def state(self) -> RobotState:
+        return self._with_counts(self.sim.state())
+
+    def _publish_state(self) -> None:
+        self._state_pub.put(encode_state(self.state()))
+        self.states_sent += 1
+
+    def close(self) -> None:
+        """Stop taking targets, hold, report a last state, then leave."""
+        self._sub.undeclare()
+        self.sim.hold()
+        self._state_pub.put(encode_state(self.state()))
+        for q in self._cmds.values():
+            q.undeclare()
+        self._token.undeclare()
+        self._health_pub.undeclare()
+        self._state_pub.undeclare()
+
+    def _on_target(self, sample: zenoh.Sample) -> None:
+        t_recv = time.monotonic()
+        try:
+            target = decode_target(sample.payload.to_bytes())
+        except ProtocolError as e:
+            with self._lock:
+                self.codec_rejected += 1
+                self.last_reject = str(e)
+            return
+        with self._lock:
+            self.received += 1
+            if len(self._inbox) >= INBOX_MAX:
+                self._inbox.popleft()
+                self.inbox_dropped += 1
+            self._inbox.append((target, t_recv))
+        self._wake.set()
+
+    def _drain(self) -> bool:
+        """Submit what arrived, each stamped with its receive time on the sim clock: as old
+        as it is on the wall clock, so a target that waited out a stall is judged stale."""
+        with self._lock:
+            if not self._inbox:
+                return False
+            batch, self._inbox = self._inbox, deque()
+        now, t_sim = time.monotonic(), self.sim.t
+        accepted = [self.sim.submit(target, t_sim - (now - t_recv)) for target, t_recv in batch]
+        return any(accepted)
+
+    def _with_counts(self, s: RobotState) -> RobotState:
+        with self._lock:
+            rejected, dropped = self.codec_rejected, self.inbox_dropped
+        return dataclasses.replace(s, rejected=s.rejected + rejected, dropped=s.dropped + dropped)
+
+    def _serve_commands(self) -> None:
+        for verb, queryable in self._cmds.items():
+            query = queryable.try_recv()
+            while query is not None:
+                self._answer(verb, query)
+                query = queryable.try_recv()
+
+    def _answer(self, verb: str, query: zenoh.Query) -> None:
+        try:
+            request = _request(query)
+            if verb == "reset":
+                obj = request.get("object")
+                self.sim.reset(object_pos=None if obj is None else _vec3(obj, "object"))
+                with self._lock:  # the sim's counters restart with the scene; so do these
+                    self.codec_rejected = self.inbox_dropped = 0
+            else:
+                self.sim.hold()
+            s = self.sim.state()
+            reply = {
+                "ok": True, "verb": verb, "t": s.t,
+                "ee_position": s.ee_position.tolist(),
+                "object": np.asarray(self.sim.object_position()).tolist(),
+            }
+            query.reply(query.key_expr, json.dumps(reply))
+        except (LfdError, ValueError) as e:
+            query.reply_err(json.dumps({"ok": False, "verb": verb, "error": str(e)}))
+
+    def _publish_health(self, rtf: float, pacer: Pacer, uptime_s: float) -> None:
+        s = self.state()
+        with self._lock:
+            received, codec_rejected, last_reject = (
+                self.received, self.codec_rejected, self.last_reject,
+            )
+        health = {
+            "node": "sim", "robot": self.keys.robot, "t": s.t, "uptime_s": uptime_s,
+            "rtf": rtf, "rtf_total": pacer.sim_time_s / uptime_s if uptime_s > 0 else 0.0,
+            "fast": self.fast, "steps": pacer.steps, "skipped_steps": pacer.skipped,
+            "states_sent": self.states_sent, "targets_received": received,
+            "accepted": s.accepted, "rejected": s.rejected, "rejected_codec": codec_rejected,
+            "dropped": s.dropped, "inbox_dropped": self.inbox_dropped,
+            "last_seq": s.last_seq, "last_reject": last_reject,
+        }
+        self._health_pub.put(json.dumps(health))
+
+
+def _request(query: zenoh.Query) -> dict:
+    payload = query.payload
+    if payload is None or len(payload) == 0:
+        return {}
+    try:
+        value = json.loads(payload.to_bytes())
+    except ValueError:
+        raise ProtocolError("request is not JSON") from None
+    if not isinstance(value, dict):
+        raise ProtocolError("request is not a JSON object")
+    return value
+
+
+def _vec3(value: object, name: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ProtocolError(f"{name}: expected [x, y, z]") from None
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ProtocolError(f"{name}: expected three finite numbers [x, y, z]")
+    return v

@@ -1,0 +1,1 @@
+"""Voice keyword spotting."""

@@ -1,0 +1,182 @@
+"""`open_voice`: a voice spec (or a bundle's own audio/transcript) → a stream of VoiceEvents.
+
+Specs (DESIGN.md): `mic[:DEVICE]`, a `.wav` path, a transcript (`.csv`/`.jsonl`), `none`.
+Without a spec a bundle's audio is spotted with the configured engine (its transcript when
+the engine is `transcript` or there is no audio). Everything is checked before a device or
+model opens; errors are ConfigError/InputError/DeviceError (exit 2).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from lfd_daemon.config import Config, VoiceConfig, expand
+from lfd_daemon.errors import ConfigError, InputError
+from lfd_daemon.messages import VoiceEvent
+from lfd_daemon.voice.audio import Chunk, MicSource, wav_chunks
+from lfd_daemon.voice.engine_transcript import TRANSCRIPT_SUFFIXES, transcript_events
+from lfd_daemon.voice.keywords import KeywordSet
+from lfd_daemon.voice.spotter import KeywordSpotter
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class VoiceSpec:
+    """What to listen to: kind is mic, wav, transcript or none."""
+
+    kind: str
+    path: Path | None = None
+    device: str | None = None
+
+
+def parse_spec(spec: str) -> VoiceSpec:
+    s = spec.strip()
+    if s == "none":
+        return VoiceSpec("none")
+    if s == "mic" or s.startswith("mic:"):
+        return VoiceSpec("mic", device=s[4:] or None)
+    p = Path(s).expanduser()
+    if p.suffix.lower() == ".wav":
+        return VoiceSpec("wav", p)
+    if p.suffix.lower() in TRANSCRIPT_SUFFIXES:
+        return VoiceSpec("transcript", p)
+    raise InputError(f"voice spec {spec!r}: expected mic[:DEVICE], a .wav file, a transcript "
+                     "(.csv t,word or .jsonl) or none")
+
+
+def keyword_set(vc: VoiceConfig) -> KeywordSet:
+    try:
+        return KeywordSet.from_map(vc.keywords, vc.language)
+    except ValueError as e:
+        raise ConfigError(f"voice.keywords: {e}") from None
+
+
+def engine_name(vc: VoiceConfig) -> str:
+    """The audio engine: `auto` (and `transcript`, given audio) is vosk when a model is
+    configured, else pocketsphinx."""
+    if vc.engine in ("vosk", "pocketsphinx"):
+        return vc.engine
+    name = "vosk" if vc.vosk_model else "pocketsphinx"
+    log.info("voice: engine %s → %s for audio (%s)", vc.engine, name,
+             f"voice.vosk_model = {vc.vosk_model}" if vc.vosk_model else "no Vosk model set")
+    return name
+
+
+def make_spotter(vc: VoiceConfig, engine: str | None = None) -> KeywordSpotter:
+    """The configured audio engine, loaded and checked (model, vocabulary, dictionary)."""
+    _check(vc)
+    kws = keyword_set(vc)
+    engine = engine or engine_name(vc)
+    if engine == "vosk":
+        from lfd_daemon.voice.engine_vosk import VoskSpotter
+
+        return VoskSpotter(kws, expand(vc.vosk_model) if vc.vosk_model else "",
+                           vc.vosk_fillers.get(vc.language, ()), vc.vosk_partial_hold_s,
+                           vc.debounce_s, vc.min_conf)
+    if engine == "pocketsphinx":
+        from lfd_daemon.voice.engine_pocketsphinx import PocketsphinxSpotter
+
+        return PocketsphinxSpotter(kws, vc.pocketsphinx_thresholds, vc.debounce_s, vc.min_conf)
+    raise ConfigError(f"voice engine {engine!r}: valid are vosk, pocketsphinx")
+
+
+def _check(vc: VoiceConfig) -> None:
+    if vc.debounce_s < 0:
+        raise ConfigError("voice.debounce_s must be ≥ 0")
+    if not 0.005 <= vc.chunk_s <= 2.0:
+        raise ConfigError("voice.chunk_s must be in [0.005, 2] s")
+    if vc.vosk_partial_hold_s < 0:
+        raise ConfigError("voice.vosk_partial_hold_s must be ≥ 0")
+    if vc.mic_queue < 1:
+        raise ConfigError("voice.mic_queue must be at least 1")
+    bad = [k for k, t in vc.pocketsphinx_thresholds.items() if not 0.0 < t <= 1.0]
+    if bad:
+        raise ConfigError(f"voice.pocketsphinx_thresholds: {', '.join(bad)} must be in (0, 1]")
+
+
+def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
+         on_chunk: Callable[[float], None] | None = None) -> Iterator[VoiceEvent]:
+    """Feed chunks as a microphone would and yield each event as soon as it is found.
+
+    `on_chunk(t_after)` is told the run time after each chunk (latency measurements).
+    """
+    for pcm, t0 in chunks:
+        events = spotter.feed(pcm, t0)
+        if on_chunk is not None:
+            on_chunk(t0 + len(pcm) / 16000.0)
+        yield from events
+    yield from spotter.flush()
+
+
+class VoiceStream:
+    """Iterable of VoiceEvents in the order they are found; `close()` stops a microphone."""
+
+    def __init__(self, description: str, events: Iterator[VoiceEvent],
+                 mic: MicSource | None = None) -> None:
+        self.description = description
+        self._events = events
+        self._mic = mic
+
+    def __iter__(self) -> Iterator[VoiceEvent]:
+        return self._events
+
+    def close(self) -> None:
+        if self._mic is not None:
+            self._mic.close()
+
+    def __enter__(self) -> VoiceStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = None,
+               bundle_transcript_path: Path | None = None, audio_offset_s: float = 0.0
+               ) -> VoiceStream:
+    """The voice events of a run, on the run clock.
+
+    `spec` is `--voice` (None: the bundle's own audio or transcript). A WAV's sample 0 is at
+    `audio_offset_s` (a bundle's `meta.json`; 0 for a `--voice` file); a microphone is on
+    `time.monotonic()`. Iterating yields events as the audio is consumed (a file streams as
+    fast as the engine runs); a microphone's stream ends at `close()`.
+    """
+    vc = cfg.voice
+    _check(vc)
+    if spec is None:
+        if vc.engine == "transcript" or bundle_audio_path is None:
+            if bundle_transcript_path is not None:
+                vs = VoiceSpec("transcript", Path(bundle_transcript_path))
+            elif bundle_audio_path is not None:
+                raise ConfigError("voice.engine = 'transcript' but the bundle has no transcript")
+            else:
+                vs = VoiceSpec("none")
+        else:
+            vs = VoiceSpec("wav", Path(bundle_audio_path))
+    else:
+        vs = parse_spec(spec)
+        audio_offset_s = 0.0 if vs.kind == "wav" else audio_offset_s
+    kws = keyword_set(vc)
+    if vs.kind == "none":
+        log.info("voice: none")
+        return VoiceStream("none", iter(()))
+    if vs.kind == "transcript":
+        assert vs.path is not None
+        events = list(transcript_events(vs.path, kws, vc.debounce_s, vc.min_conf))
+        log.info("voice: transcript %s, %d keyword events", vs.path, len(events))
+        return VoiceStream(f"transcript {vs.path}", iter(events))
+    if vs.kind == "wav":
+        assert vs.path is not None
+        if not vs.path.is_file():
+            raise InputError(f"audio file not found: {vs.path}")
+        spotter = make_spotter(vc)
+        chunks = wav_chunks(vs.path, audio_offset_s, vc.chunk_s)
+        log.info("voice: %s on %s (t0 = %.3f s)", spotter.engine, vs.path, audio_offset_s)
+        return VoiceStream(f"{spotter.engine} {vs.path}", spot(spotter, chunks))
+    spotter = make_spotter(vc)
+    mic = MicSource(vs.device, vc.chunk_s, vc.mic_latency_s, vc.mic_queue).start()
+    return VoiceStream(f"{spotter.engine} mic:{vs.device or 'default'}", spot(spotter, mic), mic)

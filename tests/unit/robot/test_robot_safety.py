@@ -1,0 +1,212 @@
+"""Target safety as pure math: validation, staleness, the limited reference, interpolation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from lfd_daemon.config import RobotConfig
+from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.interpolation import HermiteSegment, minimum_jerk
+from lfd_daemon.robot.safety import (
+    OrientationShaper,
+    ReferenceShaper,
+    TargetGate,
+    Verdict,
+    check_target,
+    clamp_to_box,
+    quat_error,
+    quat_exp,
+    quat_mul,
+)
+
+CFG = RobotConfig()
+DT = 0.001
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+def _target(seq: int = 1, **kw) -> Target:
+    base = dict(
+        seq=seq, t_sent=0.0, kind=TargetKind.POSE, position=np.array([0.5, 0.0, 0.3]),
+        quat_wxyz=DOWN, velocity=np.zeros(3), gripper_width=math.nan,
+    )
+    return Target(**{**base, **kw})
+
+
+@pytest.mark.parametrize(
+    ("fields", "reason"),
+    [
+        (dict(kind=7), "unknown kind"),
+        (dict(seq=-1), "sequence"),
+        (dict(t_sent=math.inf), "t_sent"),
+        (dict(gripper_width=math.inf), "gripper"),
+        (dict(gripper_width=0.5), "gripper width"),
+        (dict(position=np.array([0.5, math.nan, 0.3])), "not finite"),
+        (dict(position=np.zeros(2)), "wrong size"),
+        (dict(velocity=np.array([0.0, 0.0, math.inf])), "not finite"),
+        (dict(position=np.array([0.5, 0.0, -0.2])), "far outside"),
+        (dict(position=np.array([0.75, 0.0, 0.3])), "far outside"),
+        (dict(quat_wxyz=np.array([0.0, 2.0, 0.0, 0.0])), "unit norm"),
+        (dict(velocity=np.array([4.0, 0.0, 0.0])), "too high"),
+    ],
+)
+def test_unusable_targets_are_rejected_with_a_reason(fields: dict, reason: str) -> None:
+    assert reason in check_target(_target(**fields), CFG)
+
+
+def test_usable_targets_pass() -> None:
+    assert check_target(_target(), CFG) is None
+    # slightly outside the box is clamped later, not rejected
+    assert check_target(_target(position=np.array([0.65, 0.0, 0.0])), CFG) is None
+    assert check_target(_target(kind=TargetKind.GRIPPER, position=np.full(3, np.nan),
+                                gripper_width=0.02), CFG) is None
+
+
+def test_gate_drops_stale_and_reordered_targets_and_counts_everything() -> None:
+    g = TargetGate(CFG)
+    assert g.judge(_target(1), t_recv=1.0, t_now=1.0) is Verdict.ACCEPTED
+    assert g.judge(_target(3), t_recv=1.01, t_now=1.01) is Verdict.ACCEPTED
+    assert g.judge(_target(2), t_recv=1.02, t_now=1.02) is Verdict.DROPPED  # older seq
+    assert g.judge(_target(3), t_recv=1.02, t_now=1.02) is Verdict.DROPPED  # repeated
+    assert g.judge(_target(4), t_recv=0.9, t_now=1.03) is Verdict.DROPPED  # received 130 ms ago
+    assert g.judge(_target(5, kind=9), t_recv=1.03, t_now=1.03) is Verdict.REJECTED
+    assert g.judge(_target(6), t_recv=math.nan, t_now=1.03) is Verdict.REJECTED
+    assert (g.accepted, g.dropped, g.rejected, g.last_seq) == (2, 3, 2, 3)
+    # after a silence longer than the deadman a new sender may start again at 1
+    assert g.judge(_target(1), t_recv=1.5, t_now=1.5) is Verdict.ACCEPTED
+    assert g.last_seq == 1
+
+
+def test_clamp_zeroes_the_clamped_axes_velocity_only() -> None:
+    lo, hi = np.asarray(CFG.workspace_min_m), np.asarray(CFG.workspace_max_m)
+    p, v, a = np.array([0.9, 0.0, -0.1]), np.array([0.1, 0.2, -0.3]), np.ones(3)
+    clamp_to_box(p, v, lo, hi, a)
+    np.testing.assert_array_equal(p, [hi[0], 0.0, lo[2]])
+    np.testing.assert_array_equal(v, [0.0, 0.2, 0.0])
+    np.testing.assert_array_equal(a, [0.0, 1.0, 0.0])
+
+
+def _run_shaper(shaper: ReferenceShaper, x_h: np.ndarray, n: int) -> np.ndarray:
+    xs = []
+    for _ in range(n):
+        shaper.track(x_h.copy(), np.zeros(3), np.zeros(3))
+        xs.append((shaper.x.copy(), shaper.v.copy(), shaper.a.copy()))
+    return np.array(xs)
+
+
+def test_a_far_jump_is_followed_within_speed_accel_and_jerk_limits() -> None:
+    s = ReferenceShaper(CFG, DT)
+    s.reset(np.array([0.32, -0.3, 0.45]))
+    goal = np.array([0.58, 0.3, 0.05])  # 0.77 m away, in the box
+    traj = _run_shaper(s, goal, 3000)
+    x, v, a = traj[:, 0], traj[:, 1], traj[:, 2]
+    speed = np.linalg.norm(v, axis=1)
+    acc = np.linalg.norm(a, axis=1)
+    jerk = np.linalg.norm(np.diff(a, axis=0), axis=1) / DT
+    assert speed.max() <= CFG.max_speed_mps + 1e-9
+    assert acc.max() <= CFG.max_accel_mps2 + 1e-9
+    assert jerk.max() <= CFG.max_jerk_mps3 + 1e-6
+    assert speed.max() > 0.95 * CFG.max_speed_mps  # it does use the speed it may
+    np.testing.assert_allclose(x[-1], goal, atol=1e-4)
+    # consistent: x integrates v, v integrates a
+    np.testing.assert_allclose(np.diff(x, axis=0), v[1:] * DT, atol=1e-12)
+    # no overshoot past the goal along the motion
+    along = (x - x[0]) @ (goal - x[0]) / np.linalg.norm(goal - x[0])
+    assert along.max() <= np.linalg.norm(goal - x[0]) + 1e-3
+
+
+def test_the_reference_never_leaves_the_workspace() -> None:
+    s = ReferenceShaper(CFG, DT)
+    s.reset(np.array([0.5, 0.0, 0.3]))
+    traj = _run_shaper(s, np.array([5.0, -5.0, -5.0]), 2000)
+    lo, hi = np.asarray(CFG.workspace_min_m), np.asarray(CFG.workspace_max_m)
+    assert np.all(traj[:, 0] >= lo - 1e-12) and np.all(traj[:, 0] <= hi + 1e-12)
+    np.testing.assert_allclose(traj[-1, 0], [hi[0], lo[1], lo[2]], atol=1e-9)
+
+
+def test_brake_decelerates_at_the_acceleration_limit_then_holds() -> None:
+    s = ReferenceShaper(CFG, DT)
+    s.reset(np.array([0.3, 0.0, 0.4]))
+    _run_shaper(s, np.array([0.8, 0.0, 0.4]), 150)  # up to speed
+    v0 = float(np.linalg.norm(s.v))
+    assert v0 > 0.5
+    speeds, accs = [], []
+    for _ in range(1000):
+        s.brake()
+        speeds.append(float(np.linalg.norm(s.v)))
+        accs.append(float(np.linalg.norm(s.a)))
+    assert max(accs) <= CFG.max_accel_mps2 + 1e-9
+    speeds = np.array(speeds)
+    # at the limit: down to 5 % of the speed in v0/a_max plus the jerk-limited ramps, ...
+    t_slow = (np.nonzero(speeds < 0.05 * v0)[0][0] + 1) * DT
+    assert t_slow <= v0 / CFG.max_accel_mps2 + 2 * CFG.max_accel_mps2 / CFG.max_jerk_mps3 + 0.01
+    # ... then a soft landing, and a hold
+    t_stop = (np.nonzero(speeds == 0.0)[0][0] + 1) * DT
+    assert t_stop <= t_slow + 0.15
+    assert s.stopped and np.all(speeds[int(t_stop / DT) :] == 0.0)
+
+
+def test_minimum_jerk_peak_speed_and_rest_to_rest() -> None:
+    t = np.linspace(0.0, 1.125, 1126)
+    p, v, a = minimum_jerk(t, np.zeros(3), np.array([0.3, 0.0, 0.0]), 1.125)
+    assert abs(np.linalg.norm(v, axis=1).max() - 0.5) < 1e-4  # 1.875 · 0.3 / 1.125
+    np.testing.assert_allclose(p[[0, -1]], [[0, 0, 0], [0.3, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(v[[0, -1]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(a[[0, -1]], 0.0, atol=1e-9)
+
+
+def test_hermite_extrapolation_of_30hz_targets_tracks_the_path(figures) -> None:
+    """Each 30 Hz target (p, v) closes a cubic from the previous one; evaluated beyond it
+    until the next arrives, as the loop does. Holding would cost 16 mm (DESIGN.md)."""
+    T, period = 1.125, 1 / 30
+    goal = np.array([0.2, 0.2, -0.1])
+    t = np.arange(0.0, T + 0.2, DT)
+    tk = np.arange(0.0, T + 0.2, period)
+    P, _, _ = minimum_jerk(t, np.zeros(3), goal, T)
+    Pk, Vk, _ = minimum_jerk(tk, np.zeros(3), goal, T)
+    seg = HermiteSegment()
+    seg.hold(0.0, Pk[0])
+    out, held = [], []
+    k = 0
+    for ti in t:
+        while k + 1 < len(tk) and tk[k + 1] <= ti + 1e-12:
+            k += 1
+            seg.set(tk[k] - period, period, Pk[k - 1], Vk[k - 1], Pk[k], Vk[k])
+        out.append(seg.eval(ti)[0].copy())
+        held.append(Pk[k])
+    err = np.linalg.norm(P - np.array(out), axis=1)
+    err_hold = np.linalg.norm(P - np.array(held), axis=1)
+    figures.record("hermite_rms", np.sqrt(np.mean(err**2)) * 1e3, "mm", "<= 0.1")
+    figures.record("hold_max", err_hold.max() * 1e3, "mm")
+    assert np.sqrt(np.mean(err**2)) <= 1e-4 and err.max() <= 5e-4
+    assert err_hold.max() > 0.015
+
+
+def test_hermite_segment_meets_its_ends_and_continues_linearly() -> None:
+    seg = HermiteSegment()
+    p0, v0, p1, v1 = np.zeros(3), np.array([0.1, 0, 0]), np.array([0.01, 0.02, 0]), np.zeros(3)
+    seg.set(2.0, 0.05, p0, v0, p1, v1)
+    np.testing.assert_allclose(seg.eval(2.0)[:2], [p0, v0], atol=1e-12)
+    np.testing.assert_allclose(seg.eval(2.05)[:2], [p1, v1], atol=1e-12)
+    end = seg.eval(2.1).copy()  # 2T: from here on, constant velocity
+    later = seg.eval(2.3)
+    np.testing.assert_allclose(later[0], end[0] + end[1] * 0.2, atol=1e-12)
+    np.testing.assert_allclose(later[2], 0.0)
+
+
+def test_orientation_turns_at_most_at_the_angular_speed_limit() -> None:
+    o = OrientationShaper(CFG, DT)
+    o.reset(DOWN)
+    goal = quat_mul(quat_exp(np.array([0.0, 0.0, 1.5])), DOWN)  # 1.5 rad about z
+    o.set_goal(goal)
+    angles = []
+    for _ in range(3000):
+        prev = o.q.copy()
+        o.step()
+        r = quat_error(o.q, prev)
+        angles.append(float(np.linalg.norm(r)) / DT)
+    assert max(angles) <= CFG.max_angular_speed_radps * (1 + 1e-6)
+    assert np.linalg.norm(quat_error(goal, o.q)) < 1e-6
+    np.testing.assert_allclose(quat_error(goal, DOWN), [0.0, 0.0, 1.5], atol=1e-12)

@@ -1,0 +1,83 @@
+"""`open_voice`: specs, bundle defaults, engine choice, and errors before anything opens."""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import pytest
+
+from lfd_daemon.config import Config, VoiceConfig
+from lfd_daemon.errors import ConfigError, DeviceError, InputError
+from lfd_daemon.voice.stream import engine_name, open_voice, parse_spec
+
+
+def _cfg(**kw) -> Config:
+    return dataclasses.replace(Config(), voice=dataclasses.replace(VoiceConfig(), **kw))
+
+
+def test_parse_spec() -> None:
+    assert parse_spec("none").kind == "none"
+    assert parse_spec("mic").device is None and parse_spec("mic:3").device == "3"
+    assert parse_spec("a/b.WAV").kind == "wav"
+    assert parse_spec("t.jsonl").kind == parse_spec("t.csv").kind == "transcript"
+    with pytest.raises(InputError, match="expected mic"):
+        parse_spec("a.mp3")
+
+
+def test_bundle_defaults(tmp_path) -> None:
+    tr = tmp_path / "transcript.csv"
+    tr.write_text("t,word\n1.0,grasp\n2.5,release\n")
+    cfg = _cfg()
+    s = open_voice(None, cfg, None, tr, audio_offset_s=-0.3)
+    assert [(e.word, e.t) for e in s] == [("grasp", 1.0), ("release", 2.5)]
+    assert s.description.startswith("transcript")
+    assert list(open_voice(None, cfg)) == [] and open_voice("none", cfg).description == "none"
+    with pytest.raises(InputError, match="audio file not found"):
+        open_voice(None, cfg, tmp_path / "audio.wav", tr)  # audio wins over the transcript
+    s = open_voice(None, _cfg(engine="transcript"), tmp_path / "audio.wav", tr)
+    assert len(list(s)) == 2
+
+
+def test_auto_engine_is_logged(caplog) -> None:
+    caplog.set_level(logging.INFO, logger="lfd_daemon.voice.stream")
+    assert engine_name(VoiceConfig()) == "pocketsphinx"
+    assert engine_name(VoiceConfig(vosk_model="/m")) == "vosk"
+    assert engine_name(VoiceConfig(engine="pocketsphinx", vosk_model="/m")) == "pocketsphinx"
+    msgs = [r.getMessage() for r in caplog.records]
+    assert "voice: engine auto → pocketsphinx for audio (no Vosk model set)" in msgs
+    assert any("auto → vosk" in m and "/m" in m for m in msgs)
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"debounce_s": -1.0}, "debounce_s"), ({"chunk_s": 0.0}, "chunk_s"),
+    ({"language": "fr"}, "no keywords for language 'fr'"),
+    ({"pocketsphinx_thresholds": {"grasp": 2.0}}, "must be in"),
+])
+def test_config_errors(tmp_path, kw, msg) -> None:
+    wav = tmp_path / "a.wav"
+    wav.write_bytes(b"")
+    with pytest.raises(ConfigError, match=msg):
+        open_voice(str(wav), _cfg(**kw))
+
+
+def test_missing_vosk_model_names_path_and_remedy(tmp_path) -> None:
+    wav = tmp_path / "a.wav"
+    wav.write_bytes(b"")
+    for model, why in ((tmp_path / "nope", "does not exist"), (tmp_path, "is not a Vosk model")):
+        with pytest.raises(ConfigError) as e:
+            open_voice(str(wav), _cfg(engine="vosk", vosk_model=str(model)))
+        assert str(model) in str(e.value) and why in str(e.value)
+        assert "lfd-daemon models fetch vosk-en-small" in str(e.value)
+
+
+def test_unknown_pocketsphinx_threshold_key(tmp_path) -> None:
+    wav = tmp_path / "a.wav"
+    wav.write_bytes(b"")
+    with pytest.raises(ConfigError, match="grasp\\(9\\)"):
+        open_voice(str(wav), _cfg(pocketsphinx_thresholds={"grasp(9)": 1e-20}))
+
+
+def test_microphone_that_cannot_open_is_a_device_error() -> None:
+    with pytest.raises(DeviceError, match="microphone"):
+        open_voice("mic:lfd-no-such-device", _cfg())
