@@ -23,6 +23,7 @@ COMMANDS = (
     "rollout",
     "report",
     "execute",
+    "synth",
     "models",
 )
 

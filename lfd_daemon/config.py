@@ -62,8 +62,8 @@ class KalmanConfig:
 
 @dataclass(frozen=True)
 class SegmentationConfig:
-    smooth_accel_std: float = 1.0  # m/s², RTS smoother's white-acceleration noise
-    smooth_meas_std_m: float = 0.01  # std the smoother gives each filtered position (hand jitter)
+    smooth_accel_std: float = 1.5  # m/s², RTS smoother's white-acceleration noise
+    smooth_meas_std_m: float = 0.005  # std the smoother gives each filtered position (hand jitter)
     prominence_frac: float = 0.3  # move/position split: peak prominence ≥ this × window peak
     min_samples: int = 3  # tracked samples a continuous segment needs
     max_gap_s: float = 1.0  # a longer track gap inside grasp→release drops move and position
@@ -123,6 +123,8 @@ class RobotConfig:
     max_accel_mps2: float = 4.0  # 13 m/s²,
     max_jerk_mps3: float = 1000.0  # 6500 m/s³
     max_angular_speed_radps: float = 1.0  # and 2.5 rad/s
+    brake_accel_fraction: float = 0.9  # deadman/hold brake the reference at this × max_accel:
+    # the arm lags at the onset (torque-rate limit) and then brakes up to ~9 % harder
     # the base-frame box the TCP reference stays in: all of it reachable gripper down with
     # 0.15 rad to spare at every joint (the arm's reach, not the table's, bounds it)
     workspace_min_m: tuple[float, float, float] = (0.3, -0.35, 0.015)
@@ -195,7 +197,16 @@ class VoiceConfig:
     vosk_model: str = ""  # model directory; $LFD_VOSK_MODEL
     vosk_fillers: dict[str, tuple[str, ...]] = field(default_factory=_default_fillers)
     vosk_partial_hold_s: float = 0.1  # a keyword partial stable this long ends the utterance
-    pocketsphinx_thresholds: dict[str, float] = field(default_factory=dict)  # form or form(n)
+    # per form or form(n), its n-th pronunciation; 0 = off (calibrated, voice/calibrate.py)
+    pocketsphinx_thresholds: dict[str, float] = field(default_factory=lambda: {
+        "grasp": 1e-15, "grasp(2)": 1e-20, "grasp(3)": 0.0, "grasp(4)": 0.01, "grasp(5)": 1e-10,
+        "release": 0.0, "release(2)": 0.1})
+    pocketsphinx_pronunciations: dict[str, tuple[str, ...]] = field(  # beyond CMUdict's
+        default_factory=lambda: {
+            "grasp": ("G R AA S P", "B M AE S T", "D M AE S T", "D M AA S T"),  # see TOML
+            "release": ("R IH L IY S",)})
+    pocketsphinx_min_duration_s: float = 0.34  # shorter detections are look-alikes
+    pocketsphinx_min_prob: float = 0.82  # kws posterior below this: dropped
     mic_latency_s: float = -1.0  # input latency; < 0: the one PortAudio reports
     mic_queue: int = 50  # blocks buffered between the audio callback and the spotter
 

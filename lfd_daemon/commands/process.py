@@ -47,6 +47,30 @@ def run(args: argparse.Namespace) -> int:
 
     s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
                 max_depth_m=args.max_depth, voice=args.voice)
-    print(f"{s['frames']} frames, detected {s['detection_rate']:.1%}, valid "
-          f"{s['valid_rate']:.1%}, {s['wall_s']:.1f} s → {args.out}")
+    print(figures_table(s))
+    print(f"run files → {args.out}")
     return 0
+
+
+def figures_table(s: dict) -> str:
+    """The run's figures, one per line, for the terminal."""
+    rows = [("frames", f"{s['frames']}"),
+            ("detected", f"{s['detection_rate']:.1%}"),
+            ("valid", f"{s['valid_rate']:.1%}"),
+            ("depth sources", ", ".join(f"{k} {v}" for k, v in s["depth_sources"].items() if v)),
+            ("wall time", f"{s['wall_s']:.1f} s ({s['frames'] / max(s['wall_s'], 1e-9):.1f} fps)")]
+    rows += [(f"latency {k}", f"p50 {v['p50_ms']:.1f} ms, p99 {v['p99_ms']:.1f} ms")
+             for k, v in s["latency"].items()]
+    acc = s.get("accuracy")
+    if acc:
+        rows.append(("tip error vs truth", f"median {acc['median_mm']:.1f} mm, "
+                     f"p95 {acc['p95_mm']:.1f} mm, valid in view {acc['valid_in_view']:.1%}"))
+    rows.append(("voice events", f"{s['voice_events']}"))
+    rows.append(("segments", ", ".join(f"{k} {v}" for k, v in s["segments"].items()) or "none"))
+    for name, sk in s["skills"].items():
+        rows.append((f"skill {name}", f"{sk['demonstrations']} demonstration(s), reproduction "
+                     f"RMSE {sk['reproduction_rmse_m'] * 1e3:.2f} mm"))
+    if s["notices"]:
+        rows.append(("notices", ", ".join(f"{k} {v}" for k, v in s["notices"].items())))
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)

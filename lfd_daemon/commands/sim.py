@@ -14,7 +14,8 @@ from types import FrameType
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sim", help="the headless MuJoCo Panda, talking Zenoh")
+    p = sub.add_parser("sim", help="the headless MuJoCo Panda, talking Zenoh", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", metavar="F", help="TOML config merged over the defaults")
     p.add_argument("--robot", metavar="NAME", help="robot name in the keys (default: config)")
     p.add_argument(

@@ -7,6 +7,13 @@ axis, so the 6×6 filter is exactly three independent 2×2 filters (one per axis
 three entries of each 2×2 block as (N, 3) arrays makes one step a few dozen elementwise
 numpy operations for all landmarks, instead of 21 matrix filters (about 1.4 ms with filterpy).
 
+Coasting (no hand detected) predicts with the hand's recent acceleration, not constant
+velocity: a hand lost mid-motion keeps accelerating or braking, and over a 0.15-0.2 s gap the
+½·a·t² a constant-velocity prediction ignores is the largest error (some 3-4 cm at 2 m/s²).
+The acceleration is each landmark's velocity correction per second, low-passed
+(`ACCEL_TAU_S`), averaged over the hand (its landmarks move nearly together, so the mean is
+far less noisy than one landmark's), and fades out while coasting (`COAST_ACCEL_TAU_S`).
+
 Gating uses the Mahalanobis distance of each landmark's 3-D innovation (χ², 3 dof); a
 landmark gated out for `reinit_frames` frames in a row, or for `reinit_s`, is re-initialised at
 its measurement, so a real fast motion cannot lose the track for good.
@@ -21,6 +28,9 @@ import numpy as np
 from lfd_daemon.config import KalmanConfig
 
 MIN_STD_M = 1e-6  # a zero measurement std would make the innovation covariance singular
+ACCEL_TAU_S = 0.03  # low-pass of the acceleration estimate
+COAST_ACCEL_TAU_S = 0.2  # the acceleration used while coasting fades with this time constant
+MAX_COAST_ACCEL = 4.0  # m/s²: more is noise, not a hand placing things
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +68,7 @@ class HandKalman:
         self.t_first_reject = np.zeros(self.n)
         self.t: float | None = None  # filter time
         self.t_detection = -np.inf  # last frame with a usable detection
+        self.acc = np.zeros(shape)  # low-passed acceleration estimate per landmark
 
     @property
     def valid(self) -> bool:
@@ -94,6 +105,8 @@ class HandKalman:
         if self.valid and t - self.t_detection > self.cfg.max_coast_s:
             self.reset()  # too long without a detection: this is a new track
         self.t_detection = t
+        dt = 0.0 if self.t is None else max(t - self.t, 0.0)
+        v_pred = self.v.copy()
         self._predict(t)
         r = std**2
         fresh = usable & ~self.tracked
@@ -104,6 +117,7 @@ class HandKalman:
         d2 = np.sum(y * y / S, axis=1)
         inside = old & (d2 <= self.cfg.gate_chi2)
         self._update(inside, y, S)
+        self._track_accel(inside, v_pred, dt)
         rejected = old & ~inside
         self.t_first_reject[rejected & (self.rejects == 0)] = t
         self.rejects[rejected] += 1
@@ -111,27 +125,50 @@ class HandKalman:
                            | (t - self.t_first_reject >= self.cfg.reinit_s))
         self._init(jump, z, r, t)
         accepted = fresh | inside | jump
+        self.acc[fresh | jump] = 0.0
         self.rejects[accepted] = 0
         self.t_update[accepted] = t
         self._drop_stale(t)
         return self._output(False, accepted)
 
+    def _track_accel(self, m: np.ndarray, v_pred: np.ndarray, dt: float) -> None:
+        """Low-pass each updated landmark's velocity change per second (its acceleration)."""
+        if dt <= 0.0 or not m.any():
+            return
+        a = (self.v[m] - v_pred[m]) / dt
+        self.acc[m] += (1.0 - np.exp(-dt / ACCEL_TAU_S)) * (a - self.acc[m])
+
     def _coast(self, t: float) -> KalmanOutput:
         if self.valid and t - self.t_detection <= self.cfg.max_coast_s:
-            self._predict(t)
+            self._predict(t, self._coast_accel(t))
             self._drop_stale(t)
             return self._output(True, np.zeros(self.n, bool))
         if self.valid:
             self.reset()
         return self._output(False, np.zeros(self.n, bool))
 
-    def _predict(self, t: float) -> None:
+    def _coast_accel(self, t: float) -> np.ndarray:
+        """The hand's acceleration for the coasting step ending at `t`, faded since the last
+        detection, bounded."""
+        a = self.acc[self.tracked].mean(axis=0)
+        norm = float(np.linalg.norm(a))
+        if norm > MAX_COAST_ACCEL:
+            a = a * (MAX_COAST_ACCEL / norm)
+        t0 = self.t if self.t is not None else t
+        mid = 0.5 * (t0 + t) - self.t_detection
+        return a * np.exp(-max(mid, 0.0) / COAST_ACCEL_TAU_S)
+
+    def _predict(self, t: float, acc: np.ndarray | None = None) -> None:
+        """Constant-velocity prediction to `t`; with `acc` (3,), also that acceleration."""
         dt = 0.0 if self.t is None else max(t - self.t, 0.0)
         self.t = t if self.t is None else max(self.t, t)
         if dt == 0.0:
             return
         q = self.q
         self.p += dt * self.v
+        if acc is not None:
+            self.p += 0.5 * dt * dt * acc
+            self.v += dt * acc
         self.Ppp += 2.0 * dt * self.Ppv + dt * dt * self.Pvv + q * dt**4 / 4.0
         self.Ppv += dt * self.Pvv + q * dt**3 / 2.0
         self.Pvv += q * dt * dt

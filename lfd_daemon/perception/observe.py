@@ -11,6 +11,7 @@ Depth sources, best first, per frame (DESIGN.md, Perception):
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ from lfd_daemon.perception.monocular import monocular_landmarks
 
 _NAN21x3 = np.full((21, 3), np.nan)
 _MAX_HAND_SPEED_MPS = 3.0  # a hand depth moving faster than this is a misreading
+_SIZE_SAMPLES = 900  # the hand-size-seen estimate keeps the last this many depth frames
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,6 +59,14 @@ class ObservationBuilder:
         self.t_hand: float = -np.inf
         self.mono_ratio: float = float("nan")
         self.prev_wrist: np.ndarray | None = None
+        self._size_seen: deque[float] = deque(maxlen=_SIZE_SAMPLES)
+
+    @property
+    def hand_size_seen_m(self) -> float:
+        """The hand size (wrist → middle MCP) that would make the monocular estimate agree
+        with depth: MediaPipe's own landmarks measured against the depth camera, the number
+        to configure as `[tracking] hand_size_m` for colour-only use. NaN before any depth."""
+        return float(np.median(self._size_seen)) if self._size_seen else float("nan")
 
     def build(
         self, index: int, t: float, hands: list[RawHand], depth_m: np.ndarray | None,
@@ -98,6 +108,7 @@ class ObservationBuilder:
         z_mono = float(np.median(mono[:, 2]))
         if z_mono > 0:
             self.mono_ratio = z_hand / z_mono
+            self._size_seen.append(self.cfg.hand_size_m * self.mono_ratio)
         z = np.where(seen, zl, z_hand + np.nan_to_num(self.offset, nan=0.0))
         source: DepthSource = "depth" if seen[self.point_idx].all() else "other-landmarks"
         return z, source

@@ -6,6 +6,7 @@ flat) while MediaPipe and the pure stages run here; every stage is timed per fra
 
 from __future__ import annotations
 
+import logging
 import queue
 import sys
 import threading
@@ -28,6 +29,7 @@ from lfd_daemon.pipeline.track import HandTrack
 from lfd_daemon.sources import FrameSource, open_source
 
 _END = object()
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -116,6 +118,25 @@ def _voice_events(voice: str | None, cfg: Config, src: FrameSource) -> list[Voic
     return sorted(events, key=lambda e: e.t_end)
 
 
+def _accuracy(truth_path: Path | None, out: Path) -> dict | None:
+    """The filtered tip against the recording's ground truth, when it has one."""
+    if truth_path is None:
+        return None
+    from lfd_daemon.pipeline.accuracy import tip_accuracy
+    from lfd_daemon.pipeline.runfiles import read_trajectory
+    from lfd_daemon.synth.truth import load_truth
+
+    truth = load_truth(truth_path)
+    traj = read_trajectory(out / "trajectory.csv")
+    try:
+        return tip_accuracy(traj[:, 0], traj[:, 1:4], traj[:, 7] == 1, truth.t, truth.tip_xyz,
+                            truth.hand_visible)
+    except ValueError:
+        log.warning("%s does not match this recording's frames; no accuracy figures",
+                    truth_path)
+        return None
+
+
 def process(
     cfg: Config, source: str, out: Path, *, intrinsics: Intrinsics | None = None,
     fps: float | None = None, max_depth_m: float | None = None, voice: str | None = None,
@@ -194,6 +215,7 @@ def process(
         "tip_depth_m": ({"min": min(tip_depths), "max": max(tip_depths),
                          "median": float(np.median(tip_depths))} if tip_depths else None),
         **learned,
+        "accuracy": _accuracy(src.truth_path, out),
         "latency": times.summary(),
         "drops": 0,
         "wall_s": time.monotonic() - t_wall,

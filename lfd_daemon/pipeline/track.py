@@ -23,6 +23,11 @@ class HandTrack:
         self.observer = ObservationBuilder(cfg.tracking, cfg.kalman, self.weights)
         self.kalman = HandKalman(cfg.kalman, n_points=21)
 
+    @property
+    def hand_size_seen_m(self) -> float:
+        """See `ObservationBuilder.hand_size_seen_m` (NaN without depth)."""
+        return self.observer.hand_size_seen_m
+
     def point(self, landmarks: np.ndarray) -> np.ndarray:
         """The tracked point from (21, 3) landmarks (NaN where any of its landmarks is)."""
         idx = np.flatnonzero(self.weights)

@@ -11,7 +11,9 @@ Pure (numpy + messages); every time is an argument on the sim clock.
 - `ReferenceShaper` moves the Cartesian reference towards the interpolated one within the
   speed, acceleration and jerk limits (below Franka's 1.7 m/s, 13 m/s², 6500 m/s³), stays in
   the workspace box (a clamped axis gets no feed-forward velocity) and, for the deadman or a
-  hold, decelerates at the acceleration limit and then holds.
+  hold, decelerates at the braking limit and then holds. The braking limit is a fraction of
+  the acceleration limit: the arm lags its reference at the onset (torque-rate limit) and
+  then brakes up to ~9 % harder to catch up, and must itself stay within the limit.
 """
 
 from __future__ import annotations
@@ -138,6 +140,7 @@ class ReferenceShaper:
         self.dt = dt
         self.v_max = cfg.max_speed_mps
         self.a_max = cfg.max_accel_mps2
+        self.a_brake = cfg.brake_accel_fraction * cfg.max_accel_mps2
         self.da_max = cfg.max_jerk_mps3 * dt
         self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
         self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
@@ -178,19 +181,19 @@ class ReferenceShaper:
         self.stopped = False
 
     def brake(self) -> None:
-        """One step of decelerating at the acceleration limit; then hold still."""
+        """One step of decelerating at the braking limit; then hold still."""
         if self.stopped:
             return
         cmd = self._cmd
         np.multiply(self.v, -self.K_V, out=cmd)
-        self._integrate(cmd)
+        self._integrate(cmd, self.a_brake)
         if float(self.v @ self.v) < self.STOPPED_MPS**2 and float(self.a @ self.a) < 1e-2:
             self.v[:] = 0.0
             self.a[:] = 0.0
             self.stopped = True
 
-    def _integrate(self, a_cmd: np.ndarray) -> None:
-        _clip_norm(a_cmd, self.a_max)
+    def _integrate(self, a_cmd: np.ndarray, a_lim: float | None = None) -> None:
+        _clip_norm(a_cmd, self.a_max if a_lim is None else a_lim)
         a_cmd -= self.a
         _clip_norm(a_cmd, self.da_max)
         self.a += a_cmd

@@ -282,6 +282,8 @@ def check_config(cfg: RobotConfig, idx: PandaIndex) -> None:
     for name in _NON_NEGATIVE:
         if not getattr(cfg, name) >= 0:
             raise ConfigError(f"robot.{name} = {getattr(cfg, name)!r}: must not be negative")
+    if not 0.0 < cfg.brake_accel_fraction <= 1.0:
+        raise ConfigError("robot.brake_accel_fraction must be in (0, 1]")
     if cfg.lambda_refresh_steps < 1:
         raise ConfigError("robot.lambda_refresh_steps must be at least 1")
     lo, hi = np.asarray(cfg.workspace_min_m), np.asarray(cfg.workspace_max_m)

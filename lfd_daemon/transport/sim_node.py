@@ -30,6 +30,8 @@ from lfd_daemon.transport.pacing import Pacer
 
 INBOX_MAX = 1024  # targets waiting for the loop; beyond it the oldest are dropped and counted
 FAST_BATCH = 10  # steps between inbox drains when free-running
+PACE_BATCH = 4  # paced: sleep until this many steps are due (a target wakes it at once)
+PACE_MAX_BATCH = 20  # behind the clock: catch up this many at a time, inbox drained between
 
 
 class Simulation(Protocol):
@@ -81,7 +83,7 @@ class SimNode:
     def run(self, stop: Callable[[], bool]) -> None:
         """Step until `stop()`; paced to time.monotonic unless fast."""
         sim = self.sim
-        pacer = Pacer(sim.dt, time.monotonic())
+        pacer = Pacer(sim.dt, time.monotonic(), batch=PACE_BATCH, max_batch=PACE_MAX_BATCH)
         since_state = 0
         wall0 = health_wall = time.monotonic()
         health_steps = 0
@@ -99,6 +101,8 @@ class SimNode:
                 if n == 0:
                     self._wake.wait(max(0.0, pacer.wake_at() - now))  # a target ends the nap
                     continue
+                # a state every state_every steps of sim time, catching up or not
+                n = min(n, max(1, self._state_every - since_state))
             sim.step(n)
             pacer.ran(n)
             since_state += n

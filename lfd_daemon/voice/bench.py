@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_daemon.config import VoiceConfig, load_config
-from lfd_daemon.voice.corpus import Corpus, Instance, keyword_corpus, score
+from lfd_daemon.voice.corpus import Corpus, Instance, keyword_corpus, neutral_corpus, score
 from lfd_daemon.voice.dsp import FS_HZ, add_noise
 from lfd_daemon.voice.speech import splice, synthesize
 from lfd_daemon.voice.spotter import KeywordSpotter
@@ -89,4 +89,7 @@ def run_benchmarks() -> dict[str, float]:
     corpus = keyword_corpus(20, 40, keyword_set(en).forms)
     for k, v in measure(make_spotter(en, "pocketsphinx"), corpus).items():
         out[f"pocketsphinx_{k}"] = v
+    neutral = neutral_corpus(1020, 60.0)
+    false = measure(make_spotter(en, "pocketsphinx"), neutral)["false_events"]
+    out["pocketsphinx_false_events_per_min_neutral"] = false * 60.0 / neutral.duration_s
     return out

@@ -16,6 +16,7 @@ import numpy as np
 from lfd_daemon.voice.dsp import FS_HZ, noise_sigma, with_noise
 from lfd_daemon.voice.speech import splice, synthesize
 
+# espeak-ng voices: US, British (RP, Scottish), Caribbean; male and female variants.
 VOICES = (
     "en-us",
     "en-gb",

@@ -9,6 +9,7 @@ model opens; errors are ConfigError/InputError/DeviceError (exit 2).
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +18,7 @@ from lfd_daemon.config import Config, VoiceConfig, expand
 from lfd_daemon.errors import ConfigError, InputError
 from lfd_daemon.messages import VoiceEvent
 from lfd_daemon.voice.audio import Chunk, MicSource, wav_chunks
+from lfd_daemon.voice.dsp import FS_HZ
 from lfd_daemon.voice.engine_transcript import TRANSCRIPT_SUFFIXES, transcript_events
 from lfd_daemon.voice.keywords import KeywordSet
 from lfd_daemon.voice.spotter import KeywordSpotter
@@ -80,7 +82,9 @@ def make_spotter(vc: VoiceConfig, engine: str | None = None) -> KeywordSpotter:
     if engine == "pocketsphinx":
         from lfd_daemon.voice.engine_pocketsphinx import PocketsphinxSpotter
 
-        return PocketsphinxSpotter(kws, vc.pocketsphinx_thresholds, vc.debounce_s, vc.min_conf)
+        return PocketsphinxSpotter(kws, vc.pocketsphinx_thresholds, vc.debounce_s, vc.min_conf,
+                                   vc.pocketsphinx_pronunciations,
+                                   vc.pocketsphinx_min_duration_s, vc.pocketsphinx_min_prob)
     raise ConfigError(f"voice engine {engine!r}: valid are vosk, pocketsphinx")
 
 
@@ -93,9 +97,10 @@ def _check(vc: VoiceConfig) -> None:
         raise ConfigError("voice.vosk_partial_hold_s must be ≥ 0")
     if vc.mic_queue < 1:
         raise ConfigError("voice.mic_queue must be at least 1")
-    bad = [k for k, t in vc.pocketsphinx_thresholds.items() if not 0.0 < t <= 1.0]
+    bad = [k for k, t in vc.pocketsphinx_thresholds.items() if not 0.0 <= t <= 1.0]
     if bad:
-        raise ConfigError(f"voice.pocketsphinx_thresholds: {', '.join(bad)} must be in (0, 1]")
+        raise ConfigError(f"voice.pocketsphinx_thresholds: {', '.join(bad)} must be in [0, 1] "
+                          "(0 = off)")
 
 
 def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
@@ -107,7 +112,7 @@ def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
     for pcm, t0 in chunks:
         events = spotter.feed(pcm, t0)
         if on_chunk is not None:
-            on_chunk(t0 + len(pcm) / 16000.0)
+            on_chunk(t0 + len(pcm) / FS_HZ)
         yield from events
     yield from spotter.flush()
 
@@ -128,6 +133,27 @@ class VoiceStream:
         if self._mic is not None:
             self._mic.close()
 
+    def start_thread(self, on_event: Callable[[VoiceEvent], None],
+                     on_error: Callable[[BaseException], None] | None = None
+                     ) -> threading.Thread:
+        """Spot in a worker thread of its own (the live daemon's way), calling `on_event`
+        for each event; an exception ends the thread and goes to `on_error` (logged if None),
+        so the thread never dies silently."""
+
+        def work() -> None:
+            try:
+                for ev in self:
+                    on_event(ev)
+            except BaseException as e:  # handed over, not swallowed
+                if on_error is None:
+                    log.exception("voice: %s stopped", self.description)
+                else:
+                    on_error(e)
+
+        t = threading.Thread(target=work, name="voice", daemon=True)
+        t.start()
+        return t
+
     def __enter__(self) -> VoiceStream:
         return self
 
@@ -141,9 +167,11 @@ def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = N
     """The voice events of a run, on the run clock.
 
     `spec` is `--voice` (None: the bundle's own audio or transcript). A WAV's sample 0 is at
-    `audio_offset_s` (a bundle's `meta.json`; 0 for a `--voice` file); a microphone is on
+    run time `audio_offset_s` (the bundle's `meta.json` value for its own audio; pass 0 for
+    an unrelated file); a transcript's times are used as they are; a microphone is on
     `time.monotonic()`. Iterating yields events as the audio is consumed (a file streams as
-    fast as the engine runs); a microphone's stream ends at `close()`.
+    fast as the engine runs; events come within about a second of their onset, in order
+    of emission); a microphone's stream ends at `close()`.
     """
     vc = cfg.voice
     _check(vc)
@@ -159,7 +187,6 @@ def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = N
             vs = VoiceSpec("wav", Path(bundle_audio_path))
     else:
         vs = parse_spec(spec)
-        audio_offset_s = 0.0 if vs.kind == "wav" else audio_offset_s
     kws = keyword_set(vc)
     if vs.kind == "none":
         log.info("voice: none")

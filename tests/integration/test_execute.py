@@ -85,3 +85,13 @@ def test_missing_skills_file(tmp_path, capsys):
                "--place", "0.4,0.1,0.02", "--out", str(tmp_path / "o"), "--fast"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "none.json" in err[0]
+
+
+def test_execute_skills_learned_from_a_synthetic_recording(synthetic_runs, tmp_path, figures):
+    """synth → process (transcript) → skills.json → execute on the sim over Zenoh."""
+    skills = synthetic_runs["one", "transcript"] / "skills.json"
+    learned = json.loads((synthetic_runs["one", "transcript"] / "summary.json").read_text())
+    assert set(learned["skills"]) == {"reach", "move", "position"}
+    out = tmp_path / "run"
+    s = _execute(skills, out)
+    _check(out, s, figures, "synthetic")

@@ -66,3 +66,15 @@ def test_rrd_holds_voice_segments_and_rollouts(rgbd_learned):
     for p in ["/voice/words", "/segments/grasp", "/segments/release", "/segments/move",
               "/hand/speed", "/world/skills/reach/rollout", "/world/skills/reach/demo"]:
         assert p in paths, (p, sorted(paths))
+
+
+def test_summary_reports_accuracy_against_truth(synthetic, synthetic_runs, rgbd_learned, capsys):
+    from lfd_daemon.commands.process import figures_table
+
+    s = json.loads((synthetic_runs["one", "transcript"] / "summary.json").read_text())
+    acc = s["accuracy"]
+    assert 0 < acc["median_mm"] <= acc["p95_mm"] and 0.9 <= acc["valid_in_view"] <= 1.0
+    table = figures_table(s)
+    assert "tip error vs truth" in table and "skill move" in table
+    real = json.loads((rgbd_learned["hrt1_task_1"] / "summary.json").read_text())
+    assert real["accuracy"] is None and "tip error" not in figures_table(real)

@@ -82,6 +82,7 @@ def test_targets_in_states_out_latency_and_commands(figures) -> None:
             # every seq came back; the median is the loop's own figure, the tail is whatever
             # else this shared machine runs (the benchmark measures the transport alone)
             figures.record("target_to_echo_p50", np.percentile(lat_ms, 50), "ms", "<= 5")
+            figures.record("target_to_echo_p99", np.percentile(lat_ms, 99), "ms")
             figures.record("target_to_echo_max", lat_ms.max(), "ms", "< 1000")
             assert np.percentile(lat_ms, 50) <= 5.0
             for k in range(8):  # keep the stream alive while it settles (deadman is 200 ms)
@@ -95,7 +96,10 @@ def test_targets_in_states_out_latency_and_commands(figures) -> None:
 
             assert link.command("hold", {})["ok"]
             link.wait_for(lambda s: len(health) > 0, timeout_s=3.0)
-            assert health[-1]["node"] == "sim" and health[-1]["rtf"] > 0.9
+            # the health report carries the real-time factor; the gate on it (>= 0.95 under a
+            # flood) is test_sim_hostile's, this only checks the pacing is roughly there
+            figures.record("health_rtf", health[-1]["rtf"], "", "> 0.5")
+            assert health[-1]["node"] == "sim" and health[-1]["rtf"] > 0.5
 
         # the daemon went away; a new one connects, restarts its numbering and is obeyed
         time.sleep(0.3)  # longer than the deadman: a new stream may start again at seq 1

@@ -126,7 +126,7 @@ def test_the_reference_never_leaves_the_workspace() -> None:
     np.testing.assert_allclose(traj[-1, 0], [hi[0], lo[1], lo[2]], atol=1e-9)
 
 
-def test_brake_decelerates_at_the_acceleration_limit_then_holds() -> None:
+def test_brake_decelerates_at_the_braking_limit_then_holds() -> None:
     s = ReferenceShaper(CFG, DT)
     s.reset(np.array([0.3, 0.0, 0.4]))
     _run_shaper(s, np.array([0.8, 0.0, 0.4]), 150)  # up to speed
@@ -137,11 +137,13 @@ def test_brake_decelerates_at_the_acceleration_limit_then_holds() -> None:
         s.brake()
         speeds.append(float(np.linalg.norm(s.v)))
         accs.append(float(np.linalg.norm(s.a)))
-    assert max(accs) <= CFG.max_accel_mps2 + 1e-9
+    a_brake = CFG.brake_accel_fraction * CFG.max_accel_mps2
+    assert max(accs) <= a_brake + 1e-9
+    assert max(accs) >= a_brake - 1e-9
     speeds = np.array(speeds)
-    # at the limit: down to 5 % of the speed in v0/a_max plus the jerk-limited ramps, ...
+    # at the limit: down to 5 % of the speed in v0/a_brake plus the jerk-limited ramps, ...
     t_slow = (np.nonzero(speeds < 0.05 * v0)[0][0] + 1) * DT
-    assert t_slow <= v0 / CFG.max_accel_mps2 + 2 * CFG.max_accel_mps2 / CFG.max_jerk_mps3 + 0.01
+    assert t_slow <= v0 / a_brake + 2 * a_brake / CFG.max_jerk_mps3 + 0.01
     # ... then a soft landing, and a hold
     t_stop = (np.nonzero(speeds == 0.0)[0][0] + 1) * DT
     assert t_stop <= t_slow + 0.15

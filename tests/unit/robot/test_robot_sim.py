@@ -116,34 +116,36 @@ def test_20n_push_for_100ms_recovers_within_2mm_in_half_a_second(force, figures)
     assert t_back <= 0.5
 
 
-def test_deadman_decelerates_at_the_limit_and_holds(figures) -> None:
+@pytest.mark.parametrize("name", list(DIRECTIONS))
+def test_deadman_decelerates_within_the_limit_and_holds(name: str, figures) -> None:
     sim, drv = _settled()
     x0 = sim.x_ref.copy()
     t_stop = 0.55  # targets stop near peak speed (0.5 m/s at 0.5625 s)
-    tr = drv.move(x0 + LENGTH_M * DIRECTIONS["sideways"], DURATION_S, DOWN, settle_s=0.5,
+    tr = drv.move(x0 + LENGTH_M * DIRECTIONS[name], DURATION_S, DOWN, settle_s=0.5,
                   stop_after_s=t_stop)
     t = tr.t - tr.t[0]
     v_ref = np.diff(tr.x_ref, axis=0) / DT
     a_ref = np.linalg.norm(np.diff(v_ref, axis=0), axis=1) / DT
     v_tcp = np.diff(tr.x_tcp, axis=0) / DT
-    win = 10  # 10 ms means: the TCP's acceleration without the contact-free step noise
-    v_tcp_mean = np.convolve(np.linalg.norm(v_tcp, axis=1), np.ones(win) / win, "valid")
-    a_tcp = np.abs(np.diff(v_tcp_mean)) / DT
+    box = np.ones(10) / 10  # 10 ms means of the velocity: no 1 ms integration ripple
+    v_tcp_mean = np.stack([np.convolve(v_tcp[:, i], box, "valid") for i in range(3)], axis=1)
+    a_tcp = np.linalg.norm(np.diff(v_tcp_mean, axis=0), axis=1) / DT
     t_dead = t_stop + CFG.deadman_s
     braking = t[2:] > t_dead
-    figures.record("deadman_speed_at_trigger", np.linalg.norm(v_ref[int(t_dead / DT)]), "m/s")
-    figures.record("deadman_ref_decel_peak", a_ref[braking].max(), "m/s²",
-                   f"<= {CFG.max_accel_mps2}")
-    figures.record("deadman_tcp_decel_peak", a_tcp.max(), "m/s²",
-                   f"<= 1.1 × {CFG.max_accel_mps2}")
+    tag = f"deadman_{name}"
+    a_brake = CFG.brake_accel_fraction * CFG.max_accel_mps2
+    figures.record(f"{tag}_speed_at_trigger", np.linalg.norm(v_ref[int(t_dead / DT)]), "m/s")
+    figures.record(f"{tag}_ref_decel_peak", a_ref[braking].max(), "m/s²", f"<= {a_brake:g}")
+    figures.record(f"{tag}_tcp_decel_peak", a_tcp.max(), "m/s²", f"<= {CFG.max_accel_mps2}")
     assert np.linalg.norm(v_ref[int(t_dead / DT) - 5]) > 0.45  # it was still moving fast
-    assert a_ref.max() <= CFG.max_accel_mps2 + 1e-6  # the commanded deceleration
-    assert a_tcp.max() <= 1.1 * CFG.max_accel_mps2  # and the arm, tracking it
+    assert a_ref.max() <= a_brake + 1e-6  # the commanded deceleration
+    assert a_ref[braking].max() >= a_brake - 1e-6  # at the braking limit
+    assert a_tcp.max() <= CFG.max_accel_mps2  # and the arm's own, tracking it
     assert sim.holding
     # 1 s after the stream stopped: moved < 1 mm over the last 0.5 s
     last = (t >= t_stop + 0.5) & (t <= t_stop + 1.0)
     moved = float(np.linalg.norm(np.ptp(tr.x_tcp[last], axis=0)))
-    figures.record("deadman_moved_last_half_second", moved * 1e3, "mm", "< 1")
+    figures.record(f"{tag}_moved_last_0.5s", moved * 1e3, "mm", "< 1")
     assert moved < 0.001
 
 

@@ -81,3 +81,17 @@ def test_unknown_pocketsphinx_threshold_key(tmp_path) -> None:
 def test_microphone_that_cannot_open_is_a_device_error() -> None:
     with pytest.raises(DeviceError, match="microphone"):
         open_voice("mic:lfd-no-such-device", _cfg())
+
+
+def test_worker_thread_delivers_events_and_errors(tmp_path) -> None:
+    tr = tmp_path / "t.csv"
+    tr.write_text("t,word\n1.0,grasp\n2.5,release\n")
+    got: list = []
+    open_voice(str(tr), _cfg()).start_thread(got.append).join(5)
+    assert [e.word for e in got] == ["grasp", "release"]
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,word\n1.0,grasp\n")
+    s = open_voice(str(bad), _cfg())
+    errors: list = []
+    s.start_thread(lambda ev: 1 / 0, errors.append).join(5)
+    assert len(errors) == 1 and isinstance(errors[0], ZeroDivisionError)

@@ -1,0 +1,104 @@
+"""`lfd-daemon synth`: a synthetic RGB-D + audio recording with ground truth.
+
+A real hand photo is composited onto a textured scene along a pick-and-place path, with depth
+noise, flying pixels, holes, fingertip depth dropouts, misregistered depth and no-hand
+episodes, and keywords spoken inside other speech. `--out` may be given twice (a bundle
+directory and a `.db3`): both are written from one rendering, so they hold the same frames.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import math
+from pathlib import Path
+
+from lfd_daemon.errors import InputError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("synth", help="a synthetic RGB-D + audio recording with ground truth",
+                       description=__doc__)
+    p.add_argument("--photo", required=True, type=Path,
+                   help="a hand photo on a plain background (annotations.json beside it is used)")
+    p.add_argument("--out", required=True, action="append", type=Path, metavar="PATH",
+                   help="a bundle directory, or X.db3 (sidecars X.wav, X.transcript.csv, "
+                        "X.truth.json); repeat for both")
+    p.add_argument("--seed", type=int, default=0, help="fixes everything (default 0)")
+    p.add_argument("--config", help="TOML file merged over configs/default.toml ([synth])")
+    p.add_argument("--duration", type=float, metavar="S", help="keep only the first S seconds")
+    p.add_argument("--distance", type=float, metavar="M", help="typical hand depth (m)")
+    p.add_argument("--cycles", type=int, help="pick-and-place cycles")
+    p.add_argument("--fps", type=float, help="frame rate")
+    p.add_argument("--size", metavar="WxH", help="image size in pixels, e.g. 424x240")
+    p.add_argument("--hand-size", type=float, metavar="M",
+                   help="wrist → middle MCP in metres (default: [tracking] hand_size_m)")
+    p.add_argument("--no-audio", action="store_true", help="no audio.wav or transcript")
+    p.set_defaults(func=run)
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size wants WxH in pixels, got {text!r}") from None
+    return w, h
+
+
+def _positive(name: str, v: float | None) -> None:
+    if v is not None and not (math.isfinite(v) and v > 0):
+        raise InputError(f"--{name} must be a positive number, got {v}")
+
+
+def _outputs(outs: list[Path]) -> list[Path]:
+    db3 = [o for o in outs if o.suffix == ".db3"]
+    bundles = [o for o in outs if o.suffix != ".db3"]
+    if len(db3) > 1 or len(bundles) > 1:
+        raise InputError("--out: at most one bundle directory and one .db3")
+    for o in bundles:
+        if o.exists() and not o.is_dir():
+            raise InputError(f"--out {o}: exists and is not a directory")
+    for o in db3:
+        if o.is_dir():
+            raise InputError(f"--out {o}: is a directory")
+    return outs
+
+
+def run(args: argparse.Namespace) -> int:
+    from lfd_daemon.config import load_config
+    from lfd_daemon.synth.generate import SynthSpec, plan, write
+
+    cfg = load_config(args.config)
+    for name in ("duration", "distance", "fps", "hand_size"):
+        _positive(name.replace("_", "-"), getattr(args, name))
+    over: dict = {}
+    if args.distance is not None:
+        over["distance_m"] = args.distance
+    if args.cycles is not None:
+        over["cycles"] = args.cycles
+    if args.fps is not None:
+        over["fps"] = args.fps
+    if args.size is not None:
+        over["width"], over["height"] = _size(args.size)
+    synth_cfg = dataclasses.replace(cfg.synth, **over)
+    outs = _outputs(args.out)
+    if not args.photo.is_file():
+        raise InputError(f"--photo {args.photo}: no such file")
+    hand = cfg.tracking.hand_size_m if args.hand_size is None else args.hand_size
+    syn = plan(SynthSpec(args.photo, synth_cfg, hand, args.seed, args.duration,
+                         audio=not args.no_audio))
+    if not syn.truth["photo"]["index_tip_visible"]:
+        logging.getLogger("lfd-daemon.synth").warning(
+            "%s: the index fingertip is hidden in this photo; the truth still follows its "
+            "annotated landmark", args.photo.name)
+    files = write(syn, outs)
+    eps = syn.truth["episodes"]
+    print(f"{len(syn.t)} frames ({syn.t[-1]:.1f} s, {synth_cfg.width}x{synth_cfg.height} @ "
+          f"{synth_cfg.fps:g} fps), hand {hand * 100:.1f} cm from {args.photo.name}, seed "
+          f"{args.seed}; episodes: " + ", ".join(f"{len(v)} {k}" for k, v in eps.items())
+          + " → " + ", ".join(str(o) for o in outs))
+    for f in files:
+        if f.suffix == ".json" and f.name.endswith("truth.json"):
+            print(f"truth: {f}")
+    return 0

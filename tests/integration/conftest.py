@@ -1,0 +1,41 @@
+"""Synthetic recordings shared by the integration tests of one session (MediaPipe is the
+expensive part: each recording is made and processed once)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from lfd_daemon.cli import main
+
+SYNTHETIC = {  # name: photo, seed, cycles
+    "one": ("11k_f_dorsal_open.jpg", 3, 1),
+    "two": ("11k_m_palmar_open.jpg", 4, 2),
+}
+
+
+@pytest.fixture(scope="session")
+def synthetic(shared, tmp_path_factory) -> dict[str, Path]:
+    """`.db3` recordings made by `lfd-daemon synth`, with their sidecars."""
+    out = {}
+    for name, (photo, seed, cycles) in SYNTHETIC.items():
+        path = tmp_path_factory.mktemp(f"syn_{name}") / f"{name}.db3"
+        rc = main(["synth", "--photo", str(shared / "photos" / photo), "--out", str(path),
+                   "--seed", str(seed), "--cycles", str(cycles)])
+        assert rc == 0
+        out[name] = path
+    return out
+
+
+@pytest.fixture(scope="session")
+def synthetic_runs(synthetic, tmp_path_factory) -> dict[tuple[str, str], Path]:
+    """Each recording processed with its transcript and with its own audio (pocketsphinx)."""
+    runs = {}
+    for name, rec in synthetic.items():
+        for voice, argv in (("transcript", ["--voice", str(rec.with_suffix(".transcript.csv"))]),
+                            ("audio", [])):
+            out = tmp_path_factory.mktemp(f"run_{name}_{voice}")
+            assert main(["process", "--source", str(rec), *argv, "--out", str(out)]) == 0
+            runs[name, voice] = out
+    return runs
