@@ -77,12 +77,18 @@ def _open(spec: str, cam: CameraConfig, intrinsics: Intrinsics | None, fps: floa
 
 
 def _sidecars(src: FrameSource, path: Path) -> None:
-    """A `.db3` made by `synth` carries its audio, transcript and truth beside it as `X.*`."""
+    """A `.db3` made by `synth` carries its audio, transcript and truth beside it as `X.*`,
+    and in `X.meta.json` what a bundle's meta.json would say of the audio (docs/bundle.md)."""
     for attr, candidate in (("audio_path", path.with_suffix(".wav")),
                             ("transcript_path", path.with_suffix(".transcript.csv")),
                             ("truth_path", path.with_suffix(".truth.json"))):
         if candidate.is_file():
             setattr(src, attr, candidate)
+    meta = path.with_suffix(".meta.json")
+    if meta.is_file():
+        from lfd_daemon.sources.bundle import read_sidecar_meta
+
+        src.audio_offset_s = read_sidecar_meta(meta)["audio_offset_s"]
 
 
 __all__ = ["FrameSource", "open_source", "SPECS"]

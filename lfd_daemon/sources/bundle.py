@@ -126,6 +126,28 @@ def read_meta(root: Path) -> dict[str, Any]:
     return meta
 
 
+SIDECAR_FORMAT = "lfd-db3-sidecar"
+
+
+def sidecar_meta(audio_offset_s: float, generator: str) -> dict[str, Any]:
+    """`X.meta.json` beside `X.db3`: the audio clock a `.db3` cannot hold itself."""
+    return {"format": SIDECAR_FORMAT, "version": VERSION, "audio_offset_s": audio_offset_s,
+            "generator": generator}
+
+
+def read_sidecar_meta(path: Path) -> dict[str, Any]:
+    try:
+        meta = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise InputError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(meta, dict) or meta.get("format") != SIDECAR_FORMAT:
+        raise InputError(f"{path}: 'format' must be {SIDECAR_FORMAT!r}")
+    v = meta.get("audio_offset_s", 0.0)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise InputError(f"{path}: 'audio_offset_s' must be a number, got {v!r}")
+    return {**meta, "audio_offset_s": float(v)}
+
+
 class BundleSource(FrameSource):
     """Stream a bundle: colour and depth videos in step, timestamps from `timestamps.csv`."""
 

@@ -263,7 +263,8 @@ def sidecars(recording: Path) -> dict[str, Path]:
     """Files written with a recording: inside a bundle, or beside `X.db3` as `X.*`."""
     if recording.suffix == ".db3":
         return {"truth": tr.truth_path(recording), "audio": recording.with_suffix(".wav"),
-                "transcript": recording.with_suffix(".transcript.csv")}
+                "transcript": recording.with_suffix(".transcript.csv"),
+                "meta": recording.with_suffix(".meta.json")}
     return {"truth": recording / "truth.json", "audio": recording / "audio.wav",
             "transcript": recording / "transcript.csv"}
 
@@ -271,7 +272,8 @@ def sidecars(recording: Path) -> dict[str, Path]:
 def write(syn: Synthetic, outs: list[Path]) -> list[Path]:
     """Write the recording to each of `outs` (at most one bundle directory and one `.db3`)
     from one rendering, each with its truth and audio; returns every file written."""
-    from lfd_daemon.sources.bundle import BundleWriter
+    from lfd_daemon.files import atomic_write_json
+    from lfd_daemon.sources.bundle import BundleWriter, sidecar_meta
     from lfd_daemon.sources.rs_writer import write_db3
 
     fps, k = syn.spec.cfg.fps, syn.intrinsics
@@ -303,6 +305,9 @@ def write(syn: Synthetic, outs: list[Path]) -> list[Path]:
             write_wav(files["audio"], syn.soundtrack.pcm)
             write_transcript(files["transcript"], syn.soundtrack)
             written += [files["audio"], files["transcript"]]
+            if "meta" in files:  # a .db3 keeps the audio clock in X.meta.json
+                atomic_write_json(files["meta"], sidecar_meta(offset, GENERATOR))
+                written.append(files["meta"])
         tr.dump(syn.truth, files["truth"])
         written += [out, files["truth"]]
     return written

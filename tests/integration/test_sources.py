@@ -145,3 +145,18 @@ def test_bag_with_bad_header(tmp_path):
     bad.write_bytes(b"not a bag at all")
     with pytest.raises(InputError, match="not a ROS bag"):
         open_source(str(bad), CAM)
+
+
+def test_db3_sidecars_carry_audio_clock(db3, tmp_path):
+    import shutil
+
+    rec = tmp_path / "rec.db3"
+    shutil.copy(db3, rec)
+    (tmp_path / "rec.wav").write_bytes(b"")
+    (tmp_path / "rec.meta.json").write_text(
+        '{"format": "lfd-db3-sidecar", "version": 1, "audio_offset_s": -0.25}')
+    with open_source(str(rec), CAM) as src:
+        assert src.audio_path == tmp_path / "rec.wav" and src.audio_offset_s == -0.25
+    (tmp_path / "rec.meta.json").write_text('{"format": "lfd-db3-sidecar", "audio_offset_s": "x"}')
+    with pytest.raises(InputError, match="rec.meta.json"):
+        open_source(str(rec), CAM)
