@@ -199,7 +199,7 @@ class VoiceConfig:
     vosk_partial_hold_s: float = 0.1  # a keyword partial stable this long ends the utterance
     # per form or form(n), its n-th pronunciation; 0 = off (calibrated, voice/calibrate.py)
     pocketsphinx_thresholds: dict[str, float] = field(default_factory=lambda: {
-        "grasp": 1e-15, "grasp(2)": 1e-20, "grasp(3)": 0.0, "grasp(4)": 0.01, "grasp(5)": 1e-10,
+        "grasp": 1e-15, "grasp(2)": 1e-10, "grasp(3)": 1e-10, "grasp(4)": 0.0, "grasp(5)": 1e-5,
         "release": 0.0, "release(2)": 0.1})
     pocketsphinx_pronunciations: dict[str, tuple[str, ...]] = field(  # beyond CMUdict's
         default_factory=lambda: {

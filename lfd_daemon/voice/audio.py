@@ -40,10 +40,6 @@ class WavInfo:
     dtype: str
     n_frames: int
 
-    @property
-    def duration_s(self) -> float:
-        return self.n_frames / self.rate_hz
-
 
 def _open_wav(path: Path) -> tuple[WavInfo, np.ndarray]:
     try:
@@ -63,10 +59,6 @@ def _open_wav(path: Path) -> tuple[WavInfo, np.ndarray]:
     if rate <= 0 or data.shape[1] == 0:
         raise InputError(f"{path}: no audio (rate {rate} Hz, {data.shape[1]} channels)")
     return WavInfo(path, int(rate), int(data.shape[1]), str(data.dtype), len(data)), data
-
-
-def wav_info(path: str | Path) -> WavInfo:
-    return _open_wav(Path(path))[0]
 
 
 def to_float(block: np.ndarray) -> np.ndarray:

@@ -68,8 +68,10 @@ def engine_name(vc: VoiceConfig) -> str:
     return name
 
 
-def make_spotter(vc: VoiceConfig, engine: str | None = None) -> KeywordSpotter:
-    """The configured audio engine, loaded and checked (model, vocabulary, dictionary)."""
+def make_spotter(vc: VoiceConfig, engine: str | None = None, vosk_model: object | None = None
+                 ) -> KeywordSpotter:
+    """The configured audio engine, loaded and checked (model, vocabulary, dictionary);
+    `vosk_model` reuses an already loaded `vosk.Model`."""
     _check(vc)
     kws = keyword_set(vc)
     engine = engine or engine_name(vc)
@@ -78,7 +80,7 @@ def make_spotter(vc: VoiceConfig, engine: str | None = None) -> KeywordSpotter:
 
         return VoskSpotter(kws, expand(vc.vosk_model) if vc.vosk_model else "",
                            vc.vosk_fillers.get(vc.language, ()), vc.vosk_partial_hold_s,
-                           vc.debounce_s, vc.min_conf)
+                           vc.debounce_s, vc.min_conf, model=vosk_model)
     if engine == "pocketsphinx":
         from lfd_daemon.voice.engine_pocketsphinx import PocketsphinxSpotter
 
@@ -161,14 +163,18 @@ class VoiceStream:
         self.close()
 
 
+def _same_file(a: Path | None, b: Path | None) -> bool:
+    return a is not None and b is not None and a.expanduser().resolve() == Path(b).resolve()
+
+
 def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = None,
                bundle_transcript_path: Path | None = None, audio_offset_s: float = 0.0
                ) -> VoiceStream:
     """The voice events of a run, on the run clock.
 
-    `spec` is `--voice` (None: the bundle's own audio or transcript). A WAV's sample 0 is at
-    run time `audio_offset_s` (the bundle's `meta.json` value for its own audio; pass 0 for
-    an unrelated file); a transcript's times are used as they are; a microphone is on
+    `spec` is `--voice` (None: the bundle's own audio or transcript). The bundle's audio
+    starts at run time `audio_offset_s` (its `meta.json`), also when given as `--voice`;
+    any other WAV at 0; a transcript's times are used as they are; a microphone is on
     `time.monotonic()`. Iterating yields events as the audio is consumed (a file streams as
     fast as the engine runs; events come within about a second of their onset, in order
     of emission); a microphone's stream ends at `close()`.
@@ -187,6 +193,8 @@ def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = N
             vs = VoiceSpec("wav", Path(bundle_audio_path))
     else:
         vs = parse_spec(spec)
+        if vs.kind == "wav" and not _same_file(vs.path, bundle_audio_path):
+            audio_offset_s = 0.0  # the offset belongs to the bundle's own audio only
     kws = keyword_set(vc)
     if vs.kind == "none":
         log.info("voice: none")

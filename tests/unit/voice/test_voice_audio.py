@@ -12,7 +12,7 @@ from scipy.signal import resample_poly
 
 from lfd_daemon.errors import InputError
 from lfd_daemon.voice import audio
-from lfd_daemon.voice.audio import wav_chunks, wav_info
+from lfd_daemon.voice.audio import wav_chunks
 
 
 def _tone(fs: int, dur_s: float) -> np.ndarray:
@@ -51,9 +51,9 @@ def test_conversion_matches_whole_file_resampling(tmp_path, monkeypatch, caplog,
     assert pcm.dtype == np.int16 and len(pcm) == len(ref)
     assert np.max(np.abs(pcm - np.round(ref))) <= 1  # the same as one call on the whole file
     assert starts[0] == -0.25 and np.allclose(np.diff(starts), 0.1)
-    converted = any("→ 16000 Hz mono" in r.getMessage() for r in caplog.records)
+    said = f"{fs} Hz, {channels} channel(s), {kind} → 16000 Hz mono"
+    converted = any(said in r.getMessage() for r in caplog.records)
     assert converted == (fs != 16000 or channels != 1 or kind != "int16")
-    assert wav_info(path).rate_hz == fs and wav_info(path).channels == channels
 
 
 def test_level_is_kept_across_sample_types() -> None:

@@ -95,3 +95,21 @@ def test_worker_thread_delivers_events_and_errors(tmp_path) -> None:
     errors: list = []
     s.start_thread(lambda ev: 1 / 0, errors.append).join(5)
     assert len(errors) == 1 and isinstance(errors[0], ZeroDivisionError)
+
+
+def test_audio_offset_applies_to_the_bundles_own_audio_only(tmp_path, monkeypatch) -> None:
+    import numpy as np
+    from scipy.io import wavfile
+
+    from lfd_daemon.voice import stream
+
+    wav, other = tmp_path / "audio.wav", tmp_path / "other.wav"
+    for p in (wav, other):
+        wavfile.write(p, 16000, np.zeros(1600, np.int16))
+    seen = []
+    real = stream.wav_chunks
+    monkeypatch.setattr(stream, "wav_chunks",
+                        lambda path, t0, chunk_s: seen.append(t0) or real(path, t0, chunk_s))
+    for spec in (None, str(wav), str(other)):
+        list(open_voice(spec, _cfg(), wav, None, audio_offset_s=-0.3))
+    assert seen == [-0.3, -0.3, 0.0]
