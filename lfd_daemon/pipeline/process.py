@@ -126,14 +126,13 @@ def _accuracy(truth_path: Path | None, out: Path) -> dict | None:
     from lfd_daemon.pipeline.runfiles import read_trajectory
     from lfd_daemon.synth.truth import load_truth
 
-    truth = load_truth(truth_path)
-    traj = read_trajectory(out / "trajectory.csv")
-    try:
+    try:  # the run files are written by now: a bad truth file costs only these figures
+        truth = load_truth(truth_path)
+        traj = read_trajectory(out / "trajectory.csv")
         return tip_accuracy(traj[:, 0], traj[:, 1:4], traj[:, 7] == 1, truth.t, truth.tip_xyz,
                             truth.hand_visible)
-    except ValueError:
-        log.warning("%s does not match this recording's frames; no accuracy figures",
-                    truth_path)
+    except (ValueError, InputError) as e:
+        log.warning("%s: no accuracy figures (%s)", truth_path, e)
         return None
 
 
