@@ -1,6 +1,7 @@
 """Logs a run to Rerun under DESIGN.md's entity paths, on the `time` and `frame` timelines.
 
-Images are JPEG-encoded and depth decimated (rate and size) so a run file stays small.
+Images are JPEG-encoded and depth decimated in time (`rerun.depth_hz`) so a run file stays
+small.
 """
 
 from __future__ import annotations
@@ -84,8 +85,10 @@ class RunLogger:
                                                      media_type="image/jpeg"))
         if frame.depth is not None and frame.t - self._t_depth >= 1.0 / self.cfg.depth_hz - 1e-6:
             self._t_depth = frame.t
-            d = frame.depth[::2, ::2]
-            rec.log(paths.DEPTH, rr.DepthImage((d * 1000).astype(np.uint16), meter=1000.0))
+            # decimated in time only: a half-size image under the colour pinhole would be drawn
+            # over a quarter of the camera view (and projected wrongly in 3-D)
+            mm = np.rint(frame.depth * 1000.0).astype(np.uint16)
+            rec.log(paths.DEPTH, rr.DepthImage(mm, meter=1000.0))
         if obs.detected:
             kp = np.arange(21)
             rec.log(paths.LANDMARKS2D, rr.Points2D(obs.px, class_ids=0, keypoint_ids=kp))
