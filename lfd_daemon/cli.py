@@ -25,6 +25,7 @@ COMMANDS = (
     "execute",
     "synth",
     "models",
+    "run",
 )
 
 PROG = "lfd-daemon"

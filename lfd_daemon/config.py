@@ -7,6 +7,7 @@ naming the key and the valid keys or values. Environment variables override path
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import tomllib
 import types
@@ -14,6 +15,8 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
+
+import numpy as np
 
 from lfd_daemon.errors import ConfigError
 
@@ -276,6 +279,8 @@ def _check(key: str, value: Any, tp: Any) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{key} = {value!r}: expected a number")
+        if not math.isfinite(value):  # TOML allows nan and inf; no setting means them
+            raise ConfigError(f"{key} = {value!r}: expected a finite number")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -317,12 +322,49 @@ def config_from_dict(data: dict[str, Any]) -> Config:
     return cfg
 
 
+# (section, key): (low, high, low inclusive); values outside are refused before anything opens
+_RANGES: dict[tuple[str, str], tuple[float, float, bool]] = {
+    **{("camera", k): (0.0, math.inf, False) for k in ("hfov_deg", "fps", "max_depth_m")},
+    ("camera", "width"): (1, math.inf, True), ("camera", "height"): (1, math.inf, True),
+    ("tracking", "model_complexity"): (0, 1, True),
+    ("tracking", "min_detection_confidence"): (0.0, 1.0, True),
+    ("tracking", "min_tracking_confidence"): (0.0, 1.0, True),
+    **{("tracking", k): (0.0, math.inf, False)
+       for k in ("hand_size_m", "depth_band_m", "outlier_m")},
+    ("tracking", "depth_percentile"): (0.0, 100.0, True),
+    ("tracking", "tip_fraction"): (0.0, 1.0, True),
+    **{("kalman", k): (0.0, math.inf, False)
+       for k in ("accel_std", "meas_std_m", "other_landmarks_std_m", "gate_chi2", "max_coast_s",
+                 "init_vel_std_mps", "reinit_s")},
+    **{("segmentation", k): (0.0, math.inf, False)
+       for k in ("smooth_accel_std", "smooth_meas_std_m", "max_gap_s", "max_window_s")},
+    ("skills", "n_weights"): (2, math.inf, True),
+    **{("skills", k): (0.0, math.inf, False)
+       for k in ("alpha_y", "beta_y", "dt_s", "min_duration_s")},
+    ("skills", "ridge"): (0.0, math.inf, True),
+    ("rerun", "jpeg_quality"): (1, 100, True),
+    **{("rerun", k): (0.0, math.inf, False) for k in ("depth_hz", "image_hz")},
+    **{("zenoh", k): (0.0, math.inf, False) for k in ("state_hz", "health_hz")},
+    **{("voice", k): (0.0, math.inf, False) for k in ("debounce_s", "chunk_s")},
+}
+
+
 def _validate(cfg: Config) -> None:
-    T = cfg.calibration.T_base_camera
-    if len(T) != 4 or any(len(r) != 4 for r in T):
+    for (section, key), (lo, hi, closed) in _RANGES.items():
+        value = getattr(getattr(cfg, section), key)
+        if not ((lo <= value if closed else lo < value) and value <= hi):
+            low = f"[{lo:g}" if closed else f"({lo:g}"
+            raise ConfigError(f"{section}.{key} = {value!r}: must be in {low}, {hi:g}]")
+    T = np.asarray(cfg.calibration.T_base_camera, dtype=float)
+    if T.shape != (4, 4):
         raise ConfigError("calibration.T_base_camera must be a 4×4 matrix")
-    if cfg.camera.max_depth_m <= 0:
-        raise ConfigError("camera.max_depth_m must be positive")
+    R = T[:3, :3]
+    if (not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            or np.linalg.det(R) < 0):
+        raise ConfigError("calibration.T_base_camera must be a rigid transform: a rotation "
+                          "(orthonormal, det +1), a translation, last row 0 0 0 1")
+    if cfg.skills.n_samples < cfg.skills.min_samples:
+        raise ConfigError("skills.n_samples must be at least skills.min_samples")
     if not 1 <= cfg.tracking.max_num_hands <= 4:
         raise ConfigError("tracking.max_num_hands must be 1..4")
     if cfg.kalman.reinit_frames < 1:

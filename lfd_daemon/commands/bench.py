@@ -6,6 +6,8 @@ import argparse
 import importlib
 from pathlib import Path
 
+from lfd_daemon.errors import InputError
+
 AREAS = ("pipeline", "filtering", "segmentation", "skills", "robot", "transport", "voice")
 
 
@@ -17,13 +19,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.json is not None and not args.json.parent.is_dir():
+        raise InputError(f"--json {args.json}: its directory does not exist")
     results: dict[str, dict[str, float]] = {}
     for area in args.only or AREAS:
-        try:
-            mod = importlib.import_module(f"lfd_daemon.{area}.bench")
-        except ModuleNotFoundError:
-            continue
-        figures = mod.run_benchmarks()
+        figures = importlib.import_module(f"lfd_daemon.{area}.bench").run_benchmarks()
         results[area] = figures
         for name, value in figures.items():
             print(f"{area:<13} {name:<36} {value:>12.4g}", flush=True)

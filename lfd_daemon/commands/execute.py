@@ -40,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = load_config(args.config)
     pick, place = _xyz(args.pick, "--pick"), _xyz(args.place, "--place")
-    s = execute(cfg, args.skills, pick, place, args.out, fast=args.fast, robot=args.robot)
+    s = execute(cfg, args.skills, pick, place, args.out, fast=args.fast, robot=args.robot,
+                config_path=args.config)
     print(f"gripper closed {s['close_error_m'] * 1e3:.1f} mm from the pick point, opened "
           f"{s['open_error_m'] * 1e3:.1f} mm from the place point; object "
           f"{s['object_error_m'] * 1e3:.1f} mm from the place point → {args.out}")

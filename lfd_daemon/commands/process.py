@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from lfd_daemon.errors import InputError
@@ -14,9 +15,16 @@ def parse_intrinsics(text: str) -> tuple[float, float, float, float]:
         fx, fy, cx, cy = (float(v) for v in text.split(","))
     except ValueError:
         raise InputError(f"--intrinsics wants FX,FY,CX,CY, got {text!r}") from None
+    if not all(math.isfinite(v) for v in (fx, fy, cx, cy)):
+        raise InputError(f"--intrinsics wants finite numbers, got {text!r}")
     if fx <= 0 or fy <= 0:
         raise InputError("--intrinsics: focal lengths must be positive")
     return fx, fy, cx, cy
+
+
+def positive(name: str, value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise InputError(f"{name} must be a positive number, got {value}")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -41,8 +49,8 @@ def run(args: argparse.Namespace) -> int:
     if args.intrinsics:
         fx, fy, cx, cy = parse_intrinsics(args.intrinsics)
         intr = Intrinsics(fx, fy, cx, cy, 0, 0)
-    if args.max_depth is not None and args.max_depth <= 0:
-        raise InputError("--max-depth must be positive")
+    positive("--max-depth", args.max_depth)
+    positive("--fps", args.fps)
     from lfd_daemon.pipeline.process import process
 
     s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
@@ -62,14 +70,17 @@ def figures_table(s: dict) -> str:
     rows += [(f"latency {k}", f"p50 {v['p50_ms']:.1f} ms, p99 {v['p99_ms']:.1f} ms")
              for k, v in s["latency"].items()]
     acc = s.get("accuracy")
-    if acc:
+    if acc and acc["median_mm"] is None:
+        rows.append(("tip error vs truth", "n/a (no valid frame with the hand in view)"))
+    elif acc:
         rows.append(("tip error vs truth", f"median {acc['median_mm']:.1f} mm, "
                      f"p95 {acc['p95_mm']:.1f} mm, valid in view {acc['valid_in_view']:.1%}"))
     rows.append(("voice events", f"{s['voice_events']}"))
     rows.append(("segments", ", ".join(f"{k} {v}" for k, v in s["segments"].items()) or "none"))
     for name, sk in s["skills"].items():
+        rmse = sk["reproduction_rmse_m"]
         rows.append((f"skill {name}", f"{sk['demonstrations']} demonstration(s), reproduction "
-                     f"RMSE {sk['reproduction_rmse_m'] * 1e3:.2f} mm"))
+                     + ("RMSE n/a" if rmse is None else f"RMSE {rmse * 1e3:.2f} mm")))
     if s["notices"]:
         rows.append(("notices", ", ".join(f"{k} {v}" for k, v in s["notices"].items())))
     w = max(len(k) for k, _ in rows)

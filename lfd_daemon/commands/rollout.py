@@ -37,6 +37,9 @@ def _vector(name: str, text: str) -> tuple[float, float, float]:
     return v  # type: ignore[return-value]
 
 
+MAX_DURATION_S = 60.0  # a 1 kHz rollout of this holds 60,000 samples; a motion is seconds long
+
+
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
@@ -52,8 +55,9 @@ def run(args: argparse.Namespace) -> int:
             duration = float(args.duration)
         except ValueError:
             raise InputError(f"--duration {args.duration!r}: expected seconds") from None
-        if not (math.isfinite(duration) and duration > 0.0):
-            raise InputError(f"--duration {args.duration!r}: expected a positive duration")
+        if not (math.isfinite(duration) and 0.0 < duration <= MAX_DURATION_S):
+            raise InputError(f"--duration {args.duration!r}: expected a duration in "
+                             f"(0, {MAX_DURATION_S:g}] s")
     if args.skill not in DMP_SKILLS:
         raise InputError(f"--skill {args.skill!r}: valid are {', '.join(DMP_SKILLS)}")
     out = Path(args.out)

@@ -35,10 +35,6 @@ class Plan:
     width: np.ndarray  # (n,)
     phase: np.ndarray  # (n,) labels
 
-    def phase_span(self, label: str) -> tuple[float, float]:
-        idx = np.flatnonzero(self.phase == label)
-        return float(self.t[idx[0]]), float(self.t[idx[-1]])
-
 
 def move_goal(task: TaskModel, pick: np.ndarray, place: np.ndarray) -> tuple[np.ndarray, ...]:
     """The move skill's goal and goal velocity for a new pick→place."""

@@ -71,7 +71,7 @@ class _InProcess:
 
 
 class _OverZenoh:
-    def __init__(self, cfg: Config, robot: str | None) -> None:
+    def __init__(self, cfg: Config, robot: str | None, config_path: str | None) -> None:
         from lfd_daemon.transport.keys import Keys
         from lfd_daemon.transport.link import RobotLink, wait_alive
         from lfd_daemon.transport.session import open_session, session_config
@@ -85,7 +85,7 @@ class _OverZenoh:
             self.session.close()
             endpoint = free_tcp_endpoint()
             log.info("no running sim for robot %s; starting one on %s", zc.robot, endpoint)
-            self.proc = SimProcess(listen=endpoint, robot=zc.robot)
+            self.proc = SimProcess(listen=endpoint, robot=zc.robot, config=config_path)
             self.proc.start()
             zc = dataclasses.replace(zc, connect=(endpoint,))
             self.session = open_session(session_config(zc, "node"))
@@ -137,14 +137,20 @@ def _targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float,
 
 
 def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out: Path, *,
-            fast: bool = False, robot: str | None = None) -> dict:
+            fast: bool = False, robot: str | None = None, config_path: str | None = None) -> dict:
+    """`config_path` is handed to a sim this starts, so both run on the same settings."""
+    lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
+    for name, p in (("--pick", pick), ("--place", place)):
+        if np.any(p < lo) or np.any(p > hi):
+            raise InputError(f"{name} {p.tolist()} is outside the robot's workspace "
+                             f"{lo.tolist()} .. {hi.tolist()} (robot.workspace_min_m/max_m)")
     task = TaskModel.load(skills)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
-    bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot)
+    bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
     rec = open_recording(out / "run.rrd")
     rows: list[list] = []
     try:

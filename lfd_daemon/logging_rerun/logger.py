@@ -6,6 +6,7 @@ small.
 
 from __future__ import annotations
 
+import bisect
 import uuid
 from pathlib import Path
 
@@ -52,6 +53,8 @@ class RunLogger:
         self._t_depth = -np.inf
         self._t_image = -np.inf
         self._pinhole: Intrinsics | None = None
+        self._frame_t: list[float] = []  # times and indices of logged frames, for `at`
+        self._frame_i: list[int] = []
 
     def log_static(self, T_base_cam: np.ndarray) -> None:
         rec = self.rec
@@ -63,6 +66,16 @@ class RunLogger:
 
     def _time(self, index: int, t: float) -> None:
         self.rec.set_time("frame", sequence=index)
+        self.rec.set_time("time", duration=t)
+        if not self._frame_t or t > self._frame_t[-1]:
+            self._frame_t.append(t)
+            self._frame_i.append(index)
+
+    def at(self, t: float) -> None:
+        """Both timelines at run time `t`: `frame` is the last frame logged at or before it, so
+        a voice event or segment logged late (at release) still sits where it happened."""
+        k = bisect.bisect_right(self._frame_t, t + 1e-9) - 1
+        self.rec.set_time("frame", sequence=self._frame_i[k] if k >= 0 else 0)
         self.rec.set_time("time", duration=t)
 
     def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
@@ -106,7 +119,7 @@ class RunLogger:
             rec.log(paths.TIP_FILTERED, rr.Clear(recursive=False))
 
     def log_voice(self, ev: VoiceEvent) -> None:
-        self.rec.set_time("time", duration=ev.t)
+        self.at(ev.t)
         self.rec.log(paths.VOICE_WORDS, rr.TextLog(
             f"{ev.word} ('{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
             level=rr.TextLogLevel.INFO))
@@ -114,7 +127,7 @@ class RunLogger:
     def log_segment(self, seg: Segment) -> None:
         color = _SEGMENT_COLORS[seg.label]
         path = f"{paths.SEGMENTS}/{seg.label}"
-        self.rec.set_time("time", duration=seg.t_start)
+        self.at(seg.t_start)
         if seg.discrete or seg.pos is None:
             self.rec.log(path, rr.TextLog(f"{seg.label} at {seg.t_start:.3f} s"))
             return

@@ -28,6 +28,10 @@ from lfd_daemon.skills.rerun_log import log_rollout
 log = logging.getLogger(__name__)
 
 
+def _finite_or_none(x: float | None) -> float | None:
+    return x if x is not None and np.isfinite(x) else None
+
+
 class TaskLearner:
     def __init__(self, cfg: Config, out: Path, logger: RunLogger, T_base_cam: np.ndarray) -> None:
         self.out, self.logger = out, logger
@@ -84,7 +88,8 @@ class TaskLearner:
         return {
             "voice_events": len(self.events),
             "segments": dict(Counter(s.label for s in self.segments)),
-            "skills": {name: {"demonstrations": s.count, "reproduction_rmse_m": rmse.get(name)}
+            "skills": {name: {"demonstrations": s.count,
+                              "reproduction_rmse_m": _finite_or_none(rmse.get(name))}
                        for name, s in self.task.skills.items() if s.count},
             "notices": dict(kinds),
         }
@@ -101,5 +106,6 @@ class TaskLearner:
             ro = skill.rollout(r.start, r.goal, r.duration_s, r.start_velocity, gv)
             seg = next((s for s in reversed(self.segments) if s.label == name), None)
             t0 = seg.t_start if seg is not None else 0.0
+            self.logger.at(t0)
             log_rollout(self.logger.rec, name, ro.t_s + t0, ro.pos,
                         None if demo is None else demo.pos)

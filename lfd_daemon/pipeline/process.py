@@ -6,8 +6,10 @@ flat) while MediaPipe and the pure stages run here; every stage is timed per fra
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
+import shutil
 import sys
 import threading
 import time
@@ -118,6 +120,14 @@ def _voice_events(voice: str | None, cfg: Config, src: FrameSource) -> list[Voic
     return sorted(events, key=lambda e: e.t_end)
 
 
+def _clear_previous_run(out: Path) -> None:
+    """A run directory holds one run: files a new run might not write must not survive."""
+    for name in ("summary.json", "segments.json", "voice.jsonl", "skills.json"):
+        (out / name).unlink(missing_ok=True)
+    if (out / "demos").is_dir():
+        shutil.rmtree(out / "demos")
+
+
 def _accuracy(truth_path: Path | None, out: Path) -> dict | None:
     """The filtered tip against the recording's ground truth, when it has one."""
     if truth_path is None:
@@ -152,9 +162,12 @@ def process(
     n = n_valid = n_detected = 0
     tip_depths: list[float] = []
     t_wall = time.monotonic()
-    with open_source(source, cfg.camera, intrinsics=intrinsics, fps=fps,
-                     max_depth_m=max_depth_m) as src, HandDetector(cfg.tracking) as detector:
-        events = _voice_events(voice, cfg, src)
+    with contextlib.ExitStack() as stack:
+        src = stack.enter_context(open_source(source, cfg.camera, intrinsics=intrinsics,
+                                              fps=fps, max_depth_m=max_depth_m))
+        events = _voice_events(voice, cfg, src)  # checked before MediaPipe loads
+        detector = stack.enter_context(HandDetector(cfg.tracking))
+        _clear_previous_run(out)  # only once the inputs are known to be good
         rec = open_recording(out / "run.rrd")
         logger = RunLogger(rec, cfg.rerun)
         logger.log_static(T_base_cam)

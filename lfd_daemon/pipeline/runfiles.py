@@ -22,10 +22,10 @@ class TrajectoryWriter:
 
     def write(self, s: HandState) -> None:
         if s.valid:
-            p, v = s.pos, s.vel
-            self._f.write(f"{s.t!r},{p[0]!r},{p[1]!r},{p[2]!r},{v[0]!r},{v[1]!r},{v[2]!r},1\n")
+            row = (float(s.t), *map(float, s.pos), *map(float, s.vel))  # repr: full precision
+            self._f.write(",".join(map(repr, row)) + ",1\n")
         else:
-            self._f.write(f"{s.t!r},nan,nan,nan,nan,nan,nan,0\n")
+            self._f.write(f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n")
 
     def close(self) -> None:
         self._f.close()

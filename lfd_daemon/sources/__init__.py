@@ -3,6 +3,7 @@ recording bundles and image folders (DESIGN.md, Command line: source specs)."""
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 from lfd_daemon.config import CameraConfig
@@ -10,6 +11,7 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Intrinsics
 from lfd_daemon.sources.base import FrameSource
 
+log = logging.getLogger(__name__)
 SPECS = ("webcam[:INDEX]", "realsense[:SERIAL]", "images:DIR",
          "a .bag/.db3 recording", "a .mp4/.avi/.mkv/.webm video", "a bundle directory")
 
@@ -23,6 +25,10 @@ def open_source(spec: str, cam: CameraConfig, *, intrinsics: Intrinsics | None =
     """
     clip = cam.max_depth_m if max_depth_m is None else max_depth_m
     src = _open(spec, cam, intrinsics, fps, clip)
+    if src.kind in ("bundle", "realsense-recording", "realsense"):
+        for name, value in (("--intrinsics", intrinsics), ("--fps", fps)):
+            if value is not None:
+                log.warning("%s does not apply to %s: it carries its own", name, spec)
     # Paced by the frames' own timestamps: librealsense's real-time playback follows the
     # recorder's write times instead, which for a written (synthetic) recording are not real.
     src.paced = realtime and src.kind in ("video", "images", "bundle", "realsense-recording")

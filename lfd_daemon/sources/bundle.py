@@ -121,6 +121,12 @@ def read_meta(root: Path) -> dict[str, Any]:
         raise InputError(f"{path}: 'intrinsics' must be an object with fx, fy, cx, cy")
     for key in ("fx", "fy", "cx", "cy"):
         number(intr, key, "intrinsics.")
+    dist = intr.get("dist", [0.0] * 5)
+    if (not isinstance(dist, list) or len(dist) not in (4, 5, 8, 12, 14)
+            or not all(isinstance(d, int | float) and not isinstance(d, bool)
+                       and math.isfinite(d) for d in dist)):
+        raise InputError(f"{path}: 'intrinsics.dist' must be a list of 4, 5, 8, 12 or 14 "
+                         f"finite numbers (OpenCV's order), got {dist!r}")
     if "audio_offset_s" in meta:
         number(meta, "audio_offset_s")
     return meta
@@ -189,11 +195,17 @@ class BundleSource(FrameSource):
             rows = csv.reader(f)
             if next(rows, None) != ["index", "t"]:
                 raise InputError(f"{path}: header must be 'index,t'")
+            last = -math.inf
             for n, row in enumerate(rows, start=2):
                 try:
-                    yield float(row[1])
+                    t = float(row[1])
                 except (IndexError, ValueError):
                     raise InputError(f"{path}:{n}: not an 'index,t' row") from None
+                if not (math.isfinite(t) and t > last):
+                    raise InputError(f"{path}:{n}: t = {row[1]} is not a finite time after "
+                                     "the previous row's")
+                last = t
+                yield t
 
     def frames(self) -> Iterator[Frame]:
         shape = (self.intrinsics.height, self.intrinsics.width)
@@ -208,9 +220,10 @@ class BundleSource(FrameSource):
             depth = None
             if self.depth is not None:
                 ok, raw = self.depth.read()
-                if ok and raw.dtype == np.uint16 and raw.shape == shape:
-                    depth = clip_depth(raw.astype(np.float32) * self.depth_scale,
-                                       self.max_depth_m)
+                if not (ok and raw.dtype == np.uint16 and raw.shape == shape):
+                    raise InputError(f"{self.root / DEPTH}: frame {i} is missing or not "
+                                     f"16-bit {shape[1]}x{shape[0]} (truncated?)")
+                depth = clip_depth(raw.astype(np.float32) * self.depth_scale, self.max_depth_m)
             t0 = t if t0 is None else t0
             yield Frame(i, t - t0, img, "bgr", depth, self.intrinsics)
 

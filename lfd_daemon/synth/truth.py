@@ -88,8 +88,16 @@ def load_truth(path: str | Path) -> Truth:
         raise InputError(f"no truth file at {f}") from None
     except (OSError, ValueError) as e:
         raise InputError(f"cannot read truth file {f}: {e}") from None
-    if d.get("format") != FORMAT:
-        raise InputError(f"{f} is not a synthetic truth file (format {d.get('format')!r})")
+    if not isinstance(d, dict) or d.get("format") != FORMAT:
+        fmt = d.get("format") if isinstance(d, dict) else None
+        raise InputError(f"{f} is not a synthetic truth file (format {fmt!r})")
+    try:
+        return _truth_from(d)
+    except (KeyError, TypeError, IndexError, ValueError) as e:
+        raise InputError(f"{f}: malformed truth ({type(e).__name__}: {e})") from None
+
+
+def _truth_from(d: dict) -> Truth:
     fr = d["frames"]
     n = len(fr["t"])
     eps = tuple(EpisodeTruth(kind, e["first_frame"], e["last_frame"], e["t_start"], e["t_end"],

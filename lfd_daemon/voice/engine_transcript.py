@@ -50,7 +50,8 @@ def read_transcript(path: str | Path) -> list[Word]:
             t = float(row["t"])
             t_end = float(row.get("t_end") or t)
             conf = float(row.get("conf") or 1.0)
-            word = str(row["word"]).strip()
+            word = row["word"]
+            word = word.strip() if isinstance(word, str) else ""
         except (KeyError, TypeError, ValueError) as e:
             raise InputError(f"{path}:{line}: needs a number t and a word ({e})") from None
         if not (math.isfinite(t) and math.isfinite(t_end)) or t_end < t or not word:

@@ -95,3 +95,10 @@ def test_execute_skills_learned_from_a_synthetic_recording(synthetic_runs, tmp_p
     out = tmp_path / "run"
     s = _execute(skills, out)
     _check(out, s, figures, "synthetic")
+
+
+def test_points_outside_the_workspace_are_refused(skills, tmp_path, capsys):
+    rc = main(["execute", str(skills), "--pick", "2,0,0.02", "--place", "0.45,0.15,0.02",
+               "--out", str(tmp_path / "o"), "--fast"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "workspace" in err[0]

@@ -92,3 +92,67 @@ def test_unknown_source_spec(tmp_path, capsys):
 def test_missing_required_argument(capsys):
     rc, err = _run(capsys, ["process", "--source", "x.mp4"])
     _assert_one_line(rc, err, "--out")
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--fps", "-3"], "--fps"),
+    (["--max-depth", "nan"], "--max-depth"),
+    (["--intrinsics", "nan,500,320,240"], "intrinsics"),
+])
+def test_bad_numbers(tmp_path, capsys, argv, fragment):
+    rc, err = _run(capsys, ["process", "--source", "x.mp4", *argv, "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, fragment)
+
+
+def _bundle(tmp_path):
+    from lfd_daemon.messages import Intrinsics
+    from lfd_daemon.sources.bundle import BundleWriter
+
+    bundle = tmp_path / "bundle"
+    k = Intrinsics(300.0, 300.0, 212.0, 120.0, 424, 240)
+    with BundleWriter(bundle, 15.0, k, generator="test") as w:
+        for i in range(8):
+            w.write(i / 15, np.full((240, 424, 3), 20 * i, np.uint8),
+                    np.full((240, 424), 0.6, np.float32))
+    return bundle
+
+
+def test_bundle_with_bad_distortion(tmp_path, capsys):
+    import json
+
+    bundle = _bundle(tmp_path)
+    meta = json.loads((bundle / "meta.json").read_text())
+    meta["intrinsics"]["dist"] = "abc"
+    (bundle / "meta.json").write_text(json.dumps(meta))
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "intrinsics.dist")
+
+
+def test_bundle_with_a_nan_timestamp(tmp_path, capsys):
+    bundle = _bundle(tmp_path)
+    rows = (bundle / "timestamps.csv").read_text().splitlines()
+    rows[4] = "3,nan"
+    (bundle / "timestamps.csv").write_text("\n".join(rows) + "\n")
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "timestamps.csv:5")
+
+
+def test_bundle_with_truncated_depth(tmp_path, capsys):
+    bundle = _bundle(tmp_path)
+    data = (bundle / "depth.mkv").read_bytes()
+    (bundle / "depth.mkv").write_bytes(data[: len(data) // 3])
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "depth.mkv")
+
+
+def test_a_reused_run_directory_keeps_nothing_stale(tmp_path, capsys):
+    out = tmp_path / "o"
+    (out / "demos").mkdir(parents=True)
+    (out / "skills.json").write_text("{}")
+    (out / "demos" / "000.npz").write_bytes(b"")
+    bundle = _bundle(tmp_path)  # flat colour: no hand, nothing learned
+    rc, _ = _run(capsys, ["process", "--source", str(bundle), "--voice", "none",
+                          "--out", str(out)])
+    assert rc == 0
+    assert not (out / "skills.json").exists() and not (out / "demos").exists()
+    assert (out / "summary.json").is_file()

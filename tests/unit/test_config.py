@@ -37,3 +37,24 @@ def test_unknown_key_in_file_exits_2(tmp_path, capsys):
     assert rc == 2
     assert len(err) == 1 and "kalman.max_coast" in err[0]
     assert err[0].startswith("lfd-daemon: error:")
+
+
+@pytest.mark.parametrize("toml, fragment", [
+    ("[tracking]\nmodel_complexity = 7\n", "tracking.model_complexity"),
+    ("[rerun]\ndepth_hz = 0\n", "rerun.depth_hz"),
+    ("[camera]\nmax_depth_m = nan\n", "camera.max_depth_m"),
+    ("[kalman]\nmax_coast_s = inf\n", "kalman.max_coast_s"),
+    ("[skills]\nridge = -1\n", "skills.ridge"),
+    ("[skills]\nn_weights = 0\n", "skills.n_weights"),
+    ("[segmentation]\nsmooth_meas_std_m = 0\n", "segmentation.smooth_meas_std_m"),
+    ("[calibration]\nT_base_camera = [[1,0,0,0],[0,1,0,0],[0,0,2,0],[0,0,0,1]]\n",
+     "rigid"),
+])
+def test_out_of_range_values_are_refused(tmp_path, toml, fragment):
+    from lfd_daemon.config import load_config
+    from lfd_daemon.errors import ConfigError
+
+    path = tmp_path / "c.toml"
+    path.write_text(toml)
+    with pytest.raises(ConfigError, match=fragment):
+        load_config(path)

@@ -1,0 +1,94 @@
+"""`lfd-daemon run`: the live daemon (what systemd starts).
+
+Watches a camera (or a recording, paced to its own timestamps) and listens (microphone, or a
+recording's audio or transcript); tracks the hand, segments and learns the demonstration
+(--mode learn), teleoperates the robot over Zenoh (--mode teleop), or both. Each start is a
+new session directory under paths.runs_dir (printed on stdout), streamed as it goes.
+SIGTERM or SIGINT stops it cleanly with every file flushed and exit status 0; a second
+signal aborts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import os
+import signal
+import threading
+from types import FrameType
+
+log = logging.getLogger(__name__)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="the live daemon (what systemd starts)", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", metavar="F", help="TOML config merged over the defaults")
+    p.add_argument("--source", metavar="S", default="webcam",
+                   help="webcam[:INDEX], realsense[:SERIAL], images:DIR, a .bag/.db3 "
+                   "recording, a video or a bundle directory (recordings play in real time; "
+                   "default: webcam)")
+    p.add_argument("--voice", metavar="V", help="mic[:DEVICE], a .wav, a transcript or none; "
+                   "default: a recording's own audio or transcript, a live camera's microphone")
+    p.add_argument("--mode", choices=("teleop", "learn", "both"), default="both",
+                   help="teleoperate the robot, learn skills, or both (default)")
+    p.add_argument("--rerun", metavar="R", help="also stream to a live viewer: spawn, "
+                   "connect[:URL] or serve[:PORT] (serve: no authentication, opt-in); "
+                   "run.rrd is always saved (save)")
+    p.add_argument("--robot", metavar="NAME", help="robot name in the keys (default: config)")
+    p.add_argument("--max-depth", type=float, metavar="M", help="clip depth beyond M metres")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from lfd_daemon.commands.process import figures_table
+    from lfd_daemon.config import load_config
+    from lfd_daemon.daemon.sinks import parse_sink
+    from lfd_daemon.errors import InputError
+    from lfd_daemon.transport.keys import Keys
+
+    cfg = load_config(args.config)
+    if args.max_depth is not None and args.max_depth <= 0:
+        raise InputError("--max-depth must be positive")
+    zc = cfg.zenoh if args.robot is None else dataclasses.replace(cfg.zenoh, robot=args.robot)
+    cfg = dataclasses.replace(cfg, zenoh=zc)
+    keys = Keys(zc.prefix, zc.robot)
+    sink = parse_sink(args.rerun)
+    voice = args.voice
+    if voice is None and args.source.split(":")[0] in ("webcam", "realsense"):
+        voice = "mic"
+    with _Signals() as stop:
+        from lfd_daemon.daemon.live import LiveRun, RunOptions
+
+        opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth)
+        summary = LiveRun(cfg, opts, keys, stop).run(
+            on_started=lambda out: print(f"lfd-daemon run: session {out}", flush=True))
+    print(figures_table(summary))
+    print(f"ended by {summary['ended_by']}; run files → {summary['session']}")
+    return 0
+
+
+class _Signals:
+    """The first SIGTERM/SIGINT asks the run to stop (it flushes and exits 0); the second
+    aborts at once, since something is stuck."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self._old: dict[int, object] = {}
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:  # noqa: ARG002
+        if self.stop.is_set():
+            os.write(2, b"lfd-daemon: error: second signal, aborting\n")
+            os._exit(130)
+        log.warning("signal %d: stopping, flushing the session files", signum)
+        self.stop.set()
+
+    def __enter__(self) -> threading.Event:
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self.stop
+
+    def __exit__(self, *_exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)  # type: ignore[arg-type]

@@ -1,0 +1,78 @@
+"""The daemon's Zenoh node (shell): health, events, the learned skills, and the robot link.
+
+- `<prefix>/health/daemon`: a liveliness token while the daemon runs, and a health JSON put;
+- `<prefix>/events/<kind>`: one JSON put per voice event, segment and skill update;
+- `<prefix>/skills/<name>`: queryable; each learned skill as `skills.json` records it. The
+  reply comes from a snapshot the loop replaces after each skill update, so Zenoh's thread
+  never reads a model the loop is changing.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import Any
+
+import zenoh
+
+from lfd_daemon.config import ZenohConfig
+from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import RobotLink, wait_alive
+from lfd_daemon.transport.session import open_session, session_config
+
+log = logging.getLogger(__name__)
+
+NODE = "daemon"
+
+
+class DaemonNode:
+    """One peer session; `link` is the robot's link when the mode teleoperates."""
+
+    def __init__(self, zc: ZenohConfig, keys: Keys, *, teleop: bool) -> None:
+        self.keys = keys
+        self.session = open_session(session_config(zc, "node"))
+        self._skills: dict[str, bytes] = {}
+        self._event_pubs: dict[str, zenoh.Publisher] = {}
+        self._health_pub = self.session.declare_publisher(keys.health(NODE))
+        self._token = self.session.liveliness().declare_token(keys.health(NODE))
+        self._queryable = self.session.declare_queryable(f"{keys.prefix}/skills/*",
+                                                         self._on_skills_query)
+        self.link = RobotLink(self.session, keys) if teleop else None
+
+    def wait_for_sim(self, timeout_s: float) -> bool:
+        """Whether the sim's liveliness token shows up within `timeout_s` (logged if not)."""
+        if wait_alive(self.session, self.keys, "sim", timeout_s):
+            return True
+        log.warning("no sim on %s within %g s; sending targets anyway (its deadman holds "
+                    "until they arrive)", self.keys.health("sim"), timeout_s)
+        return False
+
+    def event(self, kind: str, record: dict[str, Any]) -> None:
+        pub = self._event_pubs.get(kind)
+        if pub is None:
+            pub = self._event_pubs[kind] = self.session.declare_publisher(self.keys.event(kind))
+        pub.put(json.dumps(record))
+
+    def health(self, record: dict[str, Any]) -> None:
+        self._health_pub.put(json.dumps(record))
+
+    def set_skills(self, skills: dict[str, Any]) -> None:
+        """Replace what the queryable answers: skill name → its JSON-ready dict."""
+        self._skills = {name: json.dumps(d).encode() for name, d in skills.items()}
+
+    def _on_skills_query(self, query: zenoh.Query) -> None:
+        for name, payload in self._skills.items():  # a snapshot: the dict is replaced whole
+            key = self.keys.skill(name)
+            if zenoh.KeyExpr(key).intersects(query.key_expr):
+                query.reply(key, payload)
+
+    def close(self) -> None:
+        """Leave in reverse order: the token goes last but the session, so `health` ends."""
+        if self.link is not None:
+            self.link.close()
+        self._queryable.undeclare()
+        for pub in self._event_pubs.values():
+            pub.undeclare()
+        self._health_pub.undeclare()
+        self._token.undeclare()
+        self.session.close()

@@ -1,0 +1,255 @@
+"""`lfd-daemon run` as a real process: the demo recording played in real time (about 6.5 s),
+real MediaPipe, pocketsphinx on the recording's audio, Zenoh between real processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfd_daemon.cli import main
+from lfd_daemon.config import REPO_ROOT, load_config
+from lfd_daemon.messages import RobotState
+from lfd_daemon.pipeline.runfiles import TRAJECTORY_HEADER, read_trajectory
+from lfd_daemon.transport.codec import decode_state
+from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import wait_alive
+from lfd_daemon.transport.session import open_session, session_config
+from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
+
+DEMO = REPO_ROOT / "recordings" / "synth_demo"
+SESSION_PREFIX = "lfd-daemon run: session "
+# the demo's hand path lands inside the sim's workspace box with the camera shifted so
+T_TELEOP = [[0.0, 0.0, 1.0, -0.15], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.3],
+            [0.0, 0.0, 0.0, 1.0]]
+
+
+def _config(tmp: Path, endpoint: str, calibration: list | None = None) -> Path:
+    text = f'[zenoh]\nlisten = "{endpoint}"\nconnect = ["{endpoint}"]\n'
+    if calibration is not None:
+        text += f"[calibration]\nT_base_camera = {json.dumps(calibration)}\n"
+    path = tmp / "cfg.toml"
+    path.write_text(text)
+    return path
+
+
+class Daemon:
+    """`lfd-daemon run` in a child process; its session directory from the startup line."""
+
+    def __init__(self, tmp: Path, cfg: Path, *args: str) -> None:
+        env = dict(os.environ, LFD_RUNS_DIR=str(tmp / "runs"))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg), *args],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.stdout: list[str] = []
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.stdout.append(line)
+            self.lines.put(line)
+
+    def session(self, timeout_s: float = 60.0) -> Path:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.2)
+            except queue.Empty:
+                assert self.proc.poll() is None, self.proc.stderr.read()  # type: ignore[union-attr]
+                continue
+            if line.startswith(SESSION_PREFIX):
+                return Path(line[len(SESSION_PREFIX):].strip())
+        raise AssertionError("no session line")
+
+    def wait(self, timeout_s: float = 60.0) -> tuple[int, str]:
+        try:
+            rc = self.proc.wait(timeout_s)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+        assert self.proc.stderr is not None
+        return rc, self.proc.stderr.read()
+
+
+def _entities(rrd: Path) -> set[str]:
+    import rerun as rr
+
+    schema = rr.dataframe.load_recording(str(rrd)).schema()
+    return {str(c.entity_path) for c in schema.component_columns()}
+
+
+def _check_files(out: Path) -> tuple[np.ndarray, dict]:
+    """Every run file is there and parses; trajectory rows match the landmarks."""
+    assert (out / "trajectory.csv").read_text().splitlines()[0] == TRAJECTORY_HEADER
+    traj = read_trajectory(out / "trajectory.csv")
+    lm = np.load(out / "landmarks.npz")
+    assert lm["xyz"].shape == (traj.shape[0], 21, 3)
+    np.testing.assert_array_equal(lm["t"], traj[:, 0])
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == traj.shape[0]
+    for line in (out / "voice.jsonl").read_text().splitlines():
+        assert set(json.loads(line)) == {"word", "t_start", "t_end", "t", "conf", "engine"}
+    assert (out / "run.rrd").stat().st_size > 10_000
+    return traj, summary
+
+
+def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
+    ep = free_tcp_endpoint()
+    cfg = _config(tmp_path, ep)
+    keys = Keys()
+    events: queue.Queue[tuple[str, dict]] = queue.Queue()
+    with open_session(session_config(load_config(cfg).zenoh, "sim", listen=[ep])) as z:
+        sub = z.declare_subscriber(
+            f"{keys.prefix}/events/*",
+            lambda s: events.put((str(s.key_expr).rsplit("/", 1)[1],
+                                  json.loads(s.payload.to_bytes()))))
+        health: list[dict] = []
+        hsub = z.declare_subscriber(keys.health("daemon"),
+                                    lambda s: health.append(json.loads(s.payload.to_bytes())))
+        d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", "learn")
+        out = d.session()
+        assert out.parent == tmp_path / "runs"
+        assert wait_alive(z, keys, "daemon", 5.0)  # the liveliness token
+        got: list[tuple[str, dict]] = []
+        learned: set[str] = set()
+        while learned != {"reach", "move", "position"}:  # then ask the queryable, still live
+            kind, rec = events.get(timeout=30.0)
+            got.append((kind, rec))
+            if kind == "skill":
+                learned.add(rec["name"])
+        replies = list(z.get(f"{keys.prefix}/skills/*", timeout=5.0))
+        served = {str(r.ok.key_expr).rsplit("/", 1)[1]: json.loads(r.ok.payload.to_bytes())
+                  for r in replies if r.ok is not None}
+        rc, err = d.wait()
+        sub.undeclare()
+        hsub.undeclare()
+    assert len(health) >= 3  # about 1 Hz over the 6.5 s
+    assert health[-1]["node"] == "daemon" and health[-1]["session"] == str(out)
+    assert 0 < health[-1]["frames"] <= 97 and health[-1]["mode"] == "learn"
+    while not events.empty():
+        got.append(events.get())
+    assert rc == 0, err
+    traj, summary = _check_files(out)
+    assert summary["ended_by"] == "end of source"
+    labels = [s["label"] for s in json.loads((out / "segments.json").read_text())]
+    assert labels == ["reach", "grasp", "move", "position", "release"]
+    skills = json.loads((out / "skills.json").read_text())["skills"]
+    for name in ("reach", "move", "position"):
+        assert skills[name]["count"] == 1
+        assert served[name]["weights"] == skills[name]["weights"]  # the file's JSON, served
+    assert {"/world/camera/image/color", "/world/camera/hand/tip/filtered", "/voice/words",
+            "/segments/release", "/world/skills/move/rollout", "/health/frames_dropped"
+            } <= _entities(out / "run.rrd")
+    words = [r["word"] for k, r in got if k == "voice"]
+    assert words == ["grasp", "release"]
+    assert [r["label"] for k, r in got if k == "segment"] == labels
+    fps = summary["frames"] / summary["wall_s"]
+    figures.record("run_learn_frames", summary["frames"], "frames", "97 in the recording")
+    figures.record("run_learn_drops", summary["drops"], "frames")
+    figures.record("run_learn_fps", fps, "fps", "15 (real time)")
+    figures.record("run_learn_frame_age_p50", summary["latency"]["frame_age"]["p50_ms"], "ms")
+    assert summary["frames"] + summary["drops"] == 97
+    assert summary["drops"] <= 5
+    assert 11.0 < fps < 16.0  # paced to the recording's 15 fps, not as fast as possible
+
+
+def test_sigterm_mid_run_leaves_flushed_files(tmp_path, figures):
+    cfg = _config(tmp_path, free_tcp_endpoint())
+    port = int(free_tcp_endpoint().rsplit(":", 1)[1])
+    d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", "learn",
+               "--rerun", f"serve:{port}")
+    out = d.session()
+    time.sleep(3.5)  # after "grasp" (2.5 s), before "release" (5.3 s)
+    with socket.create_connection(("127.0.0.1", port), timeout=2.0):
+        pass  # the opt-in live viewer port is up
+    rows_before = len((out / "trajectory.csv").read_text().splitlines()) - 1
+    assert rows_before > 20  # streamed, not written at the end
+    t_sig = time.monotonic()
+    d.proc.send_signal(signal.SIGTERM)
+    rc, err = d.wait(30.0)
+    figures.record("run_sigterm_exit", time.monotonic() - t_sig, "s")
+    assert rc == 0, err
+    assert "Traceback" not in err
+    assert "without authentication" in err  # serve warns
+    traj, summary = _check_files(out)
+    assert summary["ended_by"] == "signal"
+    assert "/world/camera/image/color" in _entities(out / "run.rrd")  # a complete recording
+    assert rows_before <= traj.shape[0] < 97
+    segs = json.loads((out / "segments.json").read_text())
+    assert [s["label"] for s in segs][:2] == ["reach", "grasp"]
+
+
+def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
+    ep = free_tcp_endpoint()
+    cfg_path = _config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    keys = Keys()
+    states: list[RobotState] = []
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z:
+        sub = z.declare_subscriber(keys.state,
+                                   lambda s: states.append(decode_state(s.payload.to_bytes())))
+        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+        out = d.session()
+        rc, err = d.wait()
+        time.sleep(0.3)
+        sub.undeclare()
+    assert rc == 0, err
+    traj, summary = _check_files(out)
+    tele = summary["teleop"]
+    valid = traj[:, 7] == 1
+    assert tele["targets_sent"] == int(valid.sum()) > 80
+    assert tele["robot_rejected"] == 0
+    seqs = np.array([s.last_seq for s in states])
+    assert seqs.max() == tele["targets_sent"]  # the last target reached the sim
+    assert np.all(np.diff(seqs) >= 0)
+    # target k is the k-th valid row, mapped into W
+    T = np.asarray(T_TELEOP)
+    mapped = traj[valid, 1:4] @ T[:3, :3].T + T[:3, 3]
+    lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
+    assert np.all((mapped >= lo) & (mapped <= hi))
+    # after the first second (the arm travels from home to the hand), EE follows the path
+    err_m = np.array([np.linalg.norm(s.ee_position - mapped[s.last_seq - 1])
+                      for s in states if s.last_seq > 15])
+    figures.record("run_teleop_ee_error_median", float(np.median(err_m)) * 1e3, "mm", "< 20")
+    figures.record("run_teleop_ee_error_p95", float(np.percentile(err_m, 95)) * 1e3, "mm",
+                   "< 60")
+    figures.record("run_teleop_targets", tele["targets_sent"], "targets")
+    assert np.median(err_m) < 0.02
+    assert np.percentile(err_m, 95) < 0.06
+    assert {"/world/robot/target", "/world/robot/ee"} <= _entities(out / "run.rrd")
+    # the gripper closes after "grasp" (2.5 s) and opens again after "release" (5.3 s)
+    width = np.array([s.gripper_width for s in states])
+    open_m = cfg.robot.gripper_max_width_m
+    assert width[0] > open_m - 0.005
+    assert width.min() < 0.01
+    assert width[-1] > open_m - 0.01
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--source", "/nonexistent/recording.db3"], "no such file"),
+    (["--source", "bogus:thing"], "unknown source"),
+    (["--source", str(DEMO), "--voice", "mic"], "live camera"),
+    (["--source", str(DEMO), "--rerun", "serve:http"], "port"),
+    (["--source", str(DEMO), "--max-depth", "-1"], "max-depth"),
+    (["--source", str(DEMO), "--robot", "a/b"], "robot name"),
+    (["--source", str(DEMO), "--mode", "dance"], "invalid choice"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, argv, fragment):
+    monkeypatch.setenv("LFD_RUNS_DIR", str(tmp_path / "runs"))
+    assert main(["run", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lfd-daemon: error: ") and "\n" not in err and fragment in err
+    assert not (tmp_path / "runs").exists()  # no empty session left behind

@@ -1,0 +1,184 @@
+"""The daemon's threaded parts alone: latest-wins slot, no backlog behind a slow detector,
+errors handed over, session names, Rerun sink specs."""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfd_daemon.daemon.live import session_dir
+from lfd_daemon.daemon.sinks import SinkSpec, parse_sink
+from lfd_daemon.daemon.spool import SpooledLandmarks
+from lfd_daemon.daemon.workers import Detected, End, LatestSlot, LatestWorker, Perception
+from lfd_daemon.errors import InputError
+from lfd_daemon.messages import DEPTH_SOURCES, Frame, HandObservation, Intrinsics
+from lfd_daemon.pipeline.runfiles import LandmarkLog
+
+K = Intrinsics.from_fov(8, 6, 60.0)
+
+
+def _frames(n: int, period_s: float, fail_at: int | None = None) -> Iterator[Frame]:
+    for i in range(n):
+        if i == fail_at:
+            raise OSError("camera unplugged")
+        time.sleep(period_s)
+        yield Frame(i, i * period_s, np.zeros((6, 8, 3), np.uint8), "rgb", None, K)
+
+
+class SlowDetector:
+    def __init__(self, cost_s: float) -> None:
+        self.cost_s = cost_s
+
+    def detect(self, rgb: np.ndarray) -> list:
+        time.sleep(self.cost_s)
+        return []
+
+
+def _drain(p: Perception, ages: list[float] | None = None) -> tuple[list[Detected], End]:
+    """Everything up to the End; `ages` gets each frame's age when it was taken here."""
+    out = []
+    while True:
+        item = p.results.get(timeout=10.0)
+        if isinstance(item, End):
+            return out, item
+        if ages is not None:
+            ages.append(time.monotonic() - item.t_recv)
+        out.append(item)
+
+
+def test_latest_slot_keeps_the_newest_and_counts_drops():
+    s: LatestSlot[int] = LatestSlot()
+    for i in range(5):
+        s.put(i)
+    assert s.get() == 4 and s.dropped == 4
+    s.put(9)
+    s.close()
+    assert s.get() == 9 and s.get() is None
+
+
+def test_latest_slot_get_waits_for_a_put():
+    s: LatestSlot[int] = LatestSlot()
+    threading.Timer(0.05, s.put, (7,)).start()
+    assert s.get() == 7
+
+
+def test_slow_detector_drops_frames_instead_of_lagging(figures):
+    # a 100 fps camera and a 30 ms detector: most frames are dropped, none waits
+    p = Perception(_frames(100, 0.01), SlowDetector(0.03)).start()
+    ages: list[float] = []
+    got, end = _drain(p, ages)
+    p.stop()
+    assert end.error is None
+    assert p.frames_read == 100
+    assert len(got) + p.dropped == 100
+    assert 15 <= len(got) <= 45
+    assert np.median(ages) < 0.06  # about one detection, not a growing queue
+    # every frame handed over was the newest one read: indices strictly increase
+    idx = [d.frame.index for d in got]
+    assert idx == sorted(set(idx)) and idx[-1] >= 95
+    figures.record("run_parts_frames_dropped", p.dropped, "of 100")
+    figures.record("run_parts_frame_age_median", float(np.median(ages)) * 1e3, "ms", "< 60")
+
+
+def test_fast_detector_drops_nothing():
+    p = Perception(_frames(30, 0.01), SlowDetector(0.0)).start()
+    got, end = _drain(p)
+    p.stop()
+    assert end.error is None and len(got) == 30 and p.dropped == 0
+
+
+def test_reader_error_reaches_the_consumer():
+    p = Perception(_frames(10, 0.0, fail_at=4), SlowDetector(0.0)).start()
+    got, end = _drain(p)
+    p.stop()
+    assert isinstance(end.error, OSError) and "unplugged" in str(end.error)
+    assert len(got) <= 4
+
+
+def test_stop_returns_promptly_while_frames_keep_coming():
+    p = Perception(_frames(10_000, 0.005), SlowDetector(0.02)).start()
+    time.sleep(0.2)
+    t0 = time.monotonic()
+    p.stop()
+    assert time.monotonic() - t0 < 1.0
+
+
+def test_session_dir_is_utc_stamped_and_unique(tmp_path):
+    now = datetime(2026, 12, 15, 16, 30, 5, tzinfo=UTC)
+    a, b = session_dir(tmp_path, now), session_dir(tmp_path, now)
+    assert a.parent == tmp_path and a != b
+    assert re.fullmatch(r"20261215T163005Z-[0-9a-f]{6}", a.name)
+    assert isinstance(a, Path)
+
+
+@pytest.mark.parametrize("spec, want", [
+    (None, SinkSpec("save")), ("save", SinkSpec("save")), ("spawn", SinkSpec("spawn")),
+    ("connect", SinkSpec("connect")),
+    ("connect:rerun+http://127.0.0.1:9876/proxy",
+     SinkSpec("connect", "rerun+http://127.0.0.1:9876/proxy")),
+    ("serve", SinkSpec("serve")), ("serve:9877", SinkSpec("serve", "9877")),
+])
+def test_sink_specs(spec, want):
+    assert parse_sink(spec) == want
+
+
+@pytest.mark.parametrize("spec", ["file", "serve:0", "serve:abc", "spawn:1", ""])
+def test_bad_sink_specs(spec):
+    with pytest.raises(InputError):
+        parse_sink(spec)
+
+
+def _observations(n: int) -> Iterator[HandObservation]:
+    rng = np.random.default_rng(1)
+    for i in range(n):
+        seen = bool(i % 7)
+        nan = np.full((21, 3), np.nan)
+        yield HandObservation(
+            i, i / 30.0, seen, rng.normal(size=(21, 2)) if seen else nan[:, :2],
+            rng.normal(size=(21, 3)) if seen else nan, rng.normal(size=(21, 3)) if seen else nan,
+            float(rng.random()), int(rng.integers(-1, 2)),
+            DEPTH_SOURCES[i % 4] if seen else "none", np.ones(21))
+
+
+@pytest.mark.parametrize("n", [0, 1, 250])
+def test_spooled_landmarks_equal_the_in_memory_log(tmp_path, n):
+    mem, spool = LandmarkLog(), SpooledLandmarks(tmp_path / ".spool")
+    for o in _observations(n):
+        mem.add(o)
+        spool.add(o)
+    mem.save(tmp_path / "a.npz")
+    spool.save(tmp_path / "b.npz")
+    assert not (tmp_path / ".spool").exists()
+    assert spool.source_counts() == mem.source_counts()
+    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
+    assert sorted(a.files) == sorted(b.files)
+    for key in a.files:
+        assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape, key
+        np.testing.assert_array_equal(a[key], b[key])
+
+
+def test_latest_worker_never_blocks_the_caller_and_counts_drops():
+    seen: list[int] = []
+    w: LatestWorker[int] = LatestWorker(lambda i: (time.sleep(0.02), seen.append(i)), "t")
+    t0 = time.monotonic()
+    for i in range(200):
+        w.put(i)
+    put_s = time.monotonic() - t0
+    w.close()
+    assert put_s < 0.05  # 200 puts against a 20 ms consumer
+    assert seen[-1] == 199 and len(seen) + w.dropped == 200 and w.dropped > 150
+    assert w.error is None
+
+
+def test_latest_worker_keeps_its_error():
+    w: LatestWorker[int] = LatestWorker(lambda i: 1 / i, "t")
+    w.put(0)
+    w.close()
+    assert isinstance(w.error, ZeroDivisionError)
