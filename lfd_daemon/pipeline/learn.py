@@ -77,7 +77,7 @@ class TaskLearner:
     def finish(self) -> dict[str, Any]:
         """End of the run: the last segments, the skills file, rollouts in Rerun; a summary."""
         self._handle(self.segmenter.finish())
-        self._voice.close()
+        self.close()
         if not self.segments:
             atomic_write_json(self.out / "segments.json", [])
         rmse = self.task.reproduction_rmse()
@@ -93,6 +93,10 @@ class TaskLearner:
                        for name, s in self.task.skills.items() if s.count},
             "notices": dict(kinds),
         }
+
+    def close(self) -> None:
+        """Close voice.jsonl (also when the run ends in an error); safe to call twice."""
+        self._voice.close()
 
     def _log_rollouts(self) -> None:
         """Each skill reproduced at its latest demonstration, beside that demonstration."""

@@ -80,6 +80,7 @@ def _prefetch(frames: Iterator[Frame], depth: int = 4) -> Iterator[Frame]:
             yield item
     finally:
         stop.set()
+        th.join(timeout=5.0)  # out of the source's generator before the source closes
 
 
 class _Progress:
@@ -128,8 +129,8 @@ def _clear_previous_run(out: Path) -> None:
         shutil.rmtree(out / "demos")
 
 
-def _accuracy(truth_path: Path | None, out: Path) -> dict | None:
-    """The filtered tip against the recording's ground truth, when it has one."""
+def _accuracy(truth_path: Path | None, out: Path, point: str) -> dict | None:
+    """The filtered tip against the recording's ground truth, when it has one (of this point)."""
     if truth_path is None:
         return None
     from lfd_daemon.pipeline.accuracy import tip_accuracy
@@ -138,6 +139,9 @@ def _accuracy(truth_path: Path | None, out: Path) -> dict | None:
 
     try:  # the run files are written by now: a bad truth file costs only these figures
         truth = load_truth(truth_path)
+        if truth.meta.get("tracked_point", "index_tip") != point:
+            log.info("%s holds the truth of another tracked point than %s", truth_path, point)
+            return None
         traj = read_trajectory(out / "trajectory.csv")
         return tip_accuracy(traj[:, 0], traj[:, 1:4], traj[:, 7] == 1, truth.t, truth.tip_xyz,
                             truth.hand_visible)
@@ -212,6 +216,7 @@ def process(
             learned = learner.finish()
         finally:
             progress.done()
+            learner.close()
             traj.close()
             landmarks.save(out / "landmarks.npz")
             rec.flush()
@@ -227,7 +232,7 @@ def process(
         "tip_depth_m": ({"min": min(tip_depths), "max": max(tip_depths),
                          "median": float(np.median(tip_depths))} if tip_depths else None),
         **learned,
-        "accuracy": _accuracy(src.truth_path, out),
+        "accuracy": _accuracy(src.truth_path, out, cfg.tracking.point),
         "latency": times.summary(),
         "drops": 0,
         "wall_s": time.monotonic() - t_wall,

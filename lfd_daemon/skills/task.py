@@ -126,7 +126,8 @@ def learn_task(
 ) -> tuple[TaskModel, list[Notice]]:
     """A task model learned from a whole run's segments (C frame, as the segmenter emits
     them), with the notices of what was absorbed or rejected. `skills_cfg` is a
-    `config.SkillsConfig`; None means the defaults. What `process` calls."""
+    `config.SkillsConfig`; None means the defaults. (`process` and `run` absorb segments
+    one at a time through `TaskModel.absorb` instead, as they are emitted.)"""
     T = np.asarray(T_base_camera, dtype=float)
     task = TaskModel(T_base_cam=T) if skills_cfg is None else TaskModel.from_config(skills_cfg, T)
     return task, task.absorb(list(segments), T)

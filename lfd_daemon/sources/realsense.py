@@ -1,9 +1,10 @@
 """RealSense through pyrealsense2: recordings (`.db3`, `.bag`) and live cameras.
 
 Recordings are checked before librealsense sees them (it can crash in native code on a broken
-file), then played through `context.load_device` + a syncer, which delivers every frame where
-pipeline playback dropped the first ones. Colour frames are keyed on their frame number
-(repeats dropped, none lost); depth is paired by nearest timestamp within half a frame period.
+file), then played through `context.load_device` with a blocking callback per sensor, which
+holds playback back while the consumer is busy (DECISIONS.md: a syncer dropped frames).
+Colour frames are keyed on their frame number (repeats dropped, none lost); depth is paired
+by nearest timestamp within half a frame period.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ _STALL_S = 10.0  # no frame for this long while playback claims to run: give up
 
 def check_recording(path: Path) -> int | None:
     """Refuse a file librealsense should not be handed; return its colour frame count if known."""
-    if path.suffix == ".bag":
+    if path.suffix.lower() == ".bag":
         with open(path, "rb") as f:
             if f.read(len(_BAG_MAGIC)) != _BAG_MAGIC:
                 raise InputError(f"{path}: not a ROS bag (bad header)")

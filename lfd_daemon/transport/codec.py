@@ -80,11 +80,6 @@ def decode_target(buf: bytes | bytearray | memoryview) -> Target:
     )
 
 
-def validate_state(s: RobotState) -> None:
-    """Raise ProtocolError(reason) unless `s` is a well-formed v1 state."""
-    _check_state_values(_state_f64(s), s.last_seq, (s.accepted, s.rejected, s.dropped))
-
-
 def encode_state(s: RobotState) -> bytes:
     f64 = _state_f64(s)
     counts = (s.accepted, s.rejected, s.dropped)

@@ -1,14 +1,12 @@
 """The daemon's side of one robot over Zenoh (shell): targets out, states in, commands.
 
 Zenoh calls back on its own threads. A state is decoded and validated there and kept as the
-latest (a reader wants the newest state, never a backlog); a thread can wait for a condition
-on it, and an asyncio loop can have each state handed over with `call_soon_threadsafe` into a
-size-1 latest-wins queue. Malformed states are counted, never raised in Zenoh's thread.
+latest (a reader wants the newest state, never a backlog), and a thread can wait for a
+condition on it. Malformed states are counted, never raised in Zenoh's thread.
 """
 
 from __future__ import annotations
 
-import asyncio
 import json
 import threading
 import time
@@ -34,8 +32,6 @@ class RobotLink:
         self._t_state: float = float("nan")
         self.bad_states = 0
         self.states = 0
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._queue: asyncio.Queue[RobotState] | None = None
         # DROP + express: a late target is worth less than the next one; never queue behind
         self._pub = session.declare_publisher(
             keys.target, congestion_control=zenoh.CongestionControl.DROP,
@@ -77,13 +73,6 @@ class RobotLink:
                 self._cond.wait(left)
             return self._state, self._t_state
 
-    def attach(self, loop: asyncio.AbstractEventLoop) -> asyncio.Queue[RobotState]:
-        """Hand every further state to `loop` through a size-1 latest-wins queue."""
-        queue: asyncio.Queue[RobotState] = asyncio.Queue(maxsize=1)
-        with self._cond:
-            self._loop, self._queue = loop, queue
-        return queue
-
     def command(self, verb: str, request: dict[str, Any], timeout_s: float = 2.0) -> dict:
         """Call `<prefix>/<robot>/cmd/<verb>` with a JSON request; the JSON reply.
 
@@ -110,9 +99,6 @@ class RobotLink:
             self._state, self._t_state = state, t_recv
             self.states += 1
             self._cond.notify_all()
-            loop, queue = self._loop, self._queue
-        if loop is not None and queue is not None and not loop.is_closed():
-            loop.call_soon_threadsafe(_put_latest, queue, state)
 
 
 def node_alive(session: zenoh.Session, keys: Keys, node: str, timeout_s: float = 1.0) -> bool:
@@ -130,12 +116,6 @@ def wait_alive(session: zenoh.Session, keys: Keys, node: str, timeout_s: float) 
         if time.monotonic() >= deadline:
             return False
         time.sleep(0.05)
-
-
-def _put_latest(queue: asyncio.Queue[RobotState], state: RobotState) -> None:
-    if queue.full():
-        queue.get_nowait()
-    queue.put_nowait(state)
 
 
 def _json(raw: bytes, key: str) -> dict:
