@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
     written = [
         _plot_trajectory(run_dir, traj, segments, T),
-        _plot_speed(run_dir, traj, segments),
+        _plot_speed(run_dir, traj, segments, load_config().segmentation),
     ]
     if task is not None:
         written += _plot_skills(run_dir, task)
@@ -126,13 +126,27 @@ def _plot_trajectory(run_dir: Path, traj: Any, segments: list[dict[str, Any]], T
     return _save(fig, run_dir / "trajectory_x.png")
 
 
-def _plot_speed(run_dir: Path, traj: Any, segments: list[dict[str, Any]]) -> Path:
+def _plot_speed(run_dir: Path, traj: Any, segments: list[dict[str, Any]], seg_cfg: Any) -> Path:
+    """The filtered speed, and over each grasp→release window the RTS-smoothed speed that the
+    segmenter split on (the same smoother and settings)."""
     import matplotlib.pyplot as plt
     import numpy as np
 
+    from lfd_daemon.segmentation.smooth import rts_smooth
+
     speed = np.linalg.norm(traj[:, 4:7], axis=1)
     fig, ax = plt.subplots(figsize=(9, 3.5))
-    ax.plot(traj[:, 0], speed, "k-", lw=1.0, label="speed")
+    ax.plot(traj[:, 0], speed, color="0.6", lw=0.8, label="speed (filtered)")
+    grasps = [s["t"] for s in segments if s["label"] == "grasp" and "t" in s]
+    releases = [s["t"] for s in segments if s["label"] == "release" and "t" in s]
+    for g in grasps:
+        r = min((t for t in releases if t > g), default=None)
+        m = (traj[:, 0] >= g) & (traj[:, 0] <= (np.inf if r is None else r)) & (traj[:, 7] == 1)
+        if m.sum() >= 3:
+            _, v = rts_smooth(traj[m, 0], traj[m, 1:4], np.ones(m.sum(), bool),
+                              seg_cfg.smooth_accel_std, seg_cfg.smooth_meas_std_m)
+            ax.plot(traj[m, 0], np.linalg.norm(v, axis=1), "k-", lw=1.3,
+                    label="speed (RTS-smoothed, split on)")
     moves = [s for s in segments if s["label"] in ("move", "position") and "t_start" in s]
     _spans(ax, [s for s in segments if s["label"] in ("move", "position", "grasp", "release")],
            labels=True)
