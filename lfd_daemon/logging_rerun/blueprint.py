@@ -13,7 +13,8 @@ def default_blueprint() -> rrb.Blueprint:
             rrb.Spatial2DView(name="camera", origin=paths.IMAGE),
             rrb.Spatial3DView(name="world", origin=paths.WORLD),
             rrb.Vertical(
-                rrb.TimeSeriesView(name="hand speed", origin="hand"),
+                rrb.TimeSeriesView(name="hand speed", origin="/",
+                                   contents=[f"{paths.HAND_SPEED}", f"{paths.SEGMENTS}/**"]),
                 rrb.TextLogView(name="voice", origin="voice"),
             ),
             column_shares=[2, 2, 1],

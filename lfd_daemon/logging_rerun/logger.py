@@ -128,6 +128,9 @@ class RunLogger:
         color = _SEGMENT_COLORS[seg.label]
         path = f"{paths.SEGMENTS}/{seg.label}"
         self.at(seg.t_start)
+        # a marker at zero speed where the segment starts, for the speed plot
+        self.rec.log(path, rr.Scalars(0.0),
+                     rr.SeriesPoints(colors=[color], names=[seg.label], marker_sizes=[6.0]))
         if seg.discrete or seg.pos is None:
             self.rec.log(path, rr.TextLog(f"{seg.label} at {seg.t_start:.3f} s"))
             return
