@@ -75,10 +75,12 @@ class SegmentationConfig:
 
 @dataclass(frozen=True)
 class CalibrationConfig:
+    # a camera 15 cm behind the base and 30 cm up, looking along the base's x axis: a hand
+    # 0.45-0.75 m in front of it is inside the robot's workspace (until `calibrate` runs)
     T_base_camera: tuple[tuple[float, ...], ...] = (
-        (0.0, 0.0, 1.0, -0.3),
+        (0.0, 0.0, 1.0, -0.15),
         (-1.0, 0.0, 0.0, 0.0),
-        (0.0, -1.0, 0.0, 0.6),
+        (0.0, -1.0, 0.0, 0.3),
         (0.0, 0.0, 0.0, 1.0),
     )
 
