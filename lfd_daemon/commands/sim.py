@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import signal
+import sys
 from types import FrameType
 
 
@@ -31,6 +32,10 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
     from lfd_daemon.transport.sim_node import SimNode
+
+    # Zenoh's callback threads take the GIL for every message; at the default 5 ms switch
+    # interval a flood of them starves the 1 kHz loop in bursts. Hand the GIL back sooner.
+    sys.setswitchinterval(0.0005)
 
     cfg = load_config(args.config)
     zc = cfg.zenoh

@@ -32,6 +32,8 @@ INBOX_MAX = 1024  # targets waiting for the loop; beyond it the oldest are dropp
 FAST_BATCH = 10  # steps between inbox drains when free-running
 PACE_BATCH = 4  # paced: sleep until this many steps are due (a target wakes it at once)
 PACE_MAX_BATCH = 20  # behind the clock: catch up this many at a time, inbox drained between
+PACE_MAX_LAG_S = 0.25  # a scheduler hiccup this long is caught up (~25 ms of stepping); a
+# longer stall is skipped and counted, so the sim never fast-forwards through seconds
 
 
 class Simulation(Protocol):
@@ -83,7 +85,8 @@ class SimNode:
     def run(self, stop: Callable[[], bool]) -> None:
         """Step until `stop()`; paced to time.monotonic unless fast."""
         sim = self.sim
-        pacer = Pacer(sim.dt, time.monotonic(), batch=PACE_BATCH, max_batch=PACE_MAX_BATCH)
+        pacer = Pacer(sim.dt, time.monotonic(), batch=PACE_BATCH, max_batch=PACE_MAX_BATCH,
+                      max_lag_s=PACE_MAX_LAG_S)
         since_state = 0
         wall0 = health_wall = time.monotonic()
         health_steps = 0

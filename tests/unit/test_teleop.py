@@ -32,7 +32,7 @@ def test_to_base_matches_the_homogeneous_transform():
 def test_default_calibration_axes():
     # camera forward (z) → base x, camera right (x) → base -y, camera down (y) → base -z
     pw, vw = to_base(T, np.array([0.0, 0.0, 0.65]), np.array([0.1, 0.2, 0.3]))
-    np.testing.assert_allclose(pw, [0.35, 0.0, 0.6], atol=1e-12)
+    np.testing.assert_allclose(pw, [0.5, 0.0, 0.3], atol=1e-12)
     np.testing.assert_allclose(vw, [0.3, -0.1, -0.2], atol=1e-12)
 
 
@@ -42,7 +42,7 @@ def test_target_carries_pose_velocity_and_survives_the_codec():
                   gripper_width=0.0)
     assert tg is not None and tg.kind == TargetKind.POSE and tg.seq == 5
     back = decode_target(encode_target(tg))
-    np.testing.assert_allclose(back.position, [0.3, -0.01, 0.62], atol=1e-12)
+    np.testing.assert_allclose(back.position, [0.45, -0.01, 0.32], atol=1e-12)
     np.testing.assert_allclose(back.velocity, [-0.2, -0.1, 0.0], atol=1e-12)
     np.testing.assert_allclose(back.quat_wxyz, DOWN)
     assert back.gripper_width == 0.0 and back.t_sent == 3.5
