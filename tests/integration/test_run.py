@@ -12,6 +12,7 @@ import subprocess
 import sys
 import threading
 import time
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +45,10 @@ def _config(tmp: Path, endpoint: str, calibration: list | None = None) -> Path:
 
 
 class Daemon:
-    """`lfd-daemon run` in a child process; its session directory from the startup line."""
+    """`lfd-daemon run` in a child process; its session directory from the startup line.
+
+    Both pipes are drained by threads from the start: a child blocked on a full stderr pipe
+    (MediaPipe and zenoh log there) would look like a hang."""
 
     def __init__(self, tmp: Path, cfg: Path, *args: str) -> None:
         env = dict(os.environ, LFD_RUNS_DIR=str(tmp / "runs"))
@@ -53,13 +57,21 @@ class Daemon:
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         self.lines: queue.Queue[str] = queue.Queue()
         self.stdout: list[str] = []
-        threading.Thread(target=self._pump, daemon=True).start()
+        self.stderr: list[str] = []
+        self._pumps = [threading.Thread(target=self._pump, args=(self.proc.stdout, True),
+                                        daemon=True),
+                       threading.Thread(target=self._pump, args=(self.proc.stderr, False),
+                                        daemon=True)]
+        for t in self._pumps:
+            t.start()
 
-    def _pump(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.stdout.append(line)
-            self.lines.put(line)
+    def _pump(self, stream: typing.TextIO, is_stdout: bool) -> None:
+        for line in stream:
+            if is_stdout:
+                self.stdout.append(line)
+                self.lines.put(line)
+            else:
+                self.stderr.append(line)
 
     def session(self, timeout_s: float = 60.0) -> Path:
         deadline = time.monotonic() + timeout_s
@@ -67,11 +79,15 @@ class Daemon:
             try:
                 line = self.lines.get(timeout=0.2)
             except queue.Empty:
-                assert self.proc.poll() is None, self.proc.stderr.read()  # type: ignore[union-attr]
+                if self.proc.poll() is not None:
+                    self._pumps[1].join(2.0)
+                    raise AssertionError("".join(self.stderr)) from None
                 continue
             if line.startswith(SESSION_PREFIX):
                 return Path(line[len(SESSION_PREFIX):].strip())
-        raise AssertionError("no session line")
+        self.proc.kill()
+        self._pumps[1].join(2.0)
+        raise AssertionError("no session line; stderr:\n" + "".join(self.stderr[-30:]))
 
     def wait(self, timeout_s: float = 60.0) -> tuple[int, str]:
         try:
@@ -79,8 +95,9 @@ class Daemon:
         finally:
             if self.proc.poll() is None:
                 self.proc.kill()
-        assert self.proc.stderr is not None
-        return rc, self.proc.stderr.read()
+        for t in self._pumps:
+            t.join(5.0)
+        return rc, "".join(self.stderr)
 
 
 def _entities(rrd: Path) -> set[str]:
