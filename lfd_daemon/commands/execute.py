@@ -8,18 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lfd_daemon.errors import InputError
-
-
-def _xyz(text: str, what: str) -> np.ndarray:
-    try:
-        v = np.array([float(x) for x in text.split(",")])
-    except ValueError:
-        raise InputError(f"{what} wants X,Y,Z in metres, got {text!r}") from None
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise InputError(f"{what} wants three finite numbers X,Y,Z, got {text!r}")
-    return v
-
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("execute", help="reproduce the learned task on the simulated Panda",
@@ -39,7 +27,9 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.execution.run import execute
 
     cfg = load_config(args.config)
-    pick, place = _xyz(args.pick, "--pick"), _xyz(args.place, "--place")
+    from lfd_daemon.commands.rollout import parse_xyz
+
+    pick, place = np.array(parse_xyz("pick", args.pick)), np.array(parse_xyz("place", args.place))
     s = execute(cfg, args.skills, pick, place, args.out, fast=args.fast, robot=args.robot,
                 config_path=args.config)
     print(f"gripper closed {s['close_error_m'] * 1e3:.1f} mm from the pick point, opened "

@@ -27,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _vector(name: str, text: str) -> tuple[float, float, float]:
+def parse_xyz(name: str, text: str) -> tuple[float, float, float]:
+    """`--NAME X,Y,Z` as three finite numbers (also used by `execute`)."""
     try:
         v = tuple(float(x) for x in text.split(","))
     except ValueError:
@@ -45,9 +46,9 @@ def run(args: argparse.Namespace) -> int:
 
     from lfd_daemon.skills import DMP_SKILLS, TaskModel
 
-    start = _vector("start", args.start)
-    goal = _vector("goal", args.goal)
-    goal_velocity = None if args.goal_velocity is None else _vector(
+    start = parse_xyz("start", args.start)
+    goal = parse_xyz("goal", args.goal)
+    goal_velocity = None if args.goal_velocity is None else parse_xyz(
         "goal-velocity", args.goal_velocity)
     duration = None
     if args.duration is not None:

@@ -39,3 +39,23 @@ def synthetic_runs(synthetic, tmp_path_factory) -> dict[tuple[str, str], Path]:
             assert main(["process", "--source", str(rec), *argv, "--out", str(out)]) == 0
             runs[name, voice] = out
     return runs
+
+
+RGBD = ["hrt1_task_1", "hrt1_task_2", "hrt1_task_3"]
+RGBD_INTRINSICS = "554.25,554.25,320.5,240.5"  # nominal, from shared/data/README.md
+DATA = Path(__file__).resolve().parents[1] / "data"
+
+
+@pytest.fixture(scope="session")
+def rgbd_runs(shared, tmp_path_factory) -> dict[str, Path]:
+    """The real RGB-D demonstrations processed once (--max-depth 1.6, as the hand is 1.1-1.2 m
+    away), with the transcripts written for them (tests/data/README.md)."""
+    runs = {}
+    for task in RGBD:
+        out = tmp_path_factory.mktemp(task)
+        rc = main(["process", "--source", f"images:{shared / 'rgbd' / task}", "--fps", "10",
+                   "--intrinsics", RGBD_INTRINSICS, "--max-depth", "1.6",
+                   "--voice", str(DATA / f"{task}.transcript.csv"), "--out", str(out)])
+        assert rc == 0
+        runs[task] = out
+    return runs

@@ -56,15 +56,7 @@ def test_corrupt_db3(tmp_path, capsys, damage):
 
 
 def test_bundle_with_broken_meta(tmp_path, capsys):
-    from lfd_daemon.messages import Intrinsics
-    from lfd_daemon.sources.bundle import BundleWriter
-
-    bundle = tmp_path / "bundle"
-    k = Intrinsics(300.0, 300.0, 212.0, 120.0, 424, 240)
-    with BundleWriter(bundle, 15.0, k, generator="test") as w:
-        for i in range(5):
-            w.write(i / 15, np.full((240, 424, 3), 40 * i, np.uint8),
-                    np.full((240, 424), 0.6, np.float32))
+    bundle = _bundle(tmp_path)
     (bundle / "meta.json").write_text('{"format": "lfd-bundle", "fps": ')
     rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "meta.json")

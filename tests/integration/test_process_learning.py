@@ -4,33 +4,16 @@ on the real RGB-D demonstrations with hand-written transcripts (tests/data/READM
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
-from lfd_daemon.cli import main
-
-DATA = Path(__file__).resolve().parents[1] / "data"
-RGBD = ["hrt1_task_1", "hrt1_task_2", "hrt1_task_3"]
+RGBD = ["hrt1_task_1", "hrt1_task_2", "hrt1_task_3"]  # processed once in conftest.rgbd_runs
 ORDER = ["reach", "grasp", "move", "position", "release"]
 
 
-@pytest.fixture(scope="module")
-def rgbd_learned(shared, tmp_path_factory):
-    runs = {}
-    for task in RGBD:
-        out = tmp_path_factory.mktemp(task)
-        rc = main(["process", "--source", f"images:{shared / 'rgbd' / task}", "--fps", "10",
-                   "--intrinsics", "554.25,554.25,320.5,240.5", "--max-depth", "1.6",
-                   "--voice", str(DATA / f"{task}.transcript.csv"), "--out", str(out)])
-        assert rc == 0
-        runs[task] = out
-    return runs
-
-
 @pytest.mark.parametrize("task", RGBD)
-def test_real_rgbd_segments_in_mtm_order(rgbd_learned, task, figures):
-    out = rgbd_learned[task]
+def test_real_rgbd_segments_in_mtm_order(rgbd_runs, task, figures):
+    out = rgbd_runs[task]
     segments = json.loads((out / "segments.json").read_text())
     assert [s["label"] for s in segments] == ORDER
     words = [json.loads(line) for line in (out / "voice.jsonl").read_text().splitlines()]
@@ -58,17 +41,17 @@ def test_real_rgbd_segments_in_mtm_order(rgbd_learned, task, figures):
         assert s["demonstrations"] == 1 and s["reproduction_rmse_m"] < 0.01
 
 
-def test_rrd_holds_voice_segments_and_rollouts(rgbd_learned):
+def test_rrd_holds_voice_segments_and_rollouts(rgbd_runs):
     import rerun.dataframe as rdf
 
-    rec = rdf.load_recording(str(rgbd_learned["hrt1_task_1"] / "run.rrd"))
+    rec = rdf.load_recording(str(rgbd_runs["hrt1_task_1"] / "run.rrd"))
     paths = {c.entity_path for c in rec.schema().component_columns()}
     for p in ["/voice/words", "/segments/grasp", "/segments/release", "/segments/move",
               "/hand/speed", "/world/skills/reach/rollout", "/world/skills/reach/demo"]:
         assert p in paths, (p, sorted(paths))
 
 
-def test_summary_reports_accuracy_against_truth(synthetic, synthetic_runs, rgbd_learned, capsys):
+def test_summary_reports_accuracy_against_truth(synthetic, synthetic_runs, rgbd_runs, capsys):
     from lfd_daemon.commands.process import figures_table
 
     s = json.loads((synthetic_runs["one", "transcript"] / "summary.json").read_text())
@@ -76,5 +59,5 @@ def test_summary_reports_accuracy_against_truth(synthetic, synthetic_runs, rgbd_
     assert 0 < acc["median_mm"] <= acc["p95_mm"] and 0.9 <= acc["valid_in_view"] <= 1.0
     table = figures_table(s)
     assert "tip error vs truth" in table and "skill move" in table
-    real = json.loads((rgbd_learned["hrt1_task_1"] / "summary.json").read_text())
+    real = json.loads((rgbd_runs["hrt1_task_1"] / "summary.json").read_text())
     assert real["accuracy"] is None and "tip error" not in figures_table(real)

@@ -18,8 +18,7 @@ VIDEOS = [
     "slp_pose_test_video.mp4",
     "dexretargeting_human_hand_video.mp4",
 ]
-RGBD = ["hrt1_task_1", "hrt1_task_2", "hrt1_task_3"]
-RGBD_INTRINSICS = "554.25,554.25,320.5,240.5"  # nominal, from shared/data/README.md
+RGBD = ["hrt1_task_1", "hrt1_task_2", "hrt1_task_3"]  # processed once in conftest.rgbd_runs
 
 
 def _check_run_files(out: Path, n_frames: int) -> dict:
@@ -52,18 +51,6 @@ def test_real_video_runs_through(shared, tmp_path, name, figures):
     figures.record(f"{name[:24]} valid", s["valid_rate"] * 100, "%")
     assert s["depth_sources"]["depth"] == 0  # colour only: monocular
     assert s["detection_rate"] > 0.25  # the blurred wave is found in about a third
-
-
-@pytest.fixture(scope="module")
-def rgbd_runs(shared, tmp_path_factory):
-    runs = {}
-    for task in RGBD:
-        out = tmp_path_factory.mktemp(task)
-        rc = main(["process", "--source", f"images:{shared / 'rgbd' / task}", "--fps", "10",
-                   "--intrinsics", RGBD_INTRINSICS, "--max-depth", "1.6", "--out", str(out)])
-        assert rc == 0
-        runs[task] = out
-    return runs
 
 
 @pytest.mark.parametrize("task", RGBD)
