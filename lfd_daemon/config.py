@@ -43,6 +43,7 @@ class TrackingConfig:
     min_detection_confidence: float = 0.5
     min_tracking_confidence: float = 0.5
     hand_size_m: float = 0.085  # wrist → middle MCP of an adult hand, for monocular depth
+    hand_photo: str = ""  # a close-up of the user's open hand: its proportions, for monocular depth
     depth_band_m: float = 0.03  # keep pixels within ± this of the hand's median depth
     depth_percentile: float = 20.0
     tip_fraction: float = 0.25  # sample the tip a quarter of the way from TIP to DIP

@@ -42,7 +42,7 @@ from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.logger import RunLogger
 from lfd_daemon.messages import HandState, VoiceEvent
-from lfd_daemon.perception.hands import HandDetector
+from lfd_daemon.perception.hands import HandDetector, load_hand_template
 from lfd_daemon.pipeline.learn import TaskLearner
 from lfd_daemon.pipeline.runfiles import TrajectoryWriter
 from lfd_daemon.pipeline.track import HandTrack
@@ -120,7 +120,7 @@ class LiveRun:
         self.learn = opts.mode in ("learn", "both")
         self.T = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
         self.times = Latencies()
-        self.track = HandTrack(cfg)
+        self.track = HandTrack(cfg, load_hand_template(cfg.tracking))
         self.mapper = TeleopMapper(self.T, np.asarray(cfg.robot.gripper_down_quat_wxyz, float))
         self.gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
         self.width = math.nan  # unchanged until the first keyword

@@ -6,9 +6,12 @@ MediaPipe wants RGB: frames say their colour order and we convert only when need
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
-from lfd_daemon.config import TrackingConfig
+from lfd_daemon.config import TrackingConfig, expand
+from lfd_daemon.errors import InputError
+from lfd_daemon.perception.monocular import hand_template
 from lfd_daemon.perception.observe import RawHand
 
 
@@ -48,3 +51,19 @@ class HandDetector:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def load_hand_template(cfg: TrackingConfig) -> np.ndarray | None:
+    """The metric landmark template of `[tracking] hand_photo` (None when unset): MediaPipe
+    in static-image mode on the photo, scaled to `hand_size_m`."""
+    if not cfg.hand_photo:
+        return None
+    path = expand(cfg.hand_photo)
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
+    if bgr is None:
+        raise InputError(f"cannot read tracking.hand_photo {path} (missing or not an image)")
+    with HandDetector(cfg, static_image_mode=True) as det:
+        hands = det.detect(np.ascontiguousarray(bgr[..., ::-1]))
+    if not hands:
+        raise InputError(f"no hand found in tracking.hand_photo {path} (MediaPipe Hands)")
+    return hand_template(max(hands, key=lambda h: h.score).px, cfg.hand_size_m)

@@ -4,8 +4,9 @@ Depth sources, best first, per frame (DESIGN.md, Perception):
 - `depth`: the tracked point's own depth reading, on the hand surface;
 - `other-landmarks`: the point is seen but its depth is missing or implausible: the hand's
   depth from the other landmarks plus the point's last observed offset from it;
-- `monocular`: no usable depth at all: world landmarks fitted to the pixels
-  (`monocular.py`), rescaled by the last depth/monocular ratio when one is known;
+- `monocular`: no usable depth at all: the person's hand template or the world landmarks
+  fitted to the pixels (`monocular.py`), rescaled by the last depth/monocular ratio when one
+  is known;
 - `none`: no hand detected.
 """
 
@@ -50,8 +51,10 @@ def select_hand(hands: list[RawHand], prev_wrist_px: np.ndarray | None) -> RawHa
 class ObservationBuilder:
     """Keeps the memory the fallbacks need: landmark offsets, last hand depth, mono ratio."""
 
-    def __init__(self, tracking: TrackingConfig, kalman: KalmanConfig, weights: np.ndarray):
+    def __init__(self, tracking: TrackingConfig, kalman: KalmanConfig, weights: np.ndarray,
+                 hand_template: np.ndarray | None = None):
         self.cfg = tracking
+        self.template = hand_template  # the person's hand (`hand_photo`), for monocular depth
         self.kcfg = kalman
         self.point_idx = np.flatnonzero(weights)
         self.offset = np.full(21, np.nan)  # landmark depth − hand depth, last seen
@@ -78,7 +81,8 @@ class ObservationBuilder:
             return HandObservation(index, t, False, np.full((21, 2), np.nan), _NAN21x3,
                                    _NAN21x3, 0.0, -1, "none", np.full((21, 3), np.nan))
         self.prev_wrist = hand.px[WRIST]
-        mono = monocular_landmarks(hand.px, hand.world, k, self.cfg.hand_size_m)
+        mono = monocular_landmarks(hand.px, hand.world, k, self.cfg.hand_size_m,
+                                   self.template)
         z, source = self._depths(t, hand.px, depth_m, mono)
         if source == "monocular":
             xyz = mono * (self.mono_ratio if np.isfinite(self.mono_ratio) else 1.0)

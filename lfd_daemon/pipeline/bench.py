@@ -44,7 +44,7 @@ def run_benchmarks() -> dict[str, float]:
     from lfd_daemon.perception.depth import landmark_depths
     from lfd_daemon.perception.hands import HandDetector
     from lfd_daemon.perception.landmarks import point_weights
-    from lfd_daemon.perception.monocular import monocular_landmarks
+    from lfd_daemon.perception.monocular import hand_template, monocular_landmarks
     from lfd_daemon.perception.observe import ObservationBuilder
 
     cfg = load_config()
@@ -61,6 +61,9 @@ def run_benchmarks() -> dict[str, float]:
     h, depth = seen[0]
     res["depth_sample_ms"] = _median_ms(lambda: landmark_depths(depth, h.px), 500)
     res["monocular_ms"] = _median_ms(lambda: monocular_landmarks(h.px, h.world, K, 0.085), 500)
+    tm = hand_template(h.px, 0.085)
+    res["monocular_template_ms"] = _median_ms(
+        lambda: monocular_landmarks(h.px, h.world, K, 0.085, tm), 500)
     ob = ObservationBuilder(cfg.tracking, cfg.kalman, point_weights("index_tip"))
     t = iter(np.arange(10**6) * 0.033)
     res["observation_ms"] = _median_ms(lambda: ob.build(0, next(t), [h], depth, K), 500)

@@ -24,7 +24,7 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
 from lfd_daemon.messages import Frame, Intrinsics, VoiceEvent
-from lfd_daemon.perception.hands import HandDetector
+from lfd_daemon.perception.hands import HandDetector, load_hand_template
 from lfd_daemon.pipeline.learn import TaskLearner
 from lfd_daemon.pipeline.runfiles import LandmarkLog, TrajectoryWriter
 from lfd_daemon.pipeline.track import HandTrack
@@ -161,7 +161,7 @@ def process(
         raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
     T_base_cam = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
     times = StageTimes()
-    track = HandTrack(cfg)
+    track = HandTrack(cfg, load_hand_template(cfg.tracking))
     landmarks = LandmarkLog()
     n = n_valid = n_detected = 0
     tip_depths: list[float] = []

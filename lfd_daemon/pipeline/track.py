@@ -18,9 +18,9 @@ _NAN3 = np.full(3, np.nan)
 
 
 class HandTrack:
-    def __init__(self, cfg: Config) -> None:
+    def __init__(self, cfg: Config, hand_template: np.ndarray | None = None) -> None:
         self.weights = point_weights(cfg.tracking.point)
-        self.observer = ObservationBuilder(cfg.tracking, cfg.kalman, self.weights)
+        self.observer = ObservationBuilder(cfg.tracking, cfg.kalman, self.weights, hand_template)
         self.kalman = HandKalman(cfg.kalman, n_points=21)
 
     @property

@@ -148,3 +148,20 @@ def test_a_reused_run_directory_keeps_nothing_stale(tmp_path, capsys):
     assert rc == 0
     assert not (out / "skills.json").exists() and not (out / "demos").exists()
     assert (out / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("photo", ["missing", "not_an_image", "no_hand"])
+def test_bad_hand_photo(tmp_path, capsys, photo):
+    import cv2
+
+    path = tmp_path / f"{photo}.png"
+    if photo == "not_an_image":
+        path.write_text("not a png\n")
+    elif photo == "no_hand":
+        cv2.imwrite(str(path), np.full((480, 640, 3), 128, np.uint8))
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[tracking]\nhand_photo = {str(path)!r}\n")
+    rc, err = _run(capsys, ["process", "--source", "x.mp4", "--config", str(cfg),
+                            "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "hand_photo")
+    assert photo != "no_hand" or "no hand found" in err[0]
