@@ -63,7 +63,36 @@ def load_hand_template(cfg: TrackingConfig) -> np.ndarray | None:
     if bgr is None:
         raise InputError(f"cannot read tracking.hand_photo {path} (missing or not an image)")
     with HandDetector(cfg, static_image_mode=True) as det:
-        hands = det.detect(np.ascontiguousarray(bgr[..., ::-1]))
-    if not hands:
+        px = photo_landmarks(det, np.ascontiguousarray(bgr[..., ::-1]))
+    if px is None:
         raise InputError(f"no hand found in tracking.hand_photo {path} (MediaPipe Hands)")
-    return hand_template(max(hands, key=lambda h: h.score).px, cfg.hand_size_m)
+    return hand_template(px, cfg.hand_size_m)
+
+
+PHOTO_ANGLES_DEG = (-20.0, -10.0, 0.0, 10.0, 20.0)
+
+
+def photo_landmarks(det: HandDetector, rgb: np.ndarray) -> np.ndarray | None:
+    """(21, 2) landmarks of the hand in a still photo: the per-landmark median over the photo
+    turned by `PHOTO_ANGLES_DEG` and mirrored. One static detection puts the wrist anywhere
+    within ±5 % of the wrist → middle-MCP span (docs/DECISIONS.md); the median halves that."""
+    h, w = rgb.shape[:2]
+    found = []
+    for mirror in (False, True):
+        img = rgb[:, ::-1] if mirror else rgb
+        for angle in PHOTO_ANGLES_DEG:
+            M = cv2.getRotationMatrix2D(((w - 1) / 2, (h - 1) / 2), angle, 1.0)
+            c, s = abs(M[0, 0]), abs(M[0, 1])
+            size = (int(np.ceil(w * c + h * s)), int(np.ceil(w * s + h * c)))
+            M[:, 2] += ((size[0] - w) / 2, (size[1] - h) / 2)
+            turned = cv2.warpAffine(img, M, size, flags=cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_REPLICATE)
+            hands = det.detect(turned)
+            if not hands:
+                continue
+            px = max(hands, key=lambda hd: hd.score).px - 0.5  # OpenCV's pixel-centre coordinates
+            back = (px - M[:, 2]) @ np.linalg.inv(M[:, :2]).T
+            if mirror:
+                back[:, 0] = w - 1 - back[:, 0]
+            found.append(back + 0.5)
+    return np.median(found, axis=0) if found else None

@@ -4,7 +4,7 @@ Several open-hand photos, seeds and distances 0.45-0.85 m, each made by `lfd-dae
 (30 fps, 424×240) and read back through the `.db3` path (librealsense's player) by
 `lfd-daemon process`; the same recordings' colour video through the video path with the
 right intrinsics and the person's hand photo (`[tracking] hand_photo`: the photo the hand
-was cut from, as a user's close-up of their open hand), and with the hand size alone.
+was cut from, or a webcam close-up made from it), and with the hand size alone.
 The error is ‖filtered index tip (trajectory.csv) − truth tip‖ per frame.
 """
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -57,14 +58,31 @@ def runs(shared, tmp_path_factory):
         video = ["process", "--source", str(bundle / "color.mp4"), "--intrinsics",
                  f"{k.fx},{k.fy},{k.cx},{k.cy}"]
         assert main([*video, "--out", str(d / "video")]) == 0
-        photo_cfg = d / "photo.toml"
-        photo_cfg.write_text(f"[tracking]\nhand_photo = {str(shared / 'photos' / photo)!r}\n")
-        assert main([*video, "--config", str(photo_cfg), "--out", str(d / "video_photo")]) == 0
+        closeup = _webcam_closeup(shared / "photos" / photo, d / "closeup.jpg", seed)
+        for run, hand_photo in (("video_photo", shared / "photos" / photo),
+                                ("video_closeup", closeup)):
+            cfg = d / f"{run}.toml"
+            cfg.write_text(f"[tracking]\nhand_photo = {str(hand_photo)!r}\n")
+            assert main([*video, "--config", str(cfg), "--out", str(d / run)]) == 0
         # The same, with the hand size measured once from the depth run (no truth used).
         cfg = d / "hand.toml"
         cfg.write_text(f"[tracking]\nhand_size_m = {_hand_size_from_depth(d / 'depth', k)!r}\n")
         assert main([*video, "--config", str(cfg), "--out", str(d / "video_cal")]) == 0
         out.append((f"{photo[4:-9]}/s{seed}/{dist}m", truth, d / "depth", d / "video"))
+    return out
+
+
+def _webcam_closeup(photo: Path, out: Path, seed: int) -> Path:
+    """The hand as a user's calibration shot would show it: upright within ±15°, on a
+    640×480 frame (wrist → middle MCP some 150 px), sensor noise, JPEG."""
+    rng = np.random.default_rng(seed)
+    img = cv2.imread(str(photo))
+    h, w = img.shape[:2]
+    M = cv2.getRotationMatrix2D((w / 2, h / 2), 180 + rng.uniform(-15, 15), 0.4)
+    M[:, 2] += (320 - w / 2, 240 - h / 2)
+    shot = cv2.warpAffine(img, M, (640, 480), flags=cv2.INTER_AREA, borderValue=(235, 235, 235))
+    shot = np.clip(shot + rng.normal(0, 3, shot.shape), 0, 255).astype(np.uint8)
+    cv2.imwrite(str(out), shot, [cv2.IMWRITE_JPEG_QUALITY, 80])
     return out
 
 
@@ -144,9 +162,12 @@ def _video_medians(runs, figures, run_name: str, label: str) -> list[np.ndarray]
     return pooled
 
 
-def test_video_path_median(runs, figures):
-    """Colour only, the right intrinsics and the person's hand (size and photo)."""
-    pooled = _video_medians(runs, figures, "video_photo", ", hand photo")
+@pytest.mark.parametrize(("run", "label"), [("video_photo", ", hand photo"),
+                                           ("video_closeup", ", webcam close-up")])
+def test_video_path_median(runs, figures, run, label):
+    """Colour only, the right intrinsics and the person's hand: its size and a photo of it
+    (the photo the hand was cut from, or a webcam close-up made from it)."""
+    pooled = _video_medians(runs, figures, run, label)
     assert all(np.median(e) <= 40 for e in pooled)
 
 
