@@ -26,6 +26,7 @@ COMMANDS = (
     "synth",
     "models",
     "run",
+    "demo",
 )
 
 PROG = "lfd-daemon"

@@ -60,8 +60,8 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def figures_table(s: dict) -> str:
-    """The run's figures, one per line, for the terminal."""
+def figures_table(s: dict, more: list[tuple[str, str]] | None = None) -> str:
+    """The run's figures (and `more` rows after them), one per line, for the terminal."""
     rows = [("frames", f"{s['frames']}"),
             ("detected", f"{s['detection_rate']:.1%}"),
             ("valid", f"{s['valid_rate']:.1%}"),
@@ -83,5 +83,6 @@ def figures_table(s: dict) -> str:
                      + ("RMSE n/a" if rmse is None else f"RMSE {rmse * 1e3:.2f} mm")))
     if s["notices"]:
         rows.append(("notices", ", ".join(f"{k} {v}" for k, v in s["notices"].items())))
+    rows += more or []
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)

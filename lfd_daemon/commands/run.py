@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     voice = args.voice
     if voice is None and args.source.split(":")[0] in ("webcam", "realsense"):
         voice = "mic"
-    with _Signals() as stop:
+    with StopSignals() as stop:
         from lfd_daemon.daemon.live import LiveRun, RunOptions
 
         opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth)
@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-class _Signals:
+class StopSignals:
     """The first SIGTERM/SIGINT asks the run to stop (it flushes and exits 0); the second
     aborts at once, since something is stuck."""
 

@@ -129,7 +129,7 @@ def _clear_previous_run(out: Path) -> None:
         shutil.rmtree(out / "demos")
 
 
-def _accuracy(truth_path: Path | None, out: Path, point: str) -> dict | None:
+def accuracy_against_truth(truth_path: Path | None, out: Path, point: str) -> dict | None:
     """The filtered tip against the recording's ground truth, when it has one (of this point)."""
     if truth_path is None:
         return None
@@ -232,7 +232,7 @@ def process(
         "tip_depth_m": ({"min": min(tip_depths), "max": max(tip_depths),
                          "median": float(np.median(tip_depths))} if tip_depths else None),
         **learned,
-        "accuracy": _accuracy(src.truth_path, out, cfg.tracking.point),
+        "accuracy": accuracy_against_truth(src.truth_path, out, cfg.tracking.point),
         "latency": times.summary(),
         "drops": 0,
         "wall_s": time.monotonic() - t_wall,
