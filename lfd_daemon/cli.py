@@ -27,6 +27,7 @@ COMMANDS = (
     "models",
     "run",
     "demo",
+    "record",
 )
 
 PROG = "lfd-daemon"
