@@ -28,6 +28,7 @@ COMMANDS = (
     "run",
     "demo",
     "record",
+    "calibrate",
 )
 
 PROG = "lfd-daemon"

@@ -33,6 +33,9 @@ class CameraConfig:
     max_depth_m: float = 1.0  # the source paper's clip distance
     width: int = 640
     height: int = 480
+    intrinsics: tuple[float, ...] = ()  # fx, fy, cx, cy (px) from `calibrate`, else from the FOV
+    intrinsics_size: tuple[int, ...] = ()  # width, height the intrinsics were measured at
+    distortion: tuple[float, ...] = ()  # k1, k2, p1, p2, k3 (OpenCV) from `calibrate`
 
 
 @dataclass(frozen=True)
@@ -358,6 +361,13 @@ def _validate(cfg: Config) -> None:
         if not ((lo <= value if closed else lo < value) and value <= hi):
             low = f"[{lo:g}" if closed else f"({lo:g}"
             raise ConfigError(f"{section}.{key} = {value!r}: must be in {low}, {hi:g}]")
+    cam = cfg.camera
+    if cam.intrinsics and (len(cam.intrinsics) != 4 or min(cam.intrinsics[:2]) <= 0
+                           or len(cam.intrinsics_size) != 2 or min(cam.intrinsics_size) < 1):
+        raise ConfigError("camera.intrinsics wants [fx, fy, cx, cy] (fx, fy > 0) and "
+                          "camera.intrinsics_size [width, height]")
+    if cam.distortion and len(cam.distortion) != 5:
+        raise ConfigError("camera.distortion wants [k1, k2, p1, p2, k3]")
     T = np.asarray(cfg.calibration.T_base_camera, dtype=float)
     if T.shape != (4, 4):
         raise ConfigError("calibration.T_base_camera must be a 4×4 matrix")

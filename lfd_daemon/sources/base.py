@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd_daemon.config import CameraConfig
 from lfd_daemon.messages import Frame, Intrinsics
 
 
@@ -64,8 +65,15 @@ def paced(frames: Iterator[Frame]) -> Iterator[Frame]:
         yield f
 
 
-def with_size(k: Intrinsics | None, width: int, height: int, hfov_deg: float) -> Intrinsics:
-    """User intrinsics (which carry no size) completed with the image size, else from the FOV."""
-    if k is None:
-        return Intrinsics.from_fov(width, height, hfov_deg)
-    return Intrinsics(k.fx, k.fy, k.cx, k.cy, width, height, k.dist)
+def with_size(k: Intrinsics | None, width: int, height: int, cam: CameraConfig) -> Intrinsics:
+    """`--intrinsics` (which carry no size) completed with the image size, else the config's
+    calibrated ones (rescaled if the image is another size), else from the field of view."""
+    if k is not None:
+        return Intrinsics(k.fx, k.fy, k.cx, k.cy, width, height, k.dist)
+    if not cam.intrinsics:
+        return Intrinsics.from_fov(width, height, cam.hfov_deg)
+    fx, fy, cx, cy = cam.intrinsics
+    sx, sy = width / cam.intrinsics_size[0], height / cam.intrinsics_size[1]
+    dist = tuple(cam.distortion) or (0.0, 0.0, 0.0, 0.0, 0.0)
+    return Intrinsics(fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5,
+                      width, height, dist)

@@ -38,7 +38,7 @@ class ImageFolderSource(FrameSource):
         self.n_frames = len(self.rgb)
         first = self._read(self.rgb[0])
         h, w = first.shape[:2]
-        self.intrinsics = with_size(intrinsics, w, h, cam.hfov_deg)
+        self.intrinsics = with_size(intrinsics, w, h, cam)
 
     @staticmethod
     def _read(path: Path) -> np.ndarray:

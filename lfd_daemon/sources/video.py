@@ -35,7 +35,7 @@ class VideoFileSource(FrameSource):
         n = int(self.cap.get(cv2.CAP_PROP_FRAME_COUNT))
         self.n_frames = n if n > 0 else None
         h, w = first.shape[:2]
-        self.intrinsics = with_size(intrinsics, w, h, cam.hfov_deg)
+        self.intrinsics = with_size(intrinsics, w, h, cam)
 
     def frames(self) -> Iterator[Frame]:
         img, i = self._first, 0
@@ -69,7 +69,7 @@ class WebcamSource(FrameSource):
             self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, cam.height)
         w = int(self.cap.get(cv2.CAP_PROP_FRAME_WIDTH)) or cam.width
         h = int(self.cap.get(cv2.CAP_PROP_FRAME_HEIGHT)) or cam.height
-        self.intrinsics = with_size(intrinsics, w, h, cam.hfov_deg)
+        self.intrinsics = with_size(intrinsics, w, h, cam)
 
     def frames(self) -> Iterator[Frame]:
         i = 0
