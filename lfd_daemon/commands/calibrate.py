@@ -104,6 +104,9 @@ def run(args: argparse.Namespace) -> int:
     with open_source(args.source, cfg.camera, max_depth_m=math.inf) as src, \
             StopSignals() as stop:
         own = src.kind in OWN_INTRINSICS
+        if own and pose is None:
+            raise InputError(f"{args.source} carries its own intrinsics: give --board-pose "
+                             "for T_base_camera, or there is nothing to calibrate")
         t0 = None
         for f in src:
             t0 = f.t if t0 is None else t0
@@ -145,7 +148,10 @@ def run(args: argparse.Namespace) -> int:
               f"RMS {rms_pose:.2f} px over {len(last.obj)} corners)")
         rows = ",\n".join(f"  {_floats(r)}" for r in T)
         lines += ["[calibration]", f"T_base_camera = [\n{rows},\n]"]
-    atomic_write_text(args.out, "\n".join(lines) + "\n")
+    try:
+        atomic_write_text(args.out, "\n".join(lines) + "\n")
+    except OSError as e:
+        raise InputError(f"cannot write {args.out}: {e.strerror}") from None
     print(f"→ {args.out} (use it with --config, or merge it into your config)")
     return 0
 

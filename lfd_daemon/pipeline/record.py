@@ -9,7 +9,6 @@ copied. Nothing is overwritten; a recording appears under its name only once com
 
 from __future__ import annotations
 
-import logging
 import os
 import shutil
 import threading
@@ -29,7 +28,6 @@ from lfd_daemon.sources.bundle import AUDIO, TRANSCRIPT, BundleWriter, sidecar_m
 from lfd_daemon.voice.audio import MicSource
 from lfd_daemon.voice.dsp import FS_HZ
 
-log = logging.getLogger(__name__)
 GENERATOR = "lfd-daemon record"
 
 
@@ -67,9 +65,11 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
            duration_s: float | None, stop: threading.Event) -> dict:
     """Capture `src` into `out` (a directory, or `X.db3`) until it ends, `duration_s` of
     recording time or `stop`. `mic` is a started microphone (None: no audio)."""
-    if out.exists():
-        raise InputError(f"{out} exists: record never overwrites (choose a new --out)")
     db3 = out.suffix.lower() == ".db3"
+    sidecars = [out.with_suffix(x) for x in (".wav", ".transcript.csv", ".meta.json")]
+    for p in [out, *(sidecars if db3 else [])]:
+        if p.exists():
+            raise InputError(f"{p} exists: record never overwrites (choose a new --out)")
     work = out if db3 else out.with_name(f".{out.name}.part")
     if not db3:
         shutil.rmtree(work, ignore_errors=True)
@@ -106,8 +106,12 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
         if audio is not None:
             audio.finish()
     if n == 0:
-        for p in (out, out.with_suffix(".wav"), work):
-            shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+        if writer is not None:
+            writer.close()
+            shutil.rmtree(work)
+        else:
+            for p in (out, sidecars[0]):
+                p.unlink(missing_ok=True)
         raise InputError("no frame was recorded (the source gave none)")
     offset = _audio_offset(src, audio, first)
     _copy_sidecars(src, out.with_suffix(".wav") if db3 else work / AUDIO,

@@ -132,3 +132,27 @@ def test_live_camera_and_microphone_share_the_recordings_clock(tmp_path, figures
     assert ts[0] == 0.0 and np.all(np.diff(ts) > 0) and ts[-1] <= 2.0
     rec = _samples(audio)
     assert len(rec) >= 2.0 * 16000 and np.array_equal(rec, fed[:len(rec)])  # no sample lost
+
+
+@pytest.mark.parametrize("name", ["rec", "rec.db3"])
+def test_a_recording_stopped_before_its_first_frame_leaves_nothing(tmp_path, name):
+    from lfd_daemon.errors import InputError
+
+    stopped = threading.Event()
+    stopped.set()
+    (tmp_path / "rec.wav").write_bytes(b"someone else's")  # not ours to delete (bundle case)
+    out = tmp_path / name
+    with open_source(str(DEMO), CFG.camera) as src:
+        if name.endswith(".db3"):
+            (tmp_path / "rec.wav").unlink()
+        with pytest.raises(InputError, match="no frame"):
+            record(CFG, src, out, mic=None, duration_s=None, stop=stopped)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left == ([] if name.endswith(".db3") else ["rec.wav"]), left
+
+
+def test_a_db3_never_overwrites_its_sidecars(tmp_path, capsys):
+    (tmp_path / "rec.wav").write_bytes(b"keep")
+    assert main(["record", "--source", str(DEMO), "--out", str(tmp_path / "rec.db3")]) == 2
+    assert "rec.wav exists" in capsys.readouterr().err
+    assert (tmp_path / "rec.wav").read_bytes() == b"keep"
