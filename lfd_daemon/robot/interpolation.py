@@ -12,13 +12,21 @@ where one cubic hands over to the next are smoothed by the `safety.ReferenceShap
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
 class HermiteSegment:
-    """p(s) = c0 + c1 s + c2 s² + c3 s³ for s = t − t0 in [0, 2T]; linear beyond 2T."""
+    """p(s) = c0 + c1 s + c2 s² + c3 s³ for s = t − t0 in [0, 2T]; linear beyond 2T.
 
-    def __init__(self) -> None:
+    The cubic past T predicts the path until the next target; a segment whose acceleration
+    exceeds `a_max` (targets that jump) is not one the reference can follow, and its cubic
+    past T swings back by tens of mm, so it continues linearly from T instead.
+    """
+
+    def __init__(self, a_max: float = math.inf) -> None:
+        self.a_max = a_max
         self.c = np.zeros((4, 3))
         self.t0 = 0.0
         self.s_end = 1.0
@@ -40,7 +48,9 @@ class HermiteSegment:
         c[2] = (3.0 * dp - (2.0 * v0 + v1) * T) / T**2
         c[3] = (-2.0 * dp + (v0 + v1) * T) / T**3
         self.t0 = t0
-        self.s_end = 2.0 * T
+        a0, a_end = 2.0 * c[2], 2.0 * c[2] + 12.0 * c[3] * T  # a(s) is linear in s
+        feasible = max(float(a0 @ a0), float(a_end @ a_end)) <= self.a_max**2
+        self.s_end = 2.0 * T if feasible else T
         self._basis(self.s_end)
         np.dot(self._B, c, out=self._pva)
         self.p_end[:] = self._pva[0]

@@ -127,7 +127,10 @@ class ReferenceShaper:
     """The Cartesian reference (x, v, a) that the controller tracks, limited and in the box.
 
     Tracking: v_des = v_h + ω·(x_h − x − v·dt), its correction capped so the reference can still
-    brake at half the acceleration limit; a = a_h + k_v·(v_des − v). Then |a| ≤ a_max,
+    brake at half the acceleration limit; a = a_h + k_v·(v_des − v), without a_h while that
+    cap holds (the reference is behind a path it cannot follow: a Hermite segment between
+    targets that jump needs ±20 m/s², and its second half's deceleration would drive the
+    reference backwards, away from the target). Then |a| ≤ a_max,
     |Δa| ≤ j_max·dt, |v| ≤ v_max. When the reference starts on the interpolated path and the
     path is within limits, x follows it exactly.
     """
@@ -167,16 +170,17 @@ class ReferenceShaper:
         dx -= self.x
         dx *= self.OMEGA
         n = math.sqrt(float(dx @ dx))
-        if n > 0.0:
-            cap = math.sqrt(self.a_max * n / self.OMEGA)  # √(2·(a_max/2)·|x_h − x|)
-            if n > cap:
-                dx *= cap / n
+        cap = math.sqrt(self.a_max * n / self.OMEGA)  # √(2·(a_max/2)·|x_h − x|)
+        behind = n > cap
+        if behind:
+            dx *= cap / n
         dx += v_h
         _clip_norm(dx, self.v_max)
         cmd = self._cmd
         np.subtract(dx, self.v, out=cmd)
         cmd *= self.K_V
-        cmd += a_h
+        if not behind:  # off the path, the path's acceleration would push the wrong way
+            cmd += a_h
         self._integrate(cmd)
         self.stopped = False
 

@@ -44,7 +44,7 @@ class PandaSim:
         self.gate = TargetGate(cfg)
         self.shaper = ReferenceShaper(cfg, self.dt)
         self.orient = OrientationShaper(cfg, self.dt)
-        self.segment = HermiteSegment()
+        self.segment = HermiteSegment(cfg.max_accel_mps2)
         self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
         self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
         self.x_tcp = np.zeros(3)  # TCP at the instant of the last control step

@@ -117,6 +117,42 @@ def test_a_far_jump_is_followed_within_speed_accel_and_jerk_limits() -> None:
     assert along.max() <= np.linalg.norm(goal - x[0]) + 1e-3
 
 
+def test_behind_an_infeasible_segment_the_reference_does_not_brake() -> None:
+    """Teleop targets 67 ms apart that jump 28 mm as the hand starts a retreat (the bundled
+    demo): the segment between them needs ±20 m/s², the reference may use 4, so it falls
+    behind; the segment's own deceleration in its second half must not slow it down then."""
+    seg = HermiteSegment()
+    s = ReferenceShaper(CFG, DT)
+    p0, v0 = np.array([0.534, 0.151, 0.298]), np.array([-0.035, -0.054, -0.056])
+    p1, v1 = np.array([0.513, 0.132, 0.296]), np.array([-0.14, -0.141, -0.043])
+    s.reset(p0)
+    s.v[:] = v0
+    T = 0.067
+    seg.set(0.0, T, p0, v0, p1, v1)
+    u = (p1 - p0) / np.linalg.norm(p1 - p0)
+    toward = []
+    for k in range(int(T / DT) + 1):
+        x_h, v_h, a_h = seg.eval(k * DT)
+        s.track(x_h.copy(), v_h.copy(), a_h.copy())
+        toward.append(float(s.v @ u))
+    assert np.linalg.norm(s.x - p1) > 0.01  # still well behind at the segment's end
+    assert np.all(np.diff(toward) >= -1e-9)  # and it never slowed down on the way
+
+
+def test_a_segment_beyond_the_limits_continues_straight_past_its_target() -> None:
+    """The same jump: the cubic past T would swing 28 mm back; with the limit it goes on at v1."""
+    p0, v0 = np.array([0.534, 0.151, 0.298]), np.array([-0.035, -0.054, -0.056])
+    p1, v1 = np.array([0.513, 0.132, 0.296]), np.array([-0.14, -0.141, -0.043])
+    T = 0.067
+    u = (p1 - p0) / np.linalg.norm(p1 - p0)
+    free, limited = HermiteSegment(), HermiteSegment(CFG.max_accel_mps2)
+    for seg in (free, limited):
+        seg.set(0.0, T, p0, v0, p1, v1)
+    assert (free.eval(2 * T)[0] - p1) @ u < -0.02  # the unlimited cubic turns back
+    np.testing.assert_allclose(limited.eval(2 * T)[0], p1 + v1 * T, atol=1e-12)
+    np.testing.assert_allclose(limited.eval(0.5 * T)[0], free.eval(0.5 * T)[0], atol=1e-12)
+
+
 def test_the_reference_never_leaves_the_workspace() -> None:
     s = ReferenceShaper(CFG, DT)
     s.reset(np.array([0.5, 0.0, 0.3]))
