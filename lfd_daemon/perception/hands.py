@@ -14,6 +14,8 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.perception.monocular import hand_template
 from lfd_daemon.perception.observe import RawHand
 
+PHOTO_ANGLES_DEG = (-20.0, -10.0, 0.0, 10.0, 20.0)
+
 
 class HandDetector:
     def __init__(self, cfg: TrackingConfig, *, static_image_mode: bool = False) -> None:
@@ -69,13 +71,11 @@ def load_hand_template(cfg: TrackingConfig) -> np.ndarray | None:
     return hand_template(px, cfg.hand_size_m)
 
 
-PHOTO_ANGLES_DEG = (-20.0, -10.0, 0.0, 10.0, 20.0)
-
-
 def photo_landmarks(det: HandDetector, rgb: np.ndarray) -> np.ndarray | None:
     """(21, 2) landmarks of the hand in a still photo: the per-landmark median over the photo
     turned by `PHOTO_ANGLES_DEG` and mirrored. One static detection puts the wrist anywhere
-    within ±5 % of the wrist → middle-MCP span (docs/DECISIONS.md); the median halves that."""
+    within ±5 % of the wrist → middle-MCP span; the median of ten is steadier (video-path
+    medians 11-23 mm over five webcam close-ups, against 4-34 mm from one; DECISIONS.md)."""
     h, w = rgb.shape[:2]
     found = []
     for mirror in (False, True):
