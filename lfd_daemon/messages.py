@@ -47,6 +47,9 @@ class Frame:
     def rgb(self) -> np.ndarray:
         return self.color if self.color_order == "rgb" else self.color[..., ::-1]
 
+    def bgr(self) -> np.ndarray:
+        return self.color if self.color_order == "bgr" else self.color[..., ::-1]
+
 
 @dataclass(frozen=True, eq=False)
 class HandObservation:

@@ -32,8 +32,9 @@ class BoardSpec:
 
 @dataclass(frozen=True, eq=False)
 class View:
-    """The board's corners seen in one image: board points (N, 3) m and pixels (N, 2)."""
+    """The board's corners seen in one image: ids (N,), board points (N, 3) m, pixels (N, 2)."""
 
+    ids: np.ndarray
     obj: np.ndarray
     img: np.ndarray
 
@@ -44,7 +45,16 @@ def detect(detector: cv2.aruco.CharucoDetector, board: cv2.aruco.CharucoBoard,
     if ids is None or len(ids) < MIN_CORNERS:
         return None
     obj, img = board.matchImagePoints(corners, ids)
-    return View(obj.reshape(-1, 3).astype(np.float64), img.reshape(-1, 2).astype(np.float64))
+    return View(ids.ravel(), obj.reshape(-1, 3).astype(np.float64),
+                img.reshape(-1, 2).astype(np.float64))
+
+
+def moved_px(a: View, b: View) -> float:
+    """Mean pixel motion of the corners two views share (inf when they share none)."""
+    _, ia, ib = np.intersect1d(a.ids, b.ids, return_indices=True)
+    if not len(ia):
+        return float("inf")
+    return float(np.mean(np.linalg.norm(a.img[ia] - b.img[ib], axis=1)))
 
 
 def calibrate_intrinsics(views: list[View], size: tuple[int, int]

@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         calibrate_intrinsics,
         camera_in_base,
         detect,
+        moved_px,
     )
     from lfd_daemon.commands.process import positive
     from lfd_daemon.commands.run import StopSignals
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
             if v is None:
                 continue
             last = v
-            if len(views) < MAX_VIEWS and (not views or _moved(views[-1], v) > NEW_VIEW_PX):
+            if len(views) < MAX_VIEWS and (not views or moved_px(views[-1], v) > NEW_VIEW_PX):
                 views.append(v)
         k = src.intrinsics
     if last is None:
@@ -154,14 +155,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"cannot write {args.out}: {e.strerror}") from None
     print(f"→ {args.out} (use it with --config, or merge it into your config)")
     return 0
-
-
-def _moved(a, b) -> float:  # noqa: ANN001 - two `View`s
-    """Mean pixel motion of the corners two views share (inf when they share none)."""
-    ia = {tuple(p): q for p, q in zip(a.obj.round(6).tolist(), a.img, strict=True)}
-    d = [np.linalg.norm(q - ia[tuple(p)]) for p, q in zip(b.obj.round(6).tolist(), b.img,
-                                                         strict=True) if tuple(p) in ia]
-    return float(np.mean(d)) if d else math.inf
 
 
 def _floats(v) -> str:  # noqa: ANN001 - any sequence of numbers

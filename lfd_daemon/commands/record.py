@@ -34,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.errors import InputError
     from lfd_daemon.pipeline.record import record
     from lfd_daemon.sources import open_source
+    from lfd_daemon.sources.base import LIVE_KINDS
     from lfd_daemon.voice.audio import MicSource
     from lfd_daemon.voice.stream import parse_spec
 
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists():
         raise InputError(f"{args.out} exists: record never overwrites (choose a new --out)")
     with open_source(args.source, cfg.camera, max_depth_m=math.inf) as src:
-        live = src.kind in ("webcam", "realsense")
+        live = src.kind in LIVE_KINDS
         voice = parse_spec(args.voice or ("mic" if live else "none"))
         if voice.kind not in ("mic", "none"):
             raise InputError("record --voice takes mic[:DEVICE] or none (a recording given "

@@ -46,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.config import load_config
     from lfd_daemon.daemon.sinks import parse_sink
     from lfd_daemon.errors import InputError
+    from lfd_daemon.sources.base import LIVE_KINDS
     from lfd_daemon.transport.keys import Keys
 
     cfg = load_config(args.config)
@@ -56,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     keys = Keys(zc.prefix, zc.robot)
     sink = parse_sink(args.rerun)
     voice = args.voice
-    if voice is None and args.source.split(":")[0] in ("webcam", "realsense"):
+    if voice is None and args.source.split(":")[0] in LIVE_KINDS:
         voice = "mic"
     with StopSignals() as stop:
         from lfd_daemon.daemon.live import LiveRun, RunOptions

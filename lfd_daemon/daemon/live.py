@@ -49,6 +49,7 @@ from lfd_daemon.pipeline.track import HandTrack
 from lfd_daemon.segmentation.records import segment_record
 from lfd_daemon.skills.store import task_to_dict
 from lfd_daemon.sources import open_source
+from lfd_daemon.sources.base import LIVE_KINDS
 from lfd_daemon.teleop import Gripper, TeleopMapper
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.voice.stream import open_voice, parse_spec
@@ -56,7 +57,6 @@ from lfd_daemon.voice.stream import open_voice, parse_spec
 log = logging.getLogger(__name__)
 
 MODES = ("teleop", "learn", "both")
-LIVE_KINDS = ("webcam", "realsense")  # stamped with time.monotonic(), as a microphone is
 HEALTH_PERIOD_S = 1.0
 SIM_WAIT_S = 5.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish

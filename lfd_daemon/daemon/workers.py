@@ -17,6 +17,7 @@ from typing import Generic, TypeVar
 from lfd_daemon.messages import Frame
 from lfd_daemon.perception.hands import HandDetector
 from lfd_daemon.perception.observe import RawHand
+from lfd_daemon.queues import put_unless_stopped
 
 T = TypeVar("T")
 
@@ -138,12 +139,7 @@ class Perception:
         self._put(end)
 
     def _put(self, item: Detected | End) -> None:
-        while not self._stop.is_set():
-            try:
-                self.results.put(item, timeout=0.1)
-                return
-            except queue.Full:
-                continue
+        put_unless_stopped(self.results, item, self._stop)
 
 
 class LatestWorker(Generic[T]):

@@ -91,7 +91,7 @@ class RunLogger:
             self._pinhole = k
         if frame.t - self._t_image >= 1.0 / self.cfg.image_hz - 1e-6:
             self._t_image = frame.t
-            bgr = frame.color if frame.color_order == "bgr" else frame.color[..., ::-1]
+            bgr = frame.bgr()
             ok, jpg = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
             if ok:
                 rec.log(paths.COLOR, rr.EncodedImage(contents=jpg.tobytes(),

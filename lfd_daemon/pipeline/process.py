@@ -28,6 +28,7 @@ from lfd_daemon.perception.hands import HandDetector, load_hand_template
 from lfd_daemon.pipeline.learn import TaskLearner
 from lfd_daemon.pipeline.runfiles import LandmarkLog, TrajectoryWriter
 from lfd_daemon.pipeline.track import HandTrack
+from lfd_daemon.queues import put_unless_stopped
 from lfd_daemon.sources import FrameSource, open_source
 
 _END = object()
@@ -56,13 +57,7 @@ def _prefetch(frames: Iterator[Frame], depth: int = 4) -> Iterator[Frame]:
     def reader() -> None:
         try:
             for f in frames:
-                while not stop.is_set():
-                    try:
-                        q.put(f, timeout=0.1)
-                        break
-                    except queue.Full:
-                        continue
-                if stop.is_set():
+                if not put_unless_stopped(q, f, stop):
                     return
             q.put(_END)
         except BaseException as e:  # handed to the consumer

@@ -22,7 +22,6 @@ import numpy as np
 from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
-from lfd_daemon.messages import Frame
 from lfd_daemon.sources.base import FrameSource
 from lfd_daemon.sources.bundle import AUDIO, TRANSCRIPT, BundleWriter, sidecar_meta
 from lfd_daemon.voice.audio import MicSource
@@ -86,7 +85,7 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
             t = f.t - first[0]
             if stop.is_set() or (duration_s is not None and t > duration_s):
                 return
-            yield t, _bgr(f), f.depth
+            yield t, f.bgr(), f.depth
 
     t_wall = time.monotonic()
     writer = None
@@ -127,10 +126,6 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
             "audio_s": None if audio is None else audio.samples / FS_HZ,
             "audio_offset_s": offset,
             "dropped_audio_blocks": 0 if mic is None else mic.dropped}
-
-
-def _bgr(f: Frame) -> np.ndarray:
-    return f.color if f.color_order == "bgr" else np.ascontiguousarray(f.color[..., ::-1])
 
 
 def _audio_offset(src: FrameSource, audio: WavRecorder | None, first: list[float]) -> float:

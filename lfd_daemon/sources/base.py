@@ -11,6 +11,8 @@ import numpy as np
 from lfd_daemon.config import CameraConfig
 from lfd_daemon.messages import Frame, Intrinsics
 
+LIVE_KINDS = ("webcam", "realsense")  # stamped with time.monotonic(), as a microphone is
+
 
 class FrameSource:
     """A stream of `Frame`s, opened as a context manager, read once, never held in memory.

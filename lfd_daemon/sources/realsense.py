@@ -23,6 +23,7 @@ import numpy as np
 from lfd_daemon.config import CameraConfig
 from lfd_daemon.errors import DeviceError, InputError
 from lfd_daemon.messages import Frame, Intrinsics
+from lfd_daemon.queues import put_unless_stopped
 from lfd_daemon.sources.align import align_depth_to_color, needs_alignment
 from lfd_daemon.sources.base import FrameSource, clip_depth
 
@@ -172,12 +173,7 @@ class RealSenseRecording(FrameSource):
                     np.asanyarray(f.get_data()).copy(), "")
         else:
             return
-        while not self._stop.is_set():
-            try:
-                self._queue.put(item, timeout=0.1)
-                return
-            except queue.Full:
-                continue
+        put_unless_stopped(self._queue, item, self._stop)
 
     def _start(self) -> None:
         wanted: list[tuple[object, list]] = []

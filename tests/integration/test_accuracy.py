@@ -182,19 +182,12 @@ def test_video_path_median_from_the_hand_size_alone(runs, figures):
 def test_video_path_median_with_the_hand_size_measured_from_depth(runs, figures):
     """Another calibration than the hand photo (above): what a user gets after
     measuring their hand once with a depth camera (`_hand_size_from_depth`)."""
-    pooled = []
-    for name, truth, depth_run, video_run in runs:
-        run = video_run.parent / "video_cal"
-        err, valid = _errors(run, truth)
-        e = err[truth.hand_visible & valid] * 1e3
-        pooled.append(e)
+    for name, truth, depth_run, _ in runs:
         size = _hand_size_from_depth(depth_run, truth.intrinsics)
         figures.record(f"{name} measured hand size", size * 100, "cm",
                        f"drawn {truth.hand_size_m * 100:.1f}")
-        figures.record(f"{name} video median, measured size", np.median(e), "mm", "<= 40")
-        assert np.median(e) <= 40
-    figures.record("video path median, measured size, all", np.median(np.concatenate(pooled)),
-                   "mm", "<= 40")
+    pooled = _video_medians(runs, figures, "video_cal", ", measured size")
+    assert all(np.median(e) <= 40 for e in pooled)
 
 
 def test_demo_recording_processes_well_under_a_minute(tmp_path, figures):
