@@ -68,6 +68,20 @@ class KalmanConfig:
 
 
 @dataclass(frozen=True)
+class OrientationConfig:
+    """The hand frame's filter on SO(3) (filtering/rotation.py); angles in C's axes."""
+
+    ang_accel_std: float = 8.0  # rad/s², white angular acceleration (a 60° turn in 1 s peaks at 6)
+    roll_std_rad: float = 0.05  # measurement std about the viewing axis (from the pixels)
+    tilt_std_rad: float = 0.12  # about the image's axes (from the depth readings)
+    gate_chi2: float = 16.27  # χ²(3) at p = 0.001
+    max_coast_s: float = 0.3  # predict-only this long without a frame, then lose the track
+    init_angvel_std: float = 3.0  # rad/s, angular-velocity std of a new track (at rest)
+    reinit_frames: int = 5  # a frame gated out this many times in a row restarts there
+    reinit_s: float = 0.25  # ... or gated out for this long
+
+
+@dataclass(frozen=True)
 class SegmentationConfig:
     smooth_accel_std: float = 1.5  # m/s², RTS smoother's white-acceleration noise
     smooth_meas_std_m: float = 0.005  # std the smoother gives each filtered position (hand jitter)
@@ -231,6 +245,7 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    orientation: OrientationConfig = field(default_factory=OrientationConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     rerun: RerunConfig = field(default_factory=RerunConfig)

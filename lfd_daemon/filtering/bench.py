@@ -1,4 +1,5 @@
-"""Per-frame cost of filtering all 21 landmarks: the batched filter against 21 filterpy filters."""
+"""Per-frame cost of filtering all 21 landmarks (the batched filter against 21 filterpy
+filters), and of the orientation stage (hand frame + rotation filter)."""
 
 from __future__ import annotations
 
@@ -6,8 +7,11 @@ import time
 
 import numpy as np
 
-from lfd_daemon.config import KalmanConfig
+from lfd_daemon import quaternion as qt
+from lfd_daemon.config import KalmanConfig, OrientationConfig
 from lfd_daemon.filtering.kalman import HandKalman
+from lfd_daemon.filtering.rotation import HandOrientation
+from lfd_daemon.perception.orientation import PALM, TEMPLATE_RIGHT
 
 N_LANDMARKS = 21
 
@@ -77,5 +81,28 @@ def filterpy_ms_per_frame(frames: int = 500, warmup: int = 20, seed: int = 0) ->
     return _median_ms(step, ts[1:], zs[1:], stds[1:], warmup)
 
 
+def turning_hand(rng: np.random.Generator, frames: int) -> tuple[np.ndarray, np.ndarray,
+                                                                  np.ndarray]:
+    """A right palm (8.5 cm) turning about all three axes at about 30 Hz, 2 mm landmark noise,
+    the other landmarks NaN: times (F,), landmarks (F, 21, 3) and the true frames (F, 4)."""
+    ts = np.cumsum(rng.uniform(0.025, 0.042, frames))
+    rotvec = np.stack([0.4 * np.sin(1.1 * ts), 0.3 * np.sin(0.8 * ts + 1.0),
+                       1.0 * np.sin(0.6 * ts + 2.0)], axis=1)
+    truth = qt.exp(rotvec)
+    xyz = np.full((frames, 21, 3), np.nan)
+    xyz[:, PALM] = (np.einsum("nij,kj->nki", qt.to_matrix(truth), 0.085 * TEMPLATE_RIGHT)
+                    + np.array([0.05, 0.0, 0.6]) + rng.normal(0.0, 0.002, (frames, 5, 3)))
+    return ts, xyz, truth
+
+
+def orientation_ms_per_frame(frames: int = 2000, warmup: int = 100, seed: int = 0) -> float:
+    """Median wall time of one `HandOrientation.step` (hand frame + filter), in ms."""
+    ts, xyz, _ = turning_hand(np.random.default_rng(seed), frames + warmup)
+    stage = HandOrientation(OrientationConfig())
+    labels = np.zeros(len(ts), int)
+    return _median_ms(stage.step, ts, xyz, labels, warmup)
+
+
 def run_benchmarks() -> dict[str, float]:
-    return {"kalman_21_ms": batched_ms_per_frame(), "filterpy_21_ms": filterpy_ms_per_frame()}
+    return {"kalman_21_ms": batched_ms_per_frame(), "filterpy_21_ms": filterpy_ms_per_frame(),
+            "orientation_ms": orientation_ms_per_frame()}

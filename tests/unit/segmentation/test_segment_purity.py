@@ -8,7 +8,8 @@ import sys
 BLOCKED = ("cv2", "mediapipe", "zenoh", "mujoco", "rerun", "pyrealsense2", "sounddevice")
 MODULES = ("lfd_daemon.filtering.kalman", "lfd_daemon.filtering.bench",
            "lfd_daemon.segmentation", "lfd_daemon.segmentation.bench",
-           "lfd_daemon.segmentation.records")
+           "lfd_daemon.segmentation.records", "lfd_daemon.filtering.rotation",
+           "lfd_daemon.perception.orientation", "lfd_daemon.quaternion")
 
 
 def test_pure_modules_import_with_heavy_libraries_blocked() -> None:

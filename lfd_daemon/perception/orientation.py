@@ -1,0 +1,151 @@
+"""The hand's orientation from its 3-D landmarks in camera frame C (pure, vectorised).
+
+The hand frame: x from the wrist towards the middle-finger MCP (distal), z the palm normal
+out of the palm, y = z × x (towards the little finger on a right hand). It is fitted to the
+palm alone, the wrist and the four finger MCPs (0, 5, 9, 13, 17): they sit on the
+metacarpals, which hardly move against each other, so a curled finger, a bent thumb or a
+fingertip with a bad depth reading leaves the frame where it is. The fit is Horn's (1987)
+closed-form absolute orientation of a generic palm template (scaled; missing landmarks
+weigh 0) onto the observed points; when one point lies far off it (a misread depth), the
+best fit leaving one finger MCP out is used instead. It needs the wrist and two MCPs spanning a
+plane, or there is no frame.
+
+Handedness: a flat palm seen from the front and the mirrored palm seen from the back are
+the same points, so the geometry cannot say which way the palm faces; MediaPipe's label
+does. The left hand's template is the right one mirrored (y → −y), which turns the frame by
+180° about x: so the label must not be read per frame, or a flickering label would flip the
+frame. `HandednessLatch` keeps the first label of a track until the track is lost.
+MediaPipe labels hands as if the image were mirrored (a selfie camera); our cameras are not,
+so its "Left" (0) is a right hand.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lfd_daemon.perception.landmarks import INDEX_MCP, MIDDLE_MCP, WRIST
+from lfd_daemon.quaternion import to_matrix
+
+PALM = np.array([WRIST, INDEX_MCP, MIDDLE_MCP, 13, 17])
+# A generic right palm in the hand frame, in units of wrist → middle MCP: the MCPs fan out
+# across the palm, the little finger's knuckle lowest. Proportions: the median of MediaPipe's
+# landmarks on the four photos in ../shared/data/photos that the accuracy tests do not use
+# (the webcam and thumbs-up ones). A person's own palm only turns the frame by a constant of
+# a few degrees, which relative teleoperation ignores.
+TEMPLATE_RIGHT = np.array([[0.0, 0.0, 0.0], [1.04, -0.27, 0.0], [1.0, 0.0, 0.0],
+                           [0.89, 0.22, 0.0], [0.73, 0.42, 0.0]])
+TEMPLATE_LEFT = TEMPLATE_RIGHT * np.array([1.0, -1.0, 1.0])
+OUTLIER_RATIO = 3.0  # the full fit's worst residual over the best leave-one-out fit's ...
+OUTLIER_FLOOR = 0.08  # ... and over this share of the span: one palm point is misread
+MAX_RESIDUAL = 0.3  # a fit with a point this share of the span off is no frame
+MIN_GAP = 0.05  # Horn's top two eigenvalues this close (relatively): the points lie on a line
+# The fits solved per frame: all palm points, then each finger MCP left out in turn (never
+# the wrist: without it the knuckles lie on a shallow arc, nearly a line).
+_VARIANTS = np.array([[1, 1, 1, 1, 1], [1, 0, 1, 1, 1], [1, 1, 0, 1, 1], [1, 1, 1, 0, 1],
+                      [1, 1, 1, 1, 0]], bool)
+
+
+def _horn_map() -> np.ndarray:
+    """(9, 16): Horn's symmetric 4×4 matrix N.ravel() = S.ravel() @ this (N is linear in the
+    cross-covariance S, S_ij = Σ a_i b_j)."""
+    out = np.zeros((9, 16))
+    # (row, col of N) ← ± S entries, as in Horn (1987), Eq. 4.
+    terms = {
+        (0, 0): ((0, 0, 1), (1, 1, 1), (2, 2, 1)), (0, 1): ((1, 2, 1), (2, 1, -1)),
+        (0, 2): ((2, 0, 1), (0, 2, -1)), (0, 3): ((0, 1, 1), (1, 0, -1)),
+        (1, 1): ((0, 0, 1), (1, 1, -1), (2, 2, -1)), (1, 2): ((0, 1, 1), (1, 0, 1)),
+        (1, 3): ((2, 0, 1), (0, 2, 1)), (2, 2): ((0, 0, -1), (1, 1, 1), (2, 2, -1)),
+        (2, 3): ((1, 2, 1), (2, 1, 1)), (3, 3): ((0, 0, -1), (1, 1, -1), (2, 2, 1)),
+    }
+    for (r, c), entries in terms.items():
+        for i, j, sign in entries:
+            out[3 * i + j, 4 * r + c] += sign
+            if r != c:
+                out[3 * i + j, 4 * c + r] += sign
+    return out
+
+
+_HORN_MAP = _horn_map()
+
+
+def is_right_hand(label: int) -> bool:
+    """MediaPipe's handedness label (0 "Left", 1 "Right", of a mirrored image) → right hand."""
+    return label == 0
+
+
+def hand_frames(xyz: np.ndarray, right: np.ndarray | bool) -> np.ndarray:
+    """Hand frames (N, 4) wxyz in C from landmarks `xyz` (N, 21, 3) m, NaN where missing;
+    NaN rows where the palm points do not fix a frame. `right` (N,) or one bool for all.
+
+    Per frame, the fit on all seen palm points and the fits leaving one finger MCP out are
+    solved as one batch. The full fit is kept unless its worst point is off by more than
+    `OUTLIER_RATIO` times the best leave-one-out fit's worst and by `OUTLIER_FLOOR` of the
+    span (a misread depth pulls the full fit aside: its residual shrinks, but stays many
+    times the clean fit's); then that leave-one-out fit is used."""
+    p = np.asarray(xyz, float)[:, PALM]  # (N, 5, 3)
+    n = len(p)
+    right = np.broadcast_to(np.asarray(right, bool), (n,))
+    T = np.where(right[:, None, None], TEMPLATE_RIGHT, TEMPLATE_LEFT)
+    seen = np.isfinite(p).all(axis=2)
+    p = np.where(seen[..., None], p, 0.0)
+    k = len(_VARIANTS)
+    w = (seen[:, None, :] & _VARIANTS[None]).reshape(-1, 5)
+    q, ok, worst, scale = _fit(np.repeat(T, k, 0), np.repeat(p, k, 0), w)
+    q, ok = q.reshape(n, k, 4), ok.reshape(n, k)
+    worst, scale = worst.reshape(n, k), scale.reshape(n, k)
+    # a leave-one-out fit counts only where it really left a seen point out
+    loo = ok[:, 1:] & seen[:, 1:]
+    loo_worst = np.where(loo, worst[:, 1:], np.inf)
+    best = np.argmin(loo_worst, axis=1)
+    rows = np.arange(n)
+    best_worst = loo_worst[rows, best]
+    outlier = ((worst[:, 0] > OUTLIER_RATIO * best_worst)
+               & (worst[:, 0] > OUTLIER_FLOOR * scale[:, 0]))
+    use_loo = np.isfinite(best_worst) & (outlier | ~ok[:, 0])
+    pick = np.where(use_loo, best + 1, 0)
+    good = np.where(use_loo, True, ok[:, 0])
+    return np.where(good[:, None], q[rows, pick], np.nan)
+
+
+def _fit(T: np.ndarray, p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Horn's fits of templates T (M, 5, 3) onto points p (M, 5, 3) with 0/1 weights w (M, 5):
+    rotations (M, 4) with w ≥ 0, whether each is usable, its worst residual (m), its scale
+    (m per span)."""
+    wf = w.astype(float)[..., None]
+    n = wf.sum(axis=1)[:, None]
+    a = (T - (wf * T).sum(axis=1)[:, None] / np.maximum(n, 1.0)) * wf
+    b = (p - (wf * p).sum(axis=1)[:, None] / np.maximum(n, 1.0)) * wf
+    S = a.transpose(0, 2, 1) @ b
+    lam, vec = np.linalg.eigh((S.reshape(-1, 9) @ _HORN_MAP).reshape(-1, 4, 4))
+    q = vec[:, :, -1]
+    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)
+    scale = np.sqrt((b * b).sum(axis=(1, 2)) / np.maximum((a * a).sum(axis=(1, 2)), 1e-12))
+    fit = scale[:, None, None] * (a @ to_matrix(q).transpose(0, 2, 1))
+    worst = np.sqrt(((b - fit) ** 2).sum(axis=2).max(axis=1))
+    ok = ((n[:, 0, 0] >= 3) & w[:, 0] & (lam[:, 3] - lam[:, 2] >= MIN_GAP * np.abs(lam[:, 3]))
+          & (worst <= MAX_RESIDUAL * scale))
+    return q, ok, worst, scale
+
+
+class HandednessLatch:
+    """The handedness of the current track: the first label after `reset`, kept until the
+    next `reset` (when the track is lost); later disagreeing labels are only counted."""
+
+    def __init__(self) -> None:
+        self.right: bool | None = None
+        self.disagreements = 0
+
+    def reset(self) -> None:
+        self.right = None
+
+    def update(self, label: int) -> bool:
+        """The track's handedness given this frame's label (-1 unknown: a right hand until a
+        label is known)."""
+        if label not in (0, 1):
+            return True if self.right is None else self.right
+        right = is_right_hand(label)
+        if self.right is None:
+            self.right = right
+        elif right != self.right:
+            self.disagreements += 1
+        return self.right

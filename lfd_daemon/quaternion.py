@@ -1,0 +1,129 @@
+"""Unit quaternions (w, x, y, z), vectorised over leading axes (pure).
+
+Rotation vectors r = θ·axis map to quaternions by exp(r) = (cos θ/2, sin θ/2 · axis) and back
+by `log`, which returns the shortest rotation (q and −q are the same rotation). Composition
+`mul(a, b)` applies b first, then a, as matrices do: to_matrix(mul(a, b)) = A @ B.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_SMALL = 1e-8  # below this angle (rad), sin(θ/2)/θ is its Taylor series
+
+
+def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a ⊗ b of (..., 4) arrays."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, float), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, float), -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def conj(q: np.ndarray) -> np.ndarray:
+    """The inverse of a unit quaternion."""
+    return np.asarray(q, float) * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    q = np.asarray(q, float)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def exp(r: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) → unit quaternions (..., 4)."""
+    r = np.asarray(r, float)
+    theta = np.linalg.norm(r, axis=-1, keepdims=True)
+    small = theta < _SMALL
+    k = np.where(small, 0.5 - theta**2 / 48.0, np.sin(0.5 * theta) / np.where(small, 1.0, theta))
+    return np.concatenate([np.cos(0.5 * theta), k * r], axis=-1)
+
+
+def log(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) → the shortest rotation vectors (..., 3), |r| ≤ π."""
+    q = np.asarray(q, float)
+    q = np.where(q[..., :1] < 0.0, -q, q)
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1, keepdims=True)
+    theta = 2.0 * np.arctan2(s, q[..., :1])
+    small = s < _SMALL
+    k = np.where(small, 2.0 / np.maximum(q[..., :1], _SMALL), theta / np.where(small, 1.0, s))
+    return v * k
+
+
+def angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle (rad) of the rotation between a and b, in [0, π]."""
+    return np.linalg.norm(log(mul(a, conj(b))), axis=-1)
+
+
+def _matrix_map() -> np.ndarray:
+    """(16, 9): R.ravel() = (q ⊗ q).ravel() @ this, for unit q (R's entries are quadratic
+    forms in q), so a batch of matrices is one product."""
+    basis = np.eye(4)
+    out = np.empty((16, 9))
+    for i in range(4):
+        for j in range(4):
+            # symmetric part of the bilinear form; polarisation of the quadratic entries
+            a, b = basis[i], basis[j]
+            out[4 * i + j] = 0.25 * (_slow_matrix(a + b) - _slow_matrix(a - b)).ravel()
+    return out
+
+
+def _slow_matrix(q: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    return np.array([[w * w + x * x - y * y - z * z, 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), w * w - x * x + y * y - z * z, 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), w * w - x * x - y * y + z * z]])
+
+
+_MATRIX_MAP = _matrix_map()
+
+
+def to_matrix(q: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions → (..., 3, 3) rotation matrices."""
+    q = np.asarray(q, float)
+    outer = (q[..., :, None] * q[..., None, :]).reshape(*q.shape[:-1], 16)
+    return (outer @ _MATRIX_MAP).reshape(*q.shape[:-1], 3, 3)
+
+
+def from_matrix(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotation matrices → (..., 4) quaternions with w ≥ 0 (Shepperd's method:
+    the largest of the four diagonal combinations is the well-conditioned one)."""
+    R = np.asarray(R, float)
+    tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
+    cand = np.stack([
+        np.stack([1 + tr, R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0],
+                  R[..., 1, 0] - R[..., 0, 1]], -1),
+        np.stack([R[..., 2, 1] - R[..., 1, 2], 1 + 2 * R[..., 0, 0] - tr,
+                  R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0]], -1),
+        np.stack([R[..., 0, 2] - R[..., 2, 0], R[..., 0, 1] + R[..., 1, 0],
+                  1 + 2 * R[..., 1, 1] - tr, R[..., 1, 2] + R[..., 2, 1]], -1),
+        np.stack([R[..., 1, 0] - R[..., 0, 1], R[..., 0, 2] + R[..., 2, 0],
+                  R[..., 1, 2] + R[..., 2, 1], 1 + 2 * R[..., 2, 2] - tr], -1),
+    ], -2)  # row i is 4·q_i·q; its i-th entry 4·q_i² is largest for the best row
+    best = np.argmax(np.stack([1 + tr, 1 + 2 * R[..., 0, 0] - tr, 1 + 2 * R[..., 1, 1] - tr,
+                               1 + 2 * R[..., 2, 2] - tr], -1), axis=-1)
+    q = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
+    q = normalize(q)
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors v (..., 3) rotated by q."""
+    return np.einsum("...ij,...j->...i", to_matrix(q), np.asarray(v, float))
+
+
+def continuous(q: np.ndarray) -> np.ndarray:
+    """A sequence (N, 4) with each sign chosen nearest the previous finite one (no jumps to
+    −q); NaN rows stay NaN."""
+    q = np.array(q, float)
+    prev = None
+    for i in range(len(q)):
+        if not np.isfinite(q[i]).all():
+            continue
+        if prev is not None and np.dot(q[i], prev) < 0.0:
+            q[i] = -q[i]
+        prev = q[i]
+    return q
