@@ -81,6 +81,18 @@ def _slow_matrix(q: np.ndarray) -> np.ndarray:
 _MATRIX_MAP = _matrix_map()
 
 
+def swing_twist(q: np.ndarray, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Angles (rad) of q's twist about the unit `axis` (signed, in (−π, π]) and of the swing
+    that remains (in [0, π]): q = swing ⊗ twist."""
+    q = np.asarray(q, float)
+    q = np.where(q[..., :1] < 0.0, -q, q)
+    along = q[..., 1:] @ np.asarray(axis, float)
+    twist = 2.0 * np.arctan2(along, q[..., 0])
+    twist = np.where(twist > np.pi, twist - 2.0 * np.pi, twist)
+    tq = exp(twist[..., None] * np.asarray(axis, float))
+    return twist, np.linalg.norm(log(mul(q, conj(tq))), axis=-1)
+
+
 def to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions → (..., 3, 3) rotation matrices."""
     q = np.asarray(q, float)

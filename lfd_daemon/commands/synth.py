@@ -35,6 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hand-size", type=float, metavar="M",
                    help="wrist → middle MCP in metres (default: [tracking] hand_size_m)")
     p.add_argument("--no-audio", action="store_true", help="no audio.wav or transcript")
+    p.add_argument("--turn", action="store_true",
+                   help="the hand turns along the path (±60° in the image plane, ±25° tilted "
+                        "out of it, in perspective); its orientation goes into the truth")
     p.set_defaults(func=run)
 
 
@@ -87,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--photo {args.photo}: no such file")
     hand = cfg.tracking.hand_size_m if args.hand_size is None else args.hand_size
     syn = plan(SynthSpec(args.photo, synth_cfg, hand, args.seed, args.duration,
-                         audio=not args.no_audio))
+                         audio=not args.no_audio, turn=args.turn))
     if not syn.truth["photo"]["index_tip_visible"]:
         logging.getLogger("lfd-daemon.synth").warning(
             "%s: the index fingertip is hidden in this photo; the truth still follows its "

@@ -8,6 +8,7 @@ clip of the same seed is a prefix of the longer one.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import wave
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -16,19 +17,31 @@ from typing import Any
 
 import numpy as np
 
+from lfd_daemon import quaternion as quat
 from lfd_daemon.config import SynthConfig
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Intrinsics
+from lfd_daemon.perception.orientation import hand_frames, is_right_hand
 from lfd_daemon.synth import path as pth
 from lfd_daemon.synth import truth as tr
 from lfd_daemon.synth.audio import Soundtrack, make_soundtrack
 from lfd_daemon.synth.photo import INDEX_TIP, HandCutout, load_cutout
-from lfd_daemon.synth.render import HandPose, background, render, similarity, surface_depth
+from lfd_daemon.synth.render import (
+    HandPose,
+    apply_map,
+    background,
+    homography,
+    render,
+    similarity,
+    surface_depth,
+)
 from lfd_daemon.synth.scene import Scene, make_scene
 from lfd_daemon.voice.dsp import FS_HZ
 
 GENERATOR = "lfd-daemon synth"
 HAND_SIZE_DEFINITION = "wrist (landmark 0) to middle-finger MCP (landmark 9), metres"
+HAND_FRAME_DEFINITION = ("lfd_daemon.perception.orientation.hand_frames: x wrist → middle MCP, "
+                         "z the palm normal, y = z × x; hand frame → camera frame C")
 _TRIES = 60
 DEPTH_SCALE = 0.001  # millimetres, as RealSense z16
 
@@ -41,6 +54,7 @@ class SynthSpec:
     seed: int = 0
     duration_s: float | None = None  # clip the recording to its first seconds
     audio: bool = True
+    turn: bool = False  # the hand turns (±60° in the image, ±25° out of it); orientation truth
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +83,9 @@ class Synthetic:
                 offsets[e.first : e.last + 1] = e.offset_px
         tips = pth.position(self._plan, self.t)
         rolls = pth.roll_rad(self._plan, self.t)
+        quats = _plane_quats(self._plan, self.t)
         for i, t in enumerate(self.t):
-            pose = HandPose(tips[i], float(rolls[i]), self._plan.tilt_rad)
+            pose = HandPose(tips[i], float(rolls[i]), self._plan.tilt_rad, quats[i])
             r = render(self._cut, self.intrinsics, *self._bg, pose, rng,
                        hand_size_m=self.spec.hand_size_m, noise_mm=self.spec.cfg.depth_noise_mm,
                        visible=not masks["no_hand"][i], depth_offset_px=tuple(offsets[i]),
@@ -98,7 +113,9 @@ def plan(spec: SynthSpec) -> Synthetic:
         raise InputError("fps must be positive and the image at least 64×64")
     if not 0.3 <= cfg.distance_m <= 3.0:
         raise InputError(f"--distance {cfg.distance_m} m: expected 0.3 to 3 m")
-    s_cam, s_scene, s_path, s_frames, s_audio = np.random.SeedSequence(spec.seed).spawn(5)
+    # spawn(6)[:5] equals spawn(5): the turn's stream leaves every other one as it was
+    s_cam, s_scene, s_path, s_frames, s_audio, s_turn = np.random.SeedSequence(
+        spec.seed).spawn(6)
     k = intrinsics_for(cfg, np.random.default_rng(s_cam))
     spread = pth.DEPTH_SPREAD * cfg.distance_m + 0.03  # picks and places, plus the lift
     z_near, z_far = cfg.distance_m - spread, cfg.distance_m + spread
@@ -114,15 +131,23 @@ def plan(spec: SynthSpec) -> Synthetic:
 
     offsets_m = (cut.landmarks_px - cut.landmarks_px[INDEX_TIP]) * spec.hand_size_m / cut.hand_px
     r_path = np.random.default_rng(s_path)
+    turn = pth.sample_turn(np.random.default_rng(s_turn)) if spec.turn else None
+    extent = {"max_roll": pth.MAX_TURN_ROLL} if turn else {}
     motion = None
     for _ in range(_TRIES):
         try:
-            kp = pth.sample_keypoints(k, offsets_m, cfg.distance_m, cfg.cycles, scene.up, r_path)
+            kp = pth.sample_keypoints(k, offsets_m, cfg.distance_m, cfg.cycles, scene.up, r_path,
+                                      **extent)
         except ValueError:
             continue
         cand = pth.build_plan(kp, scene.up, r_path)
         t = pth.frame_times(cand, cfg.fps)
-        if pth.fits(k, pth.position(cand, t), pth.roll_rad(cand, t), offsets_m):
+        if turn is not None:
+            cand = dataclasses.replace(cand, turn=turn)
+            fits = _inside(k, _landmarks(cut, k, cand, t, spec.hand_size_m)[0])
+        else:
+            fits = pth.fits(k, pth.position(cand, t), pth.roll_rad(cand, t), offsets_m)
+        if fits:
             motion = cand
             break
     if motion is None:
@@ -154,16 +179,40 @@ def plan(spec: SynthSpec) -> Synthetic:
     return Synthetic(spec, k, t, truth, sound, cut, motion, bg, episodes, s_frames)
 
 
+def _plane_quats(motion: pth.Plan, t: np.ndarray) -> list[np.ndarray | None]:
+    """Per frame the turning hand plane's rotation, or None (a flat, upright cut-out)."""
+    if motion.turn is None:
+        return [None] * len(t)
+    return list(pth.turn_quats(motion.turn, t))
+
+
+def _inside(k: Intrinsics, px: np.ndarray, margin_px: float = 4.0) -> bool:
+    return bool(np.all((px >= margin_px) & (px <= np.array([k.width, k.height]) - 1 - margin_px)))
+
+
+def hand_frame_truth(cut: HandCutout, quats: np.ndarray) -> np.ndarray:
+    """(N, 4) hand frames in C of the turning photo plane: the frame that
+    `perception.orientation` gives on the photo's own landmarks laid flat (x right, y down),
+    turned with the plane; handedness as MediaPipe labels the photo."""
+    flat = np.zeros((1, 21, 3))
+    flat[0, :, :2] = cut.landmarks_px - cut.landmarks_px[INDEX_TIP]
+    own = hand_frames(flat / cut.hand_px, is_right_hand(cut.handedness))[0]
+    return quat.mul(quats, own)
+
+
 def _landmarks(cut: HandCutout, k: Intrinsics, motion: pth.Plan, t: np.ndarray,
                hand_size_m: float) -> tuple[np.ndarray, np.ndarray]:
     tips = pth.position(motion, t)
     rolls = pth.roll_rad(motion, t)
+    quats = _plane_quats(motion, t)
     px = np.empty((len(t), 21, 2))
     xyz = np.empty((len(t), 21, 3))
     for i in range(len(t)):
-        M = similarity(cut, k, tips[i], float(rolls[i]), hand_size_m)
-        p = cut.landmarks_px @ M[:, :2].T + M[:, 2]
-        z = surface_depth(p, k, HandPose(tips[i], float(rolls[i]), motion.tilt_rad), p)
+        M = (similarity(cut, k, tips[i], float(rolls[i]), hand_size_m) if quats[i] is None
+             else homography(cut, k, tips[i], quats[i], hand_size_m))
+        p = apply_map(M, cut.landmarks_px)
+        pose = HandPose(tips[i], float(rolls[i]), motion.tilt_rad, quats[i])
+        z = surface_depth(p, k, pose, p)
         px[i] = p
         xyz[i] = np.column_stack([(p - (k.cx, k.cy)) / (k.fx, k.fy) * z[:, None], z])
     return px, xyz
@@ -206,7 +255,7 @@ def _truth(spec: SynthSpec, k: Intrinsics, scene: Scene, cut: HandCutout, motion
             d["offset_px"] = [round(v, 3) for v in e.offset_px]
         return d
 
-    return {
+    d = {
         "format": tr.FORMAT,
         "version": tr.VERSION,
         "generator": GENERATOR,
@@ -241,6 +290,22 @@ def _truth(spec: SynthSpec, k: Intrinsics, scene: Scene, cut: HandCutout, motion
                      for kind in pth.EPISODE_KINDS},
         "frames": tr.frames_json(t, px, xyz, ~masks["no_hand"]),
     }
+    if motion.turn is not None:
+        turn = motion.turn
+        d["orientation"] = {
+            "hand_frame": HAND_FRAME_DEFINITION,
+            "handedness_mediapipe": ("Left", "Right")[cut.handedness],
+            "plane_rotation": "R_x(tilt_x) R_y(tilt_y) R_z(roll), about the tip",
+            "roll_deg": {"mean": round(float(np.degrees(turn.roll[0])), 6),
+                         "amplitude": round(float(np.degrees(turn.roll[1])), 6),
+                         "period_s": round(turn.roll[2], 6), "phase_rad": round(turn.roll[3], 6)},
+            **{name: {"amplitude_deg": round(float(np.degrees(p[0])), 6),
+                      "period_s": round(p[1], 6), "phase_rad": round(p[2], 6)}
+               for name, p in (("tilt_x", turn.tilt_x), ("tilt_y", turn.tilt_y))},
+        }
+        d["frames"]["hand_quat_wxyz"] = tr.rounded(
+            quat.continuous(hand_frame_truth(cut, pth.turn_quats(turn, t))), 9)
+    return d
 
 
 def write_wav(path: Path, pcm: np.ndarray) -> None:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.messages import Intrinsics
 
 EPISODE_KINDS = ("dropout", "misregistration", "no_hand")
@@ -49,6 +50,49 @@ class Submovement:
     lift_m: float = 0.0
 
 
+@dataclass(frozen=True)
+class Turn:
+    """A turning hand (`synth --turn`): roll in the image plane and tilt out of it, each a
+    sine of time (rad, s); the hand plane's rotation is R_x(tilt_x) R_y(tilt_y) R_z(roll)."""
+
+    roll: tuple[float, float, float, float]  # mean, amplitude, period, phase
+    tilt_x: tuple[float, float, float]  # amplitude, period, phase: about the image's x axis
+    tilt_y: tuple[float, float, float]  # ... and its y axis
+
+
+MAX_TURN_ROLL = np.radians(60.0)
+MAX_TURN_TILT = np.radians(25.0)
+
+
+def sample_turn(rng: np.random.Generator) -> Turn:
+    """A roll that sweeps most of ±60° and tilts that reach 15-25°, each slow enough that a
+    hand moving things could do it (periods 3-6 s)."""
+    amp = float(rng.uniform(np.radians(40.0), MAX_TURN_ROLL))
+    mean = float(rng.uniform(-1.0, 1.0)) * (MAX_TURN_ROLL - amp)
+    roll = (mean, amp, float(rng.uniform(3.5, 5.5)), float(rng.uniform(0, 2 * np.pi)))
+
+    def tilt() -> tuple[float, float, float]:
+        return (float(rng.uniform(np.radians(15.0), MAX_TURN_TILT)), float(rng.uniform(3.0, 6.0)),
+                float(rng.uniform(0, 2 * np.pi)))
+
+    return Turn(roll, tilt(), tilt())
+
+
+def _sine(p: tuple[float, float, float], t_s: np.ndarray) -> np.ndarray:
+    amp, period, phase = p
+    return amp * np.sin(2.0 * np.pi * np.asarray(t_s, float) / period + phase)
+
+
+def turn_quats(turn: Turn, t_s: np.ndarray) -> np.ndarray:
+    """(N, 4) rotation of the hand plane in C at `t_s` (photo plane → C)."""
+    mean, amp, period, phase = turn.roll
+    roll = mean + _sine((amp, period, phase), t_s)
+    ex, ey, ez = np.eye(3)
+    rx = qt.exp(_sine(turn.tilt_x, t_s)[:, None] * ex)
+    ry = qt.exp(_sine(turn.tilt_y, t_s)[:, None] * ey)
+    return qt.mul(rx, qt.mul(ry, qt.exp(roll[:, None] * ez)))
+
+
 @dataclass(frozen=True, eq=False)
 class Plan:
     """The whole designed motion; evaluate it with `position` at any times."""
@@ -63,6 +107,7 @@ class Plan:
     roll: tuple[float, float, float, float] = (0.0, 0.0, 1.0, 0.0)  # mean, amp, period, phase
     tilt_rad: tuple[float, float] = (0.0, 0.0)  # about the image's vertical and horizontal axes
     episodes: tuple[Episode, ...] = field(default_factory=tuple)
+    turn: Turn | None = None  # a turning hand: drawn in perspective, `roll`/`tilt` unused
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ class HandCutout:
     landmarks_px: np.ndarray  # (21, 2) in cutout pixels
     index_tip_visible: bool
     landmark_source: str  # "annotations.json" | "mediapipe"
+    handedness: int = 0  # MediaPipe's label of the photo's hand: 0 "Left", 1 "Right"
 
     @property
     def hand_px(self) -> float:
@@ -59,8 +60,9 @@ def read_photo(path: Path) -> tuple[np.ndarray, dict | None]:
     return np.ascontiguousarray(bgr[..., ::-1]), ann
 
 
-def detect_landmarks(rgb: np.ndarray) -> np.ndarray | None:
-    """MediaPipe Hands (static image) on the photo: (21, 2) pixels, or None if no hand."""
+def detect_landmarks(rgb: np.ndarray) -> tuple[np.ndarray, int] | None:
+    """MediaPipe Hands (static image) on the photo: (21, 2) pixels and the handedness label
+    (0 "Left", 1 "Right"), or None if no hand."""
     import mediapipe as mp
 
     with mp.solutions.hands.Hands(static_image_mode=True, max_num_hands=1,
@@ -69,7 +71,9 @@ def detect_landmarks(rgb: np.ndarray) -> np.ndarray | None:
     if not res.multi_hand_landmarks:
         return None
     h, w = rgb.shape[:2]
-    return np.array([(p.x * w, p.y * h) for p in res.multi_hand_landmarks[0].landmark])
+    label = res.multi_handedness[0].classification[0].label
+    return (np.array([(p.x * w, p.y * h) for p in res.multi_hand_landmarks[0].landmark]),
+            1 if label == "Right" else 0)
 
 
 def _lab(rgb: np.ndarray) -> np.ndarray:
@@ -142,11 +146,12 @@ def load_cutout(path: Path, *, max_hand_px: float, extend_px: int) -> HandCutout
     found = detect_landmarks(rgb)
     if found is None:
         raise InputError(f"no hand found in photo {path.name} (MediaPipe Hands)")
+    lms, handedness = found
+    tip_visible, source = True, "mediapipe"
     if ann is not None:
         lms = np.asarray(ann["landmarks_px"], dtype=np.float64)
         tip_visible, source = bool(ann.get("index_tip_visible", True)), "annotations.json"
-    else:
-        lms, tip_visible, source = found, True, "mediapipe"
+        handedness = {"Left": 0, "Right": 1}.get(ann.get("handedness_mediapipe"), handedness)
     mask = segment(rgb, lms)
     edges = touched_edges(mask)
     ys, xs = np.nonzero(mask)
@@ -171,7 +176,7 @@ def load_cutout(path: Path, *, max_hand_px: float, extend_px: int) -> HandCutout
         m = cv2.copyMakeBorder(m, top, bottom, left, right, cv2.BORDER_REPLICATE)
         lms = lms + (left, top)
     return HandCutout(path.name, np.ascontiguousarray(crop), np.ascontiguousarray(m),
-                      lms, tip_visible, source)
+                      lms, tip_visible, source, handedness)
 
 
 def _at_photo_edge(edge: str, x0: int, x1: int, y0: int, y1: int, shape: tuple) -> bool:

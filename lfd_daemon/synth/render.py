@@ -3,6 +3,8 @@
 The hand is a flat cut-out scaled by f/z at the tip depth (apparent size ∝ 1/z), rotated in
 the image plane, alpha-blended over the scene. Its depth is a gently tilted surface with a
 palm bulge, equal to the tip's depth at the tip, so the truth is exact where it is measured.
+A turning hand (`HandPose.quat_wxyz`) is the photo's plane turned in 3-D about the tip and
+seen in perspective: a homography of the cut-out, with the plane's own depth (and the bulge).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.messages import Intrinsics
 from lfd_daemon.synth import depth as dm
 from lfd_daemon.synth.path import project
@@ -79,6 +82,7 @@ class HandPose:
     tip_m: np.ndarray  # (3,) tracked point in C
     roll_rad: float
     tilt_rad: tuple[float, float]
+    quat_wxyz: np.ndarray | None = None  # a turning hand: the photo plane's rotation in C
 
 
 def similarity(cut: HandCutout, k: Intrinsics, tip_m: np.ndarray, roll: float,
@@ -89,6 +93,35 @@ def similarity(cut: HandCutout, k: Intrinsics, tip_m: np.ndarray, roll: float,
     A = s * np.array([[c, -sn], [sn, c]])
     t = project(k, tip_m) - A @ cut.landmarks_px[INDEX_TIP]
     return np.hstack([A, t[:, None]])
+
+
+def homography(cut: HandCutout, k: Intrinsics, tip_m: np.ndarray, quat_wxyz: np.ndarray,
+               hand_size_m: float) -> np.ndarray:
+    """3×3 map from cut-out pixels to image pixels: the photo's plane (x right, y down, as the
+    image's at the identity) turned by `quat_wxyz` about the tip, which sits at `tip_m`."""
+    s = hand_size_m / cut.hand_px  # metres per cut-out pixel
+    R = qt.to_matrix(quat_wxyz)
+    u_tip = cut.landmarks_px[INDEX_TIP]
+    A = np.column_stack([s * R[:, 0], s * R[:, 1],
+                         tip_m - s * (R[:, 0] * u_tip[0] + R[:, 1] * u_tip[1])])
+    H = np.array([[k.fx, 0.0, k.cx], [0.0, k.fy, k.cy], [0.0, 0.0, 1.0]]) @ A
+    return H / H[2, 2]
+
+
+def apply_map(M: np.ndarray, px: np.ndarray) -> np.ndarray:
+    """Points (n, 2) through a 2×3 affine or 3×3 projective map."""
+    if M.shape == (2, 3):
+        return px @ M[:, :2].T + M[:, 2]
+    h = px @ M[:, :2].T + M[:, 2]
+    return h[:, :2] / h[:, 2:]
+
+
+def plane_depth(uv: np.ndarray, k: Intrinsics, tip_m: np.ndarray,
+                quat_wxyz: np.ndarray) -> np.ndarray:
+    """Depth (m) at pixels `uv` (..., 2) of the plane through `tip_m` with normal R·z."""
+    n = qt.to_matrix(quat_wxyz)[:, 2]
+    ray = n[0] * (uv[..., 0] - k.cx) / k.fx + n[1] * (uv[..., 1] - k.cy) / k.fy + n[2]
+    return float(n @ tip_m) / ray
 
 
 def surface_depth(uv: np.ndarray, k: Intrinsics, pose: HandPose, lm_px: np.ndarray) -> np.ndarray:
@@ -102,6 +135,8 @@ def surface_depth(uv: np.ndarray, k: Intrinsics, pose: HandPose, lm_px: np.ndarr
         d2 = np.sum((p - palm) ** 2, axis=-1)
         return -BULGE_M * np.exp(-d2 / (2 * (0.7 * span) ** 2))
 
+    if pose.quat_wxyz is not None:
+        return plane_depth(uv, k, pose.tip_m, pose.quat_wxyz) + bulge(uv) - bulge(tip)
     gx = np.tan(pose.tilt_rad[0]) * z / k.fx
     gy = np.tan(pose.tilt_rad[1]) * z / k.fy
     return (z + gx * (uv[..., 0] - tip[0]) + gy * (uv[..., 1] - tip[1])
@@ -138,8 +173,9 @@ def render(
 ) -> Rendered:
     """One frame. `depth_offset_px` shifts the hand in depth against colour (misregistration);
     `tip_dropout` blanks the fingertip's depth while the hand stays in the image."""
-    M = similarity(cut, k, pose.tip_m, pose.roll_rad, hand_size_m)
-    lm_px = cut.landmarks_px @ M[:, :2].T + M[:, 2]
+    M = (similarity(cut, k, pose.tip_m, pose.roll_rad, hand_size_m) if pose.quat_wxyz is None
+         else homography(cut, k, pose.tip_m, pose.quat_wxyz, hand_size_m))
+    lm_px = apply_map(M, cut.landmarks_px)
     lm_m = np.column_stack([(lm_px - (k.cx, k.cy)) / (k.fx, k.fy), np.ones(21)])
     lm_m *= surface_depth(lm_px, k, pose, lm_px)[:, None]
     h, w = bg_depth.shape
@@ -151,7 +187,10 @@ def render(
         hand = _warp(cut.rgb, M, (w, h)).astype(np.float32)
         rgb = hand * a[..., None] + rgb * (1.0 - a[..., None])
         Md = M.copy()
-        Md[:, 2] += depth_offset_px
+        if M.shape == (2, 3):
+            Md[:, 2] += depth_offset_px
+        else:  # shift after the projection
+            Md[:2] += np.outer(depth_offset_px, M[2])
         ad = a if not any(depth_offset_px) else cv2.GaussianBlur(
             _warp(cut.alpha, Md, (w, h)), (0, 0), 0.6)
         yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -173,5 +212,8 @@ def render(
 
 
 def _warp(img: np.ndarray, M: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    if M.shape == (3, 3):
+        return cv2.warpPerspective(img, M, size, flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return cv2.warpAffine(img, M, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
                           borderValue=0)

@@ -1,7 +1,8 @@
 """`truth.json` of a synthetic recording: what the scene really was, frame by frame.
 
 Schema (docs/bundle.md, "truth.json"): per-frame times, the tracked point (index tip, landmark
-8) in camera frame C and in pixels, all 21 landmarks, the hand-visible flag; the artefact
+8) in camera frame C and in pixels, all 21 landmarks, the hand-visible flag, and for a turning
+hand its frame's orientation; the artefact
 episodes; keyword onsets and ends; the designed phases and the segments as the segmenter
 defines them on the noise-free path; and what made it (photo, seed, hand size, intrinsics).
 `load_truth` reads it back as arrays, for the accuracy tests.
@@ -67,6 +68,7 @@ class Truth:
     photo: str
     seed: int
     meta: dict[str, Any]  # everything else in the file (scene, generator, ...)
+    hand_quat: np.ndarray | None = None  # (N, 4) wxyz hand frame → C (`synth --turn` only)
 
 
 def truth_path(recording: str | Path) -> Path:
@@ -133,10 +135,12 @@ def _truth_from(d: dict) -> Truth:
         photo=d["photo"]["file"],
         seed=int(d["seed"]),
         meta={key: v for key, v in d.items() if key not in known},
+        hand_quat=(np.asarray(fr["hand_quat_wxyz"], float).reshape(n, 4)
+                   if "hand_quat_wxyz" in fr else None),
     )
 
 
-def _r(a: np.ndarray, nd: int) -> list:
+def rounded(a: np.ndarray, nd: int) -> list:
     return np.round(np.asarray(a, float), nd).tolist()
 
 
@@ -144,12 +148,12 @@ def frames_json(t: np.ndarray, lm_px: np.ndarray, lm_xyz: np.ndarray, visible: n
                 tip: int = 8) -> dict[str, Any]:
     """The per-frame part: micrometres and millipixels are far below any error measured."""
     return {
-        "t": _r(t, 6),
-        "tip_xyz": _r(lm_xyz[:, tip], 6),
-        "tip_px": _r(lm_px[:, tip], 3),
+        "t": rounded(t, 6),
+        "tip_xyz": rounded(lm_xyz[:, tip], 6),
+        "tip_px": rounded(lm_px[:, tip], 3),
         "hand_visible": [bool(v) for v in visible],
-        "landmarks_px": _r(lm_px, 3),
-        "landmarks_xyz": _r(lm_xyz, 6),
+        "landmarks_px": rounded(lm_px, 3),
+        "landmarks_xyz": rounded(lm_xyz, 6),
     }
 
 

@@ -47,3 +47,14 @@ def test_continuous_picks_the_nearer_sign_across_gaps() -> None:
     assert np.all(np.isnan(out[10:13]))
     assert np.all(np.sum(out[ok][1:] * out[ok][:-1], axis=1) > 0.0)
     assert np.allclose(qt.angle(out[ok], q[ok]), 0.0, atol=1e-9)
+
+
+def test_swing_twist_splits_a_rotation_about_an_axis() -> None:
+    z = np.array([0.0, 0.0, 1.0])
+    twist_in, tilt = RNG.uniform(-3.0, 3.0, 50), RNG.uniform(0.0, 1.2, 50)
+    tilt_axis = np.column_stack([np.cos(twist_in), np.sin(twist_in), np.zeros(50)])
+    q = qt.mul(qt.exp(tilt[:, None] * tilt_axis), qt.exp(twist_in[:, None] * z))
+    twist, swing = qt.swing_twist(q, z)
+    assert np.allclose(twist, twist_in, atol=1e-9) and np.allclose(swing, tilt, atol=1e-9)
+    twist, swing = qt.swing_twist(-q, z)  # the sign of q does not matter
+    assert np.allclose(twist, twist_in, atol=1e-9) and np.allclose(swing, tilt, atol=1e-9)

@@ -161,3 +161,44 @@ def test_truth_file_round_trips(tmp_path):
         tr.load_truth(tmp_path / "bad.json")
     with pytest.raises(InputError, match="no truth file"):
         tr.load_truth(tmp_path / "missing.db3")
+
+
+def test_turned_plane_is_a_rigid_hand_in_perspective():
+    """The homography and the plane depth put the cut-out's points where the turned plane
+    really is: deprojected and turned back, they are the flat photo, scaled, about the tip."""
+    from lfd_daemon import quaternion as qt
+    from lfd_daemon.synth.render import apply_map, homography, plane_depth
+
+    cut = _cutout()
+    tip = np.array([0.04, -0.03, 0.65])
+    q = qt.exp(np.array([np.radians(20.0), np.radians(-25.0), np.radians(55.0)]))
+    H = homography(cut, K, tip, q, hand_size_m=0.085)
+    px = apply_map(H, cut.landmarks_px)
+    z = plane_depth(px, K, tip, q)
+    xyz = np.column_stack([(px - (K.cx, K.cy)) / (K.fx, K.fy) * z[:, None], z])
+    assert np.allclose(xyz[8], tip, atol=1e-12)
+    local = (xyz - tip) @ qt.to_matrix(q)  # back into the photo plane's axes
+    flat = (cut.landmarks_px - cut.landmarks_px[8]) * 0.085 / cut.hand_px
+    assert np.allclose(local[:, :2], flat, atol=1e-12) and np.allclose(local[:, 2], 0, atol=1e-12)
+    pose = HandPose(tip, 0.0, (0.0, 0.0), q)
+    assert surface_depth(px[8], K, pose, px) == pytest.approx(0.65)
+    # the identity turn is the upright similarity
+    M = similarity(cut, K, tip, 0.0, hand_size_m=0.085)
+    assert np.allclose(apply_map(homography(cut, K, tip, np.array([1.0, 0, 0, 0]), 0.085),
+                                 cut.landmarks_px), apply_map(M, cut.landmarks_px))
+
+
+def test_turned_render_draws_the_hand_where_its_landmarks_are():
+    from lfd_daemon import quaternion as qt
+
+    cut = _cutout()
+    bg_rgb = np.full((K.height, K.width, 3), 90, np.uint8)
+    bg_depth = np.full((K.height, K.width), 1.5, np.float32)
+    q = qt.exp(np.array([0.3, -0.4, 0.9]))
+    pose = HandPose(np.array([0.0, -0.02, 0.6]), 0.0, (0.0, 0.0), q)
+    r = render(cut, K, bg_rgb, bg_depth, pose, np.random.default_rng(0), hand_size_m=0.085,
+               noise_mm=0.0)
+    for i in (0, 9, 4):  # on the bar, away from its rounded ends
+        u, v = np.rint(r.landmarks_px[i]).astype(int)
+        assert abs(int(r.rgb[v, u, 0]) - 200) < 15
+        assert r.depth_m[v, u] == 0 or abs(r.depth_m[v, u] - r.landmarks_m[i, 2]) < 0.01
