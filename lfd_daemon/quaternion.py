@@ -3,9 +3,14 @@
 Rotation vectors r = θ·axis map to quaternions by exp(r) = (cos θ/2, sin θ/2 · axis) and back
 by `log`, which returns the shortest rotation (q and −q are the same rotation). Composition
 `mul(a, b)` applies b first, then a, as matrices do: to_matrix(mul(a, b)) = A @ B.
+The `...1` functions do the same for one quaternion in plain floats, for step-by-step loops
+(a few hundred nanoseconds where numpy's per-call overhead costs microseconds).
 """
 
 from __future__ import annotations
+
+import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -139,3 +144,33 @@ def continuous(q: np.ndarray) -> np.ndarray:
             q[i] = -q[i]
         prev = q[i]
     return q
+
+
+def mul1(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def conj1(q: Sequence[float]) -> tuple[float, float, float, float]:
+    return (q[0], -q[1], -q[2], -q[3])
+
+
+def normalized1(q: Sequence[float]) -> tuple[float, float, float, float]:
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+
+def exp1(r: Sequence[float]) -> tuple[float, float, float, float]:
+    th = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    k = 0.5 - th * th / 48.0 if th < 1e-8 else math.sin(0.5 * th) / th
+    return (math.cos(0.5 * th), k * r[0], k * r[1], k * r[2])
+
+
+def log1(q: Sequence[float]) -> list[float]:
+    """The shortest rotation vector of q (q and −q alike)."""
+    w, x, y, z = q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 / max(w, 1e-8) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
+    return [k * x, k * y, k * z]

@@ -20,11 +20,11 @@ a frame 180° off (a flipped palm) is far outside the gate. A track gated out fo
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.config import OrientationConfig
 from lfd_daemon.perception.orientation import HandednessLatch, hand_frames
 
@@ -92,7 +92,7 @@ class RotationFilter:
             self._init(t, z)
             return self._output(False, True)
         self._predict(t)
-        r = _log(_mul(z, _conj(self.q)))
+        r = qt.log1(qt.mul1(z, qt.conj1(self.q)))
         S = [self.Ptt[i] + self.r[i] for i in range(3)]
         if sum(r[i] * r[i] / S[i] for i in range(3)) <= self.cfg.gate_chi2:
             dth = [0.0, 0.0, 0.0]
@@ -104,7 +104,7 @@ class RotationFilter:
                 self.Pww[i] -= kw * self.Ptw[i]
                 self.Ptw[i] *= 1.0 - kt
                 self.Ptt[i] *= 1.0 - kt
-            self.q = _normalized(_mul(_exp(dth), self.q))
+            self.q = qt.normalized1(qt.mul1(qt.exp1(dth), self.q))
             self.rejects = 0
             self.t_update = t
             return self._output(False, True)
@@ -137,7 +137,7 @@ class RotationFilter:
         self.t = t if self.t is None else max(self.t, t)
         if dt == 0.0:
             return
-        self.q = _normalized(_mul(_exp([v * dt for v in self.w]), self.q))
+        self.q = qt.normalized1(qt.mul1(qt.exp1([v * dt for v in self.w]), self.q))
         q = self.cfg.ang_accel_std**2
         for i in range(3):
             self.Ptt[i] += 2.0 * dt * self.Ptw[i] + dt * dt * self.Pww[i] + q * dt**4 / 4.0
@@ -148,36 +148,6 @@ class RotationFilter:
         if not self.valid:
             return RotationOutput(_NAN4, _NAN3, False, False, False)
         return RotationOutput(np.array(self.q), np.array(self.w), True, coasting, accepted)
-
-
-def _mul(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, float, float]:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
-
-
-def _conj(q: Sequence[float]) -> tuple[float, float, float, float]:
-    return (q[0], -q[1], -q[2], -q[3])
-
-
-def _normalized(q: Sequence[float]) -> tuple[float, float, float, float]:
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
-
-
-def _exp(r: Sequence[float]) -> tuple[float, float, float, float]:
-    th = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-    k = 0.5 - th * th / 48.0 if th < 1e-8 else math.sin(0.5 * th) / th
-    return (math.cos(0.5 * th), k * r[0], k * r[1], k * r[2])
-
-
-def _log(q: Sequence[float]) -> list[float]:
-    """The shortest rotation vector of q (q and −q alike)."""
-    w, x, y, z = q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
-    s = math.sqrt(x * x + y * y + z * z)
-    k = 2.0 / max(w, 1e-8) if s < 1e-8 else 2.0 * math.atan2(s, w) / s
-    return [k * x, k * y, k * z]
 
 
 class HandOrientation:

@@ -58,3 +58,15 @@ def test_swing_twist_splits_a_rotation_about_an_axis() -> None:
     assert np.allclose(twist, twist_in, atol=1e-9) and np.allclose(swing, tilt, atol=1e-9)
     twist, swing = qt.swing_twist(-q, z)  # the sign of q does not matter
     assert np.allclose(twist, twist_in, atol=1e-9) and np.allclose(swing, tilt, atol=1e-9)
+
+
+def test_float_versions_equal_the_array_ones() -> None:
+    for r1, r2 in zip(ROTVECS[:50], ROTVECS[50:100], strict=True):
+        a, b = qt.exp(r1), qt.exp(r2)
+        assert np.allclose(qt.exp1(r1), a, atol=1e-15)
+        assert np.allclose(qt.log1(a), qt.log(a), atol=1e-12)
+        assert np.allclose(qt.log1(-a), qt.log(a), atol=1e-12)
+        assert np.allclose(qt.mul1(a, b), qt.mul(a, b), atol=1e-15)
+        assert np.allclose(qt.conj1(a), qt.conj(a), atol=0)
+        assert np.allclose(qt.normalized1(2.0 * a), a, atol=1e-15)
+    assert np.allclose(qt.log1(qt.exp1([1e-12, 0.0, 0.0])), [1e-12, 0.0, 0.0], atol=1e-20)

@@ -9,7 +9,8 @@ BLOCKED = ("cv2", "mediapipe", "zenoh", "mujoco", "rerun", "pyrealsense2", "soun
 MODULES = ("lfd_daemon.filtering.kalman", "lfd_daemon.filtering.bench",
            "lfd_daemon.segmentation", "lfd_daemon.segmentation.bench",
            "lfd_daemon.segmentation.records", "lfd_daemon.filtering.rotation",
-           "lfd_daemon.perception.orientation", "lfd_daemon.quaternion")
+           "lfd_daemon.perception.orientation", "lfd_daemon.quaternion",
+           "lfd_daemon.skills.orientation")
 
 
 def test_pure_modules_import_with_heavy_libraries_blocked() -> None:
