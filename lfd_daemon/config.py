@@ -162,6 +162,10 @@ class SkillsConfig:
     dt_s: float = 0.001  # rollout step
     min_duration_s: float = 0.25  # shorter segments are rejected
     min_samples: int = 8  # segments with fewer samples are rejected
+    # the task library's quality gate (lfd_daemon/library/quality.py)
+    gate_max_shape: float = 0.25  # canonical-frame RMS distance from the mean shape (spans)
+    gate_max_duration_ratio: float = 1.5  # duration / mean must lie in [1/this, this]
+    gate_min_valid: float = 0.8  # share of the segment's frames with a valid track
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,243 @@
+"""The task library on synthetic cycles: exact learning across sessions and removals, files
+versioned and strict, one writer at a time, the quality gate."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from lfd_daemon.errors import InputError
+from lfd_daemon.library import Cycle, Frames, TaskLibrary
+from lfd_daemon.library.quality import GateBounds, Quality, failures, score
+from lfd_daemon.messages import Segment
+from lfd_daemon.skills import DMP_SKILLS, DmpParams, TaskModel, demo_from_segment
+from lfd_daemon.skills._learn import to_canonical
+from lfd_daemon.skills._transform import target_forces
+
+PARAMS = DmpParams()
+LEGS = {"reach": ([0.3, 0.0, 0.35], [0.45, -0.15, 0.05], 1.2),
+        "move": ([0.45, -0.15, 0.05], [0.5, 0.2, 0.12], 1.5),
+        "position": ([0.5, 0.2, 0.12], [0.5, 0.2, 0.08], 0.6)}
+
+
+def leg(label, rng, scale_t=1.0, cut=1.0, jump_m=0.0):
+    """A min-jerk leg with a sideways bump, noisy, optionally cut short or with a jumped track."""
+    start, goal, tau = (np.array(LEGS[label][0]), np.array(LEGS[label][1]),
+                        LEGS[label][2] * scale_t)
+    start = start + rng.normal(0.0, 0.003, 3)
+    goal = goal + rng.normal(0.0, 0.003, 3)
+    t = np.linspace(0.0, tau, 60)
+    s = t / tau
+    mj, mjd = 10 * s**3 - 15 * s**4 + 6 * s**5, (30 * s**2 - 60 * s**3 + 30 * s**4) / tau
+    bump = 64 * s**3 * (1 - s) ** 3 * (0.04 + rng.normal(0.0, 0.004))
+    bumpd = np.gradient(bump, t)
+    pos = start + np.outer(mj, goal - start) + np.outer(bump, [0.0, 0.0, 1.0])
+    vel = np.outer(mjd, goal - start) + np.outer(bumpd, [0.0, 0.0, 1.0])
+    if label == "move":  # ends moving, as a move does
+        vel[-1] += 0.05
+    pos = pos + rng.normal(0.0, 0.0005, pos.shape)
+    if jump_m:
+        pos[len(t) // 3: 2 * len(t) // 3] += [jump_m, 0.0, 0.0]  # sideways, for a third
+    keep = t <= cut * tau + 1e-12
+    return demo_from_segment(Segment(label, 0.0, tau, 0, t[keep], pos[keep], vel[keep]),
+                             np.eye(4), PARAMS.n_samples)
+
+
+def cycle(seed, session="s", valid=1.0, **bad):
+    rng = np.random.default_rng(seed)
+    segments, spans, t0 = {}, {}, 0.0
+    for label in DMP_SKILLS:
+        d = leg(label, rng, **(bad if label == "move" else {}), scale_t=1 + 0.05 * rng.normal())
+        segments[label] = d
+        spans[label] = (t0, t0 + d.duration_s)
+        t0 += d.duration_s
+    spans["grasp"] = (spans["reach"][1],) * 2
+    spans["release"] = (spans["position"][1],) * 2
+    ft = np.arange(0.0, t0, 1 / 15)
+    ok = rng.random(len(ft)) < valid
+    frames = Frames(ft, np.zeros((len(ft), 3)), np.zeros((len(ft), 3)), ok)
+    return Cycle(session, seed, segments, spans, frames)
+
+
+def batch_weights(demos, variant):
+    """One least-squares fit on every demonstration's rows stacked, the ridge as extra rows."""
+    rows, rhs = [], []
+    for d in demos:
+        _, y, yd, ydd = to_canonical(d)
+        z, Phi = PARAMS.design(d.t_s / d.duration_s)
+        rows.append(Phi)
+        rhs.append(target_forces(variant, d.t_s, y, yd, ydd, z, PARAMS.alpha_y, PARAMS.beta_y))
+    n = PARAMS.n_weights
+    A = np.vstack([*rows, np.sqrt(PARAMS.ridge) * np.eye(n)])
+    return np.linalg.lstsq(A, np.vstack([*rhs, np.zeros((n, 3))]), rcond=None)[0]
+
+
+def rel_err(task, cycles):
+    worst = 0.0
+    for label, variant in DMP_SKILLS.items():
+        w = batch_weights([c.segments[label] for c in cycles], variant)
+        worst = max(worst, float(np.max(np.abs(task.skills[label].weights - w))
+                                 / np.max(np.abs(w))))
+    return worst
+
+
+def new(tmp_path, bounds=None):
+    return TaskLibrary.open(tmp_path, "pick", create=TaskModel(PARAMS), bounds=bounds)
+
+
+def test_sessions_one_after_another_equal_one_batch_fit(tmp_path, figures):
+    cycles = [cycle(i) for i in range(4)]
+    with new(tmp_path) as lib:  # session A
+        for c in cycles[:2]:
+            assert lib.add_cycle(c).status == "absorbed"
+        lib.save()
+    with TaskLibrary.open(tmp_path, "pick") as lib:  # session B, after a reopen from disk
+        for c in cycles[2:]:
+            assert lib.add_cycle(c).status == "absorbed"
+        lib.save()
+    task = TaskLibrary.read(tmp_path, "pick").task()
+    assert {k: s.count for k, s in task.skills.items()} == dict.fromkeys(DMP_SKILLS, 4)
+    assert task.gripper_counts == {"grasp": 4, "release": 4}
+    rel = rel_err(task, cycles)
+    figures.record("library A+B vs batch, weights rel", rel, "", "<= 1e-9")
+    assert rel <= 1e-9
+    # its skills.json is an ordinary skills file too
+    again = TaskModel.load(tmp_path / "pick" / "skills.json")
+    assert np.array_equal(again.skills["move"].weights, task.skills["move"].weights)
+
+
+def test_remove_and_undo_equal_a_refit_without_them(tmp_path, figures):
+    cycles = [cycle(i) for i in range(4)]
+    with new(tmp_path) as lib:
+        for c in cycles:
+            lib.add_cycle(c)
+        lib.save()
+    with TaskLibrary.open(tmp_path, "pick") as lib:
+        assert lib.remove(1).cycle.cycle == 1
+        assert lib.undo().id == 3
+        lib.save()
+    lib = TaskLibrary.read(tmp_path, "pick")
+    assert [e.id for e in lib.entries] == [0, 2]
+    assert sorted(p.name for p in (tmp_path / "pick" / "demos").iterdir()) == ["000.npz",
+                                                                              "002.npz"]
+    rel = rel_err(lib.task(), [cycles[0], cycles[2]])
+    figures.record("library after remove+undo vs refit, weights rel", rel, "", "<= 1e-9")
+    assert rel <= 1e-9
+    with TaskLibrary.open(tmp_path / "fresh", "pick", create=TaskModel(PARAMS)) as ref:
+        ref.add_cycle(cycles[0])
+        ref.add_cycle(cycles[2])
+        for label, sk in ref.task().skills.items():
+            assert np.array_equal(sk.stats.A, lib.task().skills[label].stats.A)
+    with TaskLibrary.open(tmp_path, "pick") as lib:  # ids are never reused
+        assert lib.add_cycle(cycles[3]).id == 4
+        assert lib.reset() == 3
+        lib.save()
+    assert TaskLibrary.read(tmp_path, "pick").task().skills["reach"].count == 0
+
+
+def test_gate_holds_a_cut_move_and_a_jumped_track_absorbs_a_normal_one(tmp_path):
+    bounds = GateBounds()
+    with new(tmp_path, bounds) as lib:
+        first = lib.add_cycle(cycle(0, valid=0.3))  # a skill's first is always absorbed
+        assert first.status == "absorbed" and first.quality["move"].shape is None
+        normal = lib.add_cycle(cycle(1))
+        assert normal.status == "absorbed", normal.reason
+        cut = lib.add_cycle(cycle(2, cut=0.5))
+        assert cut.status == "held" and cut.reason.startswith("move:")
+        assert "duration" in cut.reason and "reach" not in cut.reason
+        jumped = lib.add_cycle(cycle(3, jump_m=0.2))
+        assert jumped.status == "held" and "move: shape" in jumped.reason
+        lost = lib.add_cycle(cycle(4, valid=0.5))
+        assert lost.status == "held" and "track valid" in lost.reason
+        task = lib.task()
+        assert task.skills["move"].count == 2  # held ones are kept, not learned
+        assert len(task.demos) == 5
+        assert lib.accept(cut.id).status == "accepted"
+        assert lib.task().skills["move"].count == 3
+        with pytest.raises(InputError, match="not held back"):
+            lib.accept(normal.id)
+        lib.save()
+    doc = json.loads((tmp_path / "pick" / "skills.json").read_text())
+    held = [e for e in doc["library"]["entries"] if e["status"] == "held"]
+    assert [e["id"] for e in held] == [3, 4] and all(e["reason"] for e in held)
+
+
+def test_quality_figures():
+    rng = np.random.default_rng(5)
+    a, b = leg("reach", rng), leg("reach", rng)
+    q = score(b, [a], 0.9)
+    assert 0.0 < q.shape < 0.1 and 0.9 < q.duration_ratio < 1.1
+    assert failures("reach", q, GateBounds()) == []
+    assert score(a, [a], 1.0).shape == 0.0
+    slow = Quality(1.0, 0.0, 1.6)
+    assert "1.60 times" in failures("reach", slow, GateBounds())[0]
+
+
+def test_files_are_versioned_and_read_strictly(tmp_path):
+    with new(tmp_path) as lib:
+        lib.add_cycle(cycle(0))
+        lib.save()
+    path = tmp_path / "pick" / "skills.json"
+    good = path.read_text()
+
+    def write(change):
+        doc = json.loads(good)
+        change(doc)
+        path.write_text(json.dumps(doc))
+
+    write(lambda d: d["library"].update(version=2))
+    with pytest.raises(InputError, match="newer lfd-daemon"):
+        TaskLibrary.read(tmp_path, "pick")
+    write(lambda d: d["library"].update(version=0))
+    with pytest.raises(InputError, match="older"):
+        TaskLibrary.read(tmp_path, "pick")
+    write(lambda d: d.pop("library"))
+    with pytest.raises(InputError, match="not a task library"):
+        TaskLibrary.read(tmp_path, "pick")
+    write(lambda d: d["library"]["entries"][0].update(status="maybe"))
+    with pytest.raises(InputError, match="malformed"):
+        TaskLibrary.read(tmp_path, "pick")
+    path.write_text(good[:100])
+    with pytest.raises(InputError, match="cannot read"):
+        TaskLibrary.read(tmp_path, "pick")
+    path.write_text(good)
+    npz = tmp_path / "pick" / "demos" / "000.npz"
+    npz.write_bytes(npz.read_bytes()[:200])
+    with pytest.raises(InputError, match="cannot read demonstration"):
+        TaskLibrary.read(tmp_path, "pick")
+    with pytest.raises(InputError, match="no task library"):
+        TaskLibrary.read(tmp_path, "other")
+    with pytest.raises(InputError, match="task name"):
+        TaskLibrary.read(tmp_path, "../pick")
+
+
+def test_one_writer_at_a_time_and_stale_locks(tmp_path):
+    with new(tmp_path) as lib:
+        lib.add_cycle(cycle(0))
+        lib.save()
+        lock = tmp_path / "pick" / "lock"
+        assert lock.read_text().strip() == str(os.getpid())
+        with pytest.raises(InputError, match=f"locked by process {os.getpid()}"):
+            TaskLibrary.open(tmp_path, "pick")
+        assert TaskLibrary.read(tmp_path, "pick").entries  # readers are not refused
+    assert not lock.exists()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout
+    lock.write_text(dead)  # a writer that died without unlocking
+    with TaskLibrary.open(tmp_path, "pick") as lib:
+        assert lock.read_text().strip() == str(os.getpid())
+    lock.write_text("garbage")
+    with TaskLibrary.open(tmp_path, "pick"):
+        pass
+    assert not lock.exists()
+
+
+def test_a_failed_first_open_leaves_nothing(tmp_path):
+    with pytest.raises(RuntimeError), new(tmp_path):
+        raise RuntimeError("the command failed before its first save")
+    assert list(tmp_path.iterdir()) == []
