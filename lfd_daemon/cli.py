@@ -29,6 +29,7 @@ COMMANDS = (
     "demo",
     "record",
     "calibrate",
+    "tasks",
 )
 
 PROG = "lfd-daemon"

@@ -59,3 +59,23 @@ def rgbd_runs(shared, tmp_path_factory) -> dict[str, Path]:
         assert rc == 0
         runs[task] = out
     return runs
+
+
+LIBRARY_SEEDS = (21, 22, 23, 25)  # one cycle each; 25 is the held-out fourth
+
+
+@pytest.fixture(scope="session")
+def library_runs(shared, tmp_path_factory) -> dict[int, Path]:
+    """Four seeded recordings of the same pick-and-place task, each `process`ed once with its
+    transcript: the sessions the task library tests teach from."""
+    runs = {}
+    photo = shared / "photos" / "11k_f_dorsal_open.jpg"
+    for seed in LIBRARY_SEEDS:
+        rec = tmp_path_factory.mktemp(f"lib_rec_{seed}") / f"s{seed}.db3"
+        assert main(["synth", "--photo", str(photo), "--out", str(rec), "--seed", str(seed),
+                     "--cycles", "1"]) == 0
+        out = tmp_path_factory.mktemp(f"lib_run_{seed}")
+        assert main(["process", "--source", str(rec), "--voice",
+                     str(rec.with_suffix(".transcript.csv")), "--out", str(out)]) == 0
+        runs[seed] = out
+    return runs

@@ -10,14 +10,13 @@ import sys
 
 import numpy as np
 import pytest
+from fits import worst_relative_error
 
 from lfd_daemon.errors import InputError
 from lfd_daemon.library import Cycle, Frames, TaskLibrary
 from lfd_daemon.library.quality import GateBounds, Quality, failures, score
 from lfd_daemon.messages import Segment
 from lfd_daemon.skills import DMP_SKILLS, DmpParams, TaskModel, demo_from_segment
-from lfd_daemon.skills._learn import to_canonical
-from lfd_daemon.skills._transform import target_forces
 
 PARAMS = DmpParams()
 LEGS = {"reach": ([0.3, 0.0, 0.35], [0.45, -0.15, 0.05], 1.2),
@@ -64,26 +63,8 @@ def cycle(seed, session="s", valid=1.0, **bad):
     return Cycle(session, seed, segments, spans, frames)
 
 
-def batch_weights(demos, variant):
-    """One least-squares fit on every demonstration's rows stacked, the ridge as extra rows."""
-    rows, rhs = [], []
-    for d in demos:
-        _, y, yd, ydd = to_canonical(d)
-        z, Phi = PARAMS.design(d.t_s / d.duration_s)
-        rows.append(Phi)
-        rhs.append(target_forces(variant, d.t_s, y, yd, ydd, z, PARAMS.alpha_y, PARAMS.beta_y))
-    n = PARAMS.n_weights
-    A = np.vstack([*rows, np.sqrt(PARAMS.ridge) * np.eye(n)])
-    return np.linalg.lstsq(A, np.vstack([*rhs, np.zeros((n, 3))]), rcond=None)[0]
-
-
 def rel_err(task, cycles):
-    worst = 0.0
-    for label, variant in DMP_SKILLS.items():
-        w = batch_weights([c.segments[label] for c in cycles], variant)
-        worst = max(worst, float(np.max(np.abs(task.skills[label].weights - w))
-                                 / np.max(np.abs(w))))
-    return worst
+    return worst_relative_error(task, [c.segments for c in cycles])
 
 
 def new(tmp_path, bounds=None):
