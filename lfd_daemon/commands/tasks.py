@@ -1,8 +1,8 @@
 """`lfd-daemon tasks ...`: the task libraries under `<paths.data_dir>/tasks` (or `--root`).
 
 list | show NAME | add NAME RUN_DIR... | remove NAME DEMO | undo NAME | reset NAME |
-accept NAME DEMO. A changing verb holds the library's lock and saves once at its end, so a
-failed one changes nothing on disk.
+accept NAME DEMO | export NAME --format lerobot|rerun --out DIR. A changing verb holds the
+library's lock and saves once at its end, so a failed one changes nothing on disk.
 """
 
 from __future__ import annotations
@@ -32,6 +32,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         v.add_argument("demo", metavar="DEMO", help="the demonstration's id (see show)")
     verbs.add_parser("undo", help="drop the demonstration added last").add_argument("name")
     verbs.add_parser("reset", help="forget every demonstration").add_argument("name")
+    x = verbs.add_parser("export", help="the learned demonstrations as a dataset")
+    x.add_argument("name")
+    x.add_argument("--format", required=True, choices=("lerobot", "rerun"),
+                   help="a LeRobot v2.1 dataset, or one .rrd per demonstration")
+    x.add_argument("--out", required=True, metavar="DIR", help="a new directory")
     p.set_defaults(func=run)
 
 
@@ -58,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     if args.verb == "show":
         print(_show(TaskLibrary.read(root, args.name)))
         return 0
+    if args.verb == "export":
+        return _export(args, TaskLibrary.read(root, args.name))
     if args.verb == "add":
         from lfd_daemon.config import load_config
         from lfd_daemon.library.runs import read_run
@@ -85,6 +92,26 @@ def run(args: argparse.Namespace) -> int:
         else:
             print(f"forgot {lib.reset()} demonstrations")
         lib.save()
+    return 0
+
+
+def _export(args: argparse.Namespace, lib: Any) -> int:
+    from lfd_daemon.config import load_config
+    from lfd_daemon.library.export import export_lerobot, export_rerun, source_frames
+    from lfd_daemon.teleop import Gripper
+
+    cfg = load_config(args.config)
+    gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
+
+    def frames(e: Any) -> Any:
+        return source_frames(e, cfg.camera)
+
+    out = Path(args.out)
+    if args.format == "lerobot":
+        s = export_lerobot(lib, out, lib.name, gripper, frames)
+    else:
+        s = export_rerun(lib, out, gripper, frames)
+    print(f"{s['episodes']} episodes, {s['frames']} frames at {s['fps']} fps → {out}")
     return 0
 
 

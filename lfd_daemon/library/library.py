@@ -58,11 +58,14 @@ NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 @dataclass(frozen=True)
 class Source:
-    """Where the cycle's colour frames are: a source spec `open_source` takes, and the span."""
+    """Where the cycle's colour frames are: a source spec `open_source` takes, the cycle's
+    span in its time, and the frame indices [first_frame, last_frame] of `Frames`' rows."""
 
     spec: str
     t_start: float
     t_end: float
+    first_frame: int
+    last_frame: int
 
 
 @dataclass(frozen=True, eq=False)
@@ -470,8 +473,12 @@ def _from_dict(doc: dict[str, Any], lib: dict[str, Any], path: Path, name: str) 
                         _array(arrays, "frame_vel", (n, 3), what).astype(float),
                         _array(arrays, "frame_valid", (n,), what).astype(bool))
         src = d["source"]
-        source = None if src is None else Source(str(src["spec"]), float(src["t_start"]),
-                                                 float(src["t_end"]))
+        source = None if src is None else Source(
+            str(src["spec"]), float(src["t_start"]), float(src["t_end"]),
+            int(src["first_frame"]), int(src["last_frame"]))
+        if source is not None and source.last_frame - source.first_frame + 1 != len(ft):
+            raise ValueError(f"entry {eid}: frames {source.first_frame}-{source.last_frame} "
+                             f"for {len(ft)} rows")
         spans = {str(k): (float(v[0]), float(v[1])) for k, v in d["spans"].items()}
         cycle = Cycle(str(d["session"]), int(d["cycle"]), segments, spans, frames, source)
         quality = {str(k): Quality(**q) for k, q in d["quality"].items()}

@@ -49,11 +49,16 @@ def read_run(run_dir: Path) -> tuple[TaskModel, list[Cycle]]:
                              "that segments.json does not list")
         lo = min(v[0] for v in spans.values())
         hi = max(v[1] for v in spans.values())
-        inside = (frames.t >= lo) & (frames.t <= hi)
-        cut = Frames(frames.t[inside], frames.pos[inside], frames.vel[inside],
-                     frames.valid[inside])
+        # frame index = row; up to the first frame at or after the release, so its keyword
+        # falls on the frame nearest it
+        end = min(int(np.searchsorted(frames.t, hi)), len(frames.t) - 1)
+        idx = np.flatnonzero(frames.t >= lo)
+        idx = idx[idx <= end]
+        if len(idx) == 0:
+            raise InputError(f"{run_dir}: trajectory.csv has no frame in cycle {d.cycle}")
+        cut = Frames(*(a[idx] for a in (frames.t, frames.pos, frames.vel, frames.valid)))
         cycles.append(Cycle(session, d.cycle, dict(d.segments), spans, cut,
-                            Source(_absolute(spec), lo, hi)))
+                            Source(_absolute(spec), lo, hi, int(idx[0]), int(idx[-1]))))
     if not cycles:
         raise InputError(f"{run_dir}: the run learned no demonstration")
     return task, cycles
