@@ -28,7 +28,7 @@ import os
 import re
 import shutil
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -38,16 +38,20 @@ import numpy as np
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write, atomic_write_text
 from lfd_daemon.library.quality import GateBounds, Quality, score, verdict
+from lfd_daemon.messages import HandState, Notice, Segment
 from lfd_daemon.skills import (
     DMP_SKILLS,
     Demo,
     Demonstration,
     DemoRecord,
     DmpParams,
+    SegmentRejected,
     Statistics,
     TaskModel,
+    demo_from_segment,
 )
 from lfd_daemon.skills._learn import demo_statistics
+from lfd_daemon.skills._resample import to_base
 from lfd_daemon.skills.store import _params, task_to_dict
 
 VERSION = 1
@@ -97,6 +101,48 @@ class Cycle:
     spans: dict[str, tuple[float, float]]
     frames: Frames
     source: Source | None = None
+
+
+def frames_in_base(t: np.ndarray, pos_c: np.ndarray, vel_c: np.ndarray, valid: np.ndarray,
+                   T_base_cam: np.ndarray) -> Frames:
+    """Frames from the tracked point in C (as trajectory.csv and HandState hold it) into W."""
+    valid = np.asarray(valid, dtype=bool)
+    pos, vel = to_base(T_base_cam, np.asarray(pos_c, dtype=float).reshape(-1, 3),
+                       np.asarray(vel_c, dtype=float).reshape(-1, 3))
+    pos[~valid] = np.nan
+    vel[~valid] = np.nan
+    return Frames(np.asarray(t, dtype=float), pos, vel, valid)
+
+
+def frames_of_states(states: Sequence[HandState], T_base_cam: np.ndarray) -> Frames:
+    """The camera frames of a cycle from the session's filtered hand states."""
+    return frames_in_base(np.array([s.t for s in states]), np.array([s.pos for s in states]),
+                          np.array([s.vel for s in states]),
+                          np.array([s.valid for s in states]), T_base_cam)
+
+
+def cycle_of_segments(session: str, segments: Sequence[Segment], frames: Frames,
+                      T_base_cam: np.ndarray, task: TaskModel,
+                      source: Source | None = None) -> tuple[Cycle, list[Notice]]:
+    """One cycle's segments as the segmenter emits them (C frame) → a `Cycle`, resampled in W
+    by the task's own rules; segments that cannot be learned from become notices, as in
+    `TaskModel.absorb`."""
+    demos: dict[str, Demo] = {}
+    spans: dict[str, tuple[float, float]] = {}
+    notices: list[Notice] = []
+    cycles = {s.cycle for s in segments}
+    if len(cycles) != 1:
+        raise ValueError(f"one cycle's segments expected, got cycles {sorted(cycles)}")
+    for seg in segments:
+        spans[seg.label] = (seg.t_start, seg.t_end)
+        if seg.discrete:
+            continue
+        try:
+            demos[seg.label] = demo_from_segment(seg, T_base_cam, task.params.n_samples,
+                                                 task.min_duration_s, task.min_samples)
+        except SegmentRejected as e:
+            notices.append(Notice("skill-rejected", seg.t_end, str(e)))
+    return Cycle(session, cycles.pop(), demos, spans, frames, source), notices
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,10 +15,9 @@ from typing import Any
 import numpy as np
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.library.library import Cycle, Frames, Source
+from lfd_daemon.library.library import Cycle, Frames, Source, frames_in_base
 from lfd_daemon.pipeline.runfiles import TRAJECTORY_HEADER
 from lfd_daemon.skills import TaskModel
-from lfd_daemon.skills._resample import to_base
 
 
 def read_run(run_dir: Path) -> tuple[TaskModel, list[Cycle]]:
@@ -92,11 +91,7 @@ def _trajectory(path: Path, T_base_cam: np.ndarray) -> Frames:
         raise InputError(f"cannot read {path}: {e}") from None
     if header != TRAJECTORY_HEADER or data.shape[1] != 8 or len(data) == 0:
         raise InputError(f"{path}: expected a header {TRAJECTORY_HEADER} and rows of 8 numbers")
-    valid = data[:, 7] == 1
-    pos, vel = to_base(T_base_cam, data[:, 1:4], data[:, 4:7])
-    pos[~valid] = np.nan
-    vel[~valid] = np.nan
-    return Frames(data[:, 0], pos, vel, valid)
+    return frames_in_base(data[:, 0], data[:, 1:4], data[:, 4:7], data[:, 7] == 1, T_base_cam)
 
 
 def _absolute(spec: str) -> str:

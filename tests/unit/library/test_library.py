@@ -222,3 +222,44 @@ def test_a_failed_first_open_leaves_nothing(tmp_path):
     with pytest.raises(RuntimeError), new(tmp_path):
         raise RuntimeError("the command failed before its first save")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_session_core_hands_over_segments_and_states(tmp_path):
+    """What `process --task` / `run --task` will call: the segmenter's segments (C frame) and
+    the session's hand states → a cycle; the library then learns exactly what TaskModel.absorb
+    learns from the same segments."""
+    from lfd_daemon.library import cycle_of_segments, frames_of_states
+    from lfd_daemon.messages import HandState
+
+    T = np.array([[0.0, 0.0, 1.0, -0.3], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.6],
+                  [0.0, 0.0, 0.0, 1.0]])
+    R, p = T[:3, :3], T[:3, 3]
+    reference = TaskModel(PARAMS, T)
+    with TaskLibrary.open(tmp_path, "pick", create=TaskModel(PARAMS, T)) as lib:
+        for k in range(2):
+            w = cycle(k)
+            segs, t0 = [], 0.0
+            for label in ("reach", "grasp", "move", "position", "release"):
+                if label in ("grasp", "release"):
+                    segs.append(Segment(label, t0, t0, k))
+                    continue
+                d = w.segments[label]
+                segs.append(Segment(label, t0, t0 + d.duration_s, k, t0 + d.t_s,
+                                    (d.pos - p) @ R, d.vel @ R))  # into C
+                t0 += d.duration_s
+            segs.append(Segment("reach", 0.0, 0.1, k, np.linspace(0, 0.1, 5),
+                                np.zeros((5, 3)), np.zeros((5, 3))))  # too short
+            states = [HandState(i, ti, i != 3, np.array([0.1, 0.2, 0.5]), np.zeros(3),
+                               np.zeros((21, 3)), False) for i, ti in enumerate(w.frames.t)]
+            c, notices = cycle_of_segments("live", segs[:5], frames_of_states(states, T), T,
+                                           lib.task())
+            assert not notices and sorted(c.spans) == ["grasp", "move", "position", "reach",
+                                                       "release"]
+            assert np.allclose(c.frames.pos[0], T[:3, :3] @ [0.1, 0.2, 0.5] + p)
+            assert np.isnan(c.frames.pos[3]).all() and not c.frames.valid[3]
+            _, rejected = cycle_of_segments("live", segs[5:], c.frames, T, lib.task())
+            assert [n.kind for n in rejected] == ["skill-rejected"]
+            assert lib.add_cycle(c).status == "absorbed"
+            reference.absorb(segs[:5], T)
+        for label, sk in lib.task().skills.items():
+            assert np.array_equal(sk.weights, reference.skills[label].weights)
