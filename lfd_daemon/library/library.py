@@ -247,6 +247,10 @@ class TaskLibrary:
         """Score the cycle against the skills it would join; absorb it, or keep it held back
         with the reason. Returns the new entry (not yet saved)."""
         self._writer()
+        for e in self.entries:
+            if (e.cycle.session, e.cycle.cycle) == (cycle.session, cycle.cycle):
+                raise InputError(f"cycle {cycle.cycle} of {cycle.session} is already "
+                                 f"demonstration {e.id} of {self.name!r}")
         for label in cycle.segments:
             if label not in DMP_SKILLS:
                 raise InputError(f"cycle {cycle.cycle} of {cycle.session}: unknown skill {label!r}")

@@ -152,3 +152,24 @@ def test_rerun_format_one_rrd_per_episode_and_bad_input(exported, tmp_path, caps
                  "--out", str(tmp_path / "x")) == 2
     assert capsys.readouterr().err.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_export_without_the_source_recording_is_one_line_and_writes_nothing(
+        library_runs, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(library_runs[SEEDS[0]], run)
+    summary = json.loads((run / "summary.json").read_text())
+    summary["source"] = str(tmp_path / "gone.db3")
+    (run / "summary.json").write_text(json.dumps(summary))
+    root = tmp_path / "tasks"
+    assert tasks(root, "add", "pick", str(run)) == 0
+    capsys.readouterr()
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for fmt in ("lerobot", "rerun"):
+        assert tasks(root, "export", "pick", "--format", fmt, "--out",
+                     str(tmp_path / "out")) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "gone.db3" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before

@@ -4,6 +4,7 @@ demonstration cut short, and every `tasks` verb (with its bad input) through the
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -89,8 +90,8 @@ def test_gate_holds_a_move_cut_at_half_its_length(library_runs, tmp_path, figure
             assert lib.add_cycle(read_run(library_runs[seed])[1][0]).status == "absorbed"
         normal = read_run(library_runs[TAUGHT[2]])[1][0]
         segments = dict(normal.segments, move=cut_at_half(normal.segments["move"]))
-        bad = lib.add_cycle(type(normal)(normal.session, normal.cycle, segments, normal.spans,
-                                         normal.frames, normal.source))
+        bad = lib.add_cycle(dataclasses.replace(normal, session=f"{normal.session} (cut)",
+                                                segments=segments))
         ok = lib.add_cycle(normal)
         q = bad.quality["move"]
         figures.record("cut move: shape distance", q.shape, "spans", "<= 0.25 to pass")
@@ -134,7 +135,7 @@ def test_verbs(library_runs, tmp_path, capsys):
     with TaskLibrary.open(root, "pick") as lib:
         c = read_run(library_runs[TAUGHT[1]])[1][0]
         segs = dict(c.segments, move=cut_at_half(c.segments["move"]))
-        held = lib.add_cycle(type(c)(c.session, c.cycle, segs, c.spans, c.frames, c.source))
+        held = lib.add_cycle(dataclasses.replace(c, segments=segs))
         assert held.status == "held"
         lib.save()
     assert counts()["move"] == 1
@@ -168,6 +169,7 @@ def test_bad_input_is_one_line_and_changes_nothing(library_runs, tmp_path, capsy
     refused("remove", "pick", "9", match="has no demonstration 9")
     refused("accept", "pick", "x", match="expected a number")
     refused("accept", "pick", "0", match="not held back")
+    refused("add", "pick", str(library_runs[TAUGHT[0]]), match="is already demonstration 0")
     refused("add", "fresh", str(tmp_path / "no_run"), match="run directory not found")
     assert not (root / "fresh").exists()
     broken = tmp_path / "broken_run"

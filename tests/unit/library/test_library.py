@@ -142,6 +142,8 @@ def test_gate_holds_a_cut_move_and_a_jumped_track_absorbs_a_normal_one(tmp_path)
         assert lib.task().skills["move"].count == 3
         with pytest.raises(InputError, match="not held back"):
             lib.accept(normal.id)
+        with pytest.raises(InputError, match="is already demonstration 1"):
+            lib.add_cycle(cycle(1))
         lib.save()
     doc = json.loads((tmp_path / "pick" / "skills.json").read_text())
     held = [e for e in doc["library"]["entries"] if e["status"] == "held"]
