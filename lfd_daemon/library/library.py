@@ -52,7 +52,7 @@ from lfd_daemon.skills import (
 )
 from lfd_daemon.skills._learn import demo_statistics
 from lfd_daemon.skills._resample import to_base
-from lfd_daemon.skills.store import _params, task_to_dict
+from lfd_daemon.skills.store import params_from_dict, task_to_dict
 
 VERSION = 1
 Status = Literal["absorbed", "held", "accepted"]
@@ -482,7 +482,7 @@ def _array(z: Mapping[str, np.ndarray], key: str, shape: tuple[int | None, ...],
 
 
 def _from_dict(doc: dict[str, Any], lib: dict[str, Any], path: Path, name: str) -> TaskLibrary:
-    params = _params(doc["dmp"])
+    params = params_from_dict(doc["dmp"])
     T = np.array(doc["T_base_camera"], dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise ValueError("T_base_camera is not a finite 4x4 matrix")

@@ -111,7 +111,8 @@ def load_task(path: str | os.PathLike[str]) -> TaskModel:
         raise InputError(f"skills file {path} is malformed: {type(e).__name__}: {e}") from None
 
 
-def _params(d: dict[str, Any]) -> DmpParams:
+def params_from_dict(d: dict[str, Any]) -> DmpParams:
+    """`DmpParams` from a skills file's "dmp" object, every constant checked."""
     params = DmpParams(**d)
     for f in dataclasses.fields(params):
         v = getattr(params, f.name)
@@ -134,7 +135,7 @@ def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 
 def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
-    params = _params(data["dmp"])
+    params = params_from_dict(data["dmp"])
     T = _finite(data["T_base_camera"], (4, 4), "T_base_camera")
     limits = data["segment_limits"]
     task = TaskModel(params, T, float(limits["min_duration_s"]), int(limits["min_samples"]))

@@ -265,3 +265,44 @@ def test_the_session_core_hands_over_segments_and_states(tmp_path):
             reference.absorb(segs[:5], T)
         for label, sk in lib.task().skills.items():
             assert np.array_equal(sk.weights, reference.skills[label].weights)
+
+
+def test_a_stream_of_states_and_segments_feeds_the_library(tmp_path):
+    """LibraryFeed as `process --task` / `run --task` will drive it: states and segments in
+    stream order, a cycle per release, saved at once; the spoken undo drops the last one."""
+    from lfd_daemon.library.feed import LibraryFeed
+    from lfd_daemon.messages import HandState
+
+    T = np.eye(4)
+    lib = TaskLibrary.open(tmp_path, "pick", create=TaskModel(PARAMS, T))
+    feed = LibraryFeed(lib, "session-1", T, "rec.db3")
+    dt, t, index = 1 / 15, 0.0, 0
+    kinds = []
+    for k in range(3):
+        w = cycle(k, cut=0.5) if k == 2 else cycle(k)
+        t0 = t
+        segs = []
+        for label in ("reach", "grasp", "move", "position", "release"):
+            if label in ("grasp", "release"):
+                segs.append(Segment(label, t, t, k))
+                continue
+            d = w.segments[label]
+            segs.append(Segment(label, t, t + d.duration_s, k, t + d.t_s, d.pos, d.vel))
+            t += d.duration_s
+        while index * dt <= t + 2 * dt:  # the states run a little past the release
+            feed.on_state(HandState(index, index * dt, True, np.array([0.4, 0.0, 0.2]),
+                                    np.zeros(3), np.zeros((21, 3)), False))
+            index += 1
+        for s in segs:
+            kinds += [n.kind for n in feed.on_segment(s)]
+        entry = lib.entries[-1]
+        src = entry.cycle.source
+        assert src.spec == "rec.db3" and entry.cycle.frames.t[0] >= t0 - 1e-9
+        assert entry.cycle.frames.t[-1] >= t - 1e-9 > entry.cycle.frames.t[-2]
+        assert src.last_frame - src.first_frame + 1 == len(entry.cycle.frames.t)
+    assert kinds == ["library-absorbed", "library-absorbed", "library-held"]
+    assert "move:" in lib.entries[2].reason
+    assert [e.id for e in TaskLibrary.read(tmp_path, "pick").entries] == [0, 1, 2]  # saved
+    assert feed.undo(t).kind == "library-undone"
+    assert [e.id for e in TaskLibrary.read(tmp_path, "pick").entries] == [0, 1]
+    lib.close()
