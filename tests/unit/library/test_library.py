@@ -306,3 +306,15 @@ def test_a_stream_of_states_and_segments_feeds_the_library(tmp_path):
     assert feed.undo(t).kind == "library-undone"
     assert [e.id for e in TaskLibrary.read(tmp_path, "pick").entries] == [0, 1]
     lib.close()
+
+
+def test_tasks_cli_defaults_to_the_data_dir(tmp_path, monkeypatch, capsys):
+    from lfd_daemon.cli import main
+
+    monkeypatch.setenv("LFD_DATA_DIR", str(tmp_path))
+    with new(tmp_path / "tasks") as lib:
+        lib.add_cycle(cycle(0))
+        lib.save()
+    assert main(["tasks", "list"]) == 0
+    assert capsys.readouterr().out.startswith("pick: 1 demonstrations (0 held back); reach 1")
+    assert main(["tasks"]) == 2 and "required: VERB" in capsys.readouterr().err
