@@ -24,6 +24,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "default.toml"
 
 TrackedPoint = Literal["index_tip", "pinch", "palm", "wrist"]
+TrackingModel = Literal["hands", "pose"]
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,11 @@ class TrackingConfig:
     depth_percentile: float = 20.0
     tip_fraction: float = 0.25  # sample the tip a quarter of the way from TIP to DIP
     outlier_m: float = 0.05  # a landmark depth this far from the hand's is not used
+    model: TrackingModel = "hands"  # MediaPipe Hands, or Pose (its full model; palm or wrist only)
+    hand: Literal["right", "left"] = "right"  # pose: the person's hand that is tracked
+    mirrored: bool = False  # pose: the image is flipped left-right (a selfie preview)
+    shoulder_width_m: float = 0.38  # pose: shoulder joint to shoulder joint, for monocular depth
+    min_visibility: float = 0.5  # pose: wrist, index and pinky at least this visible
 
 
 @dataclass(frozen=True)
@@ -351,7 +357,8 @@ _RANGES: dict[tuple[str, str], tuple[float, float, bool]] = {
     ("tracking", "min_detection_confidence"): (0.0, 1.0, True),
     ("tracking", "min_tracking_confidence"): (0.0, 1.0, True),
     **{("tracking", k): (0.0, math.inf, False)
-       for k in ("hand_size_m", "depth_band_m", "outlier_m")},
+       for k in ("hand_size_m", "depth_band_m", "outlier_m", "shoulder_width_m")},
+    ("tracking", "min_visibility"): (0.0, 1.0, True),
     ("tracking", "depth_percentile"): (0.0, 100.0, True),
     ("tracking", "tip_fraction"): (0.0, 1.0, True),
     **{("kalman", k): (0.0, math.inf, False)

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from lfd_daemon.errors import InputError
 
-AREAS = ("pipeline", "filtering", "segmentation", "skills", "robot", "transport", "voice")
+AREAS = ("pipeline", "perception", "filtering", "segmentation", "skills", "robot", "transport",
+         "voice")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

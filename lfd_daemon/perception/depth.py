@@ -39,7 +39,8 @@ def landmark_depths(
     `depth_m` is (H, W) metres aligned to colour, 0 where there is no reading.
     """
     h, w = depth_m.shape
-    centres = np.rint(sample_points(px, tip_fraction)).astype(np.int64)
+    # a landmark without pixels (NaN: a hand from Pose has no fingers) reads nothing
+    centres = np.rint(np.nan_to_num(sample_points(px, tip_fraction), nan=-1e6)).astype(np.int64)
     uv = centres[:, None, :] + _OFFS[None, :, :]  # (21, P, 2)
     inside = (uv[..., 0] >= 0) & (uv[..., 0] < w) & (uv[..., 1] >= 0) & (uv[..., 1] < h)
     u = np.clip(uv[..., 0], 0, w - 1)

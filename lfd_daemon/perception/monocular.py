@@ -85,6 +85,11 @@ def _world_fit(a: np.ndarray, b: np.ndarray, world: np.ndarray, hand_size_m: flo
     """The rescaled world hand translated so its projection best matches (a, b)."""
     size = np.linalg.norm(world[MIDDLE_MCP] - world[WRIST])
     W = world * (hand_size_m / size) if size > 1e-6 else world
+    return W + fit_translation(a, b, W)
+
+
+def fit_translation(a: np.ndarray, b: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """The translation T (3,) whose W + T projects best onto (a, b) (pixels at unit depth)."""
     n = len(a)
     A = np.zeros((2 * n, 3))
     A[:n, 0] = 1.0
@@ -93,4 +98,4 @@ def _world_fit(a: np.ndarray, b: np.ndarray, world: np.ndarray, hand_size_m: flo
     A[n:, 2] = -b
     rhs = np.concatenate([a * W[:, 2] - W[:, 0], b * W[:, 2] - W[:, 1]])
     T, *_ = np.linalg.lstsq(A, rhs, rcond=None)
-    return W + T
+    return T

@@ -5,7 +5,8 @@ Depth sources, best first, per frame (DESIGN.md, Perception):
 - `other-landmarks`: the point is seen but its depth is missing or implausible: the hand's
   depth from the other landmarks plus the point's last observed offset from it;
 - `monocular`: no usable depth at all: the person's hand template or the world landmarks
-  fitted to the pixels (`monocular.py`), rescaled by the last depth/monocular ratio when one
+  fitted to the pixels (`monocular.py`), or for a hand from Pose the body's world landmarks
+  fitted to its pixels (`body.py`), rescaled by the last depth/monocular ratio when one
   is known;
 - `none`: no hand detected.
 """
@@ -19,6 +20,7 @@ import numpy as np
 
 from lfd_daemon.config import KalmanConfig, TrackingConfig
 from lfd_daemon.messages import DepthSource, HandObservation, Intrinsics
+from lfd_daemon.perception.body import Body, monocular_palm
 from lfd_daemon.perception.depth import deproject, landmark_depths
 from lfd_daemon.perception.landmarks import WRIST
 from lfd_daemon.perception.monocular import monocular_landmarks
@@ -30,12 +32,14 @@ _SIZE_SAMPLES = 900  # the hand-size-seen estimate keeps the last this many dept
 
 @dataclass(frozen=True, eq=False)
 class RawHand:
-    """One hand as MediaPipe reports it: pixels, world landmarks (m), score, handedness."""
+    """One hand as MediaPipe reports it: pixels, world landmarks (m), score, handedness;
+    from Pose also the body it belongs to (only the palm's landmarks are set, others NaN)."""
 
     px: np.ndarray  # (21, 2)
     world: np.ndarray  # (21, 3)
     score: float
-    handedness: int  # 0 left, 1 right
+    handedness: int  # MediaPipe Hands' label: 0 "Left", 1 "Right" (of a mirrored image)
+    body: Body | None = None
 
 
 def select_hand(hands: list[RawHand], prev_wrist_px: np.ndarray | None) -> RawHand | None:
@@ -81,9 +85,14 @@ class ObservationBuilder:
             return HandObservation(index, t, False, np.full((21, 2), np.nan), _NAN21x3,
                                    _NAN21x3, 0.0, -1, "none", np.full((21, 3), np.nan))
         self.prev_wrist = hand.px[WRIST]
-        mono = monocular_landmarks(hand.px, hand.world, k, self.cfg.hand_size_m,
-                                   self.template)
-        z, source = self._depths(t, hand.px, depth_m, mono)
+        c = self.cfg
+        if hand.body is None:
+            mono = monocular_landmarks(hand.px, hand.world, k, c.hand_size_m, self.template)
+        else:
+            side = "right" if hand.handedness == 0 else "left"
+            mono = monocular_palm(hand.body, side, hand.px, k, c.shoulder_width_m,
+                                  c.min_visibility)
+        z, source = self._depths(t, hand.px, depth_m, mono, hand.body is None)
         if source == "monocular":
             xyz = mono * (self.mono_ratio if np.isfinite(self.mono_ratio) else 1.0)
         else:
@@ -92,7 +101,8 @@ class ObservationBuilder:
                                hand.handedness, source, self._std(xyz[:, 2], source))
 
     def _depths(
-        self, t: float, px: np.ndarray, depth_m: np.ndarray | None, mono: np.ndarray
+        self, t: float, px: np.ndarray, depth_m: np.ndarray | None, mono: np.ndarray,
+        hand_scaled: bool,
     ) -> tuple[np.ndarray, DepthSource]:
         if depth_m is None:
             return mono[:, 2], "monocular"
@@ -109,10 +119,11 @@ class ObservationBuilder:
         seen = np.isfinite(zl)
         self.offset[seen] = zl[seen] - z_hand
         self.z_hand, self.t_hand = z_hand, t
-        z_mono = float(np.median(mono[:, 2]))
+        z_mono = float(np.nanmedian(mono[:, 2]))
         if z_mono > 0:
             self.mono_ratio = z_hand / z_mono
-            self._size_seen.append(self.cfg.hand_size_m * self.mono_ratio)
+            if hand_scaled:  # a hand from Pose is scaled by the shoulders, not the hand
+                self._size_seen.append(self.cfg.hand_size_m * self.mono_ratio)
         z = np.where(seen, zl, z_hand + np.nan_to_num(self.offset, nan=0.0))
         source: DepthSource = "depth" if seen[self.point_idx].all() else "other-landmarks"
         return z, source

@@ -1,0 +1,55 @@
+"""Per-frame cost of the two trackers on the same real frames (medians, ms)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from lfd_daemon.config import TrackingConfig
+from lfd_daemon.pipeline.bench import K, _median_ms
+
+CLIP = "slp_pose_test_video.mp4"  # a person waving: both trackers find something
+N_FRAMES = 30
+
+
+def _frames() -> list[np.ndarray]:
+    root = Path(os.environ.get("LFD_SHARED_DATA",
+                               Path(__file__).resolve().parents[2].parent / "shared" / "data"))
+    cap = cv2.VideoCapture(str(root / "videos" / CLIP))
+    out = []
+    while len(out) < N_FRAMES:
+        ok, bgr = cap.read()
+        if not ok:
+            break
+        out.append(np.ascontiguousarray(bgr[..., ::-1]))
+    cap.release()
+    return out
+
+
+def _cycle(fn: Callable[[np.ndarray], object], rgbs: list[np.ndarray]) -> Callable[[], object]:
+    """`fn` on the next frame in order at each call, round and round."""
+    it = iter(range(10**9))
+    return lambda: fn(rgbs[next(it) % len(rgbs)])
+
+
+def run_benchmarks() -> dict[str, float]:
+    """Each tracker in its video (tracking) mode over the clip's first frames, in order."""
+    from lfd_daemon.perception.body import body_depths
+    from lfd_daemon.perception.pose import PoseDetector, open_detector
+
+    rgbs = _frames()
+    if not rgbs:
+        return {}
+    h, w = rgbs[0].shape[:2]
+    res: dict[str, float] = {}
+    for model, point in (("hands", "index_tip"), ("pose", "palm")):
+        with open_detector(TrackingConfig(model=model, point=point)) as det:
+            res[f"{model}_{w}x{h}_ms"] = _median_ms(_cycle(det.detect, rgbs), 2 * len(rgbs))
+    with PoseDetector(TrackingConfig(model="pose", point="palm")) as pose:
+        body = next(b for b in map(pose.detect_body, rgbs) if b is not None)
+    res["pose_body_depth_ms"] = _median_ms(lambda: body_depths(body, K, 0.38, 0.5), 500)
+    return res

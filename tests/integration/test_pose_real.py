@@ -1,0 +1,118 @@
+"""MediaPipe Pose beside Hands on the real clips: one pass of each tracker per clip."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from lfd_daemon.config import CameraConfig, KalmanConfig, TrackingConfig
+from lfd_daemon.errors import InputError
+from lfd_daemon.perception.body import HAND_POINTS
+from lfd_daemon.perception.hands import HandDetector
+from lfd_daemon.perception.landmarks import WRIST, point_weights
+from lfd_daemon.perception.observe import ObservationBuilder
+from lfd_daemon.perception.pose import PoseDetector, open_detector
+from lfd_daemon.sources.video import VideoFileSource
+
+# clip: (Pose's rate of the right hand at least, Hands' rate as measured before Pose)
+CLIPS = {"slp_pose_test_video.mp4": 0.55, "mps_gesture_recognizer_test_video.mp4": 0.70}
+POSE = TrackingConfig(model="pose", point="palm", hand="right")
+
+
+@dataclass
+class Pass:
+    frames: int
+    pose_found: np.ndarray  # (N,) the right hand's palm from Pose
+    hands_found: np.ndarray  # (N,) any hand from Hands
+    pose_wrist_px: np.ndarray  # (N, 2) Pose's right wrist, NaN where not seen
+    hands_labels_at_pose_wrist: list[int]  # Hands' label of the hand nearest Pose's wrist
+    palm_z_m: np.ndarray  # (N,) colour-only depth of the tracked palm
+
+
+@pytest.fixture(scope="session")
+def passes(shared) -> dict[str, Pass]:
+    out = {}
+    for name in CLIPS:
+        src = VideoFileSource(shared / "videos" / name, CameraConfig(), None, None)
+        ob = ObservationBuilder(POSE, KalmanConfig(), point_weights("palm"))
+        w = point_weights("palm")
+        idx = np.flatnonzero(w)
+        pf, hf, wrist, labels, z = [], [], [], [], []
+        with PoseDetector(POSE) as pose, HandDetector(TrackingConfig()) as hands:
+            for i, fr in enumerate(src.frames()):
+                rgb = fr.rgb()
+                ph, hh = pose.detect(rgb), hands.detect(rgb)
+                pf.append(bool(ph))
+                hf.append(bool(hh))
+                wrist.append(ph[0].px[WRIST] if ph else np.full(2, np.nan))
+                if ph and hh:
+                    d = [np.linalg.norm(h.px[WRIST] - ph[0].px[WRIST]) for h in hh]
+                    labels.append(hh[int(np.argmin(d))].handedness)
+                o = ob.build(i, fr.t, ph, None, fr.intrinsics)
+                z.append(float(w[idx] @ o.xyz[idx, 2]) if o.detected else np.nan)
+        src.close()
+        out[name] = Pass(len(pf), np.array(pf), np.array(hf), np.array(wrist), labels,
+                         np.array(z))
+    return out
+
+
+@pytest.mark.parametrize("name", list(CLIPS))
+def test_pose_finds_the_right_hand_more_often_where_the_arm_is_far(passes, name, figures):
+    p = passes[name]
+    assert p.frames > 50
+    pose, hands = p.pose_found.mean(), p.hands_found.mean()
+    figures.record(f"{name} pose right hand", 100 * pose, "%", f">= {100 * CLIPS[name]:.0f}")
+    figures.record(f"{name} hands any hand", 100 * hands, "%")
+    assert pose >= CLIPS[name]
+
+
+def test_pose_right_is_the_hand_hands_labels_left(passes, figures):
+    """The sides' convention (body.py): Pose's right wrist on an unmirrored image is the hand
+    that Hands, which assumes a mirrored image, labels "Left" (0)."""
+    labels = np.concatenate([passes[n].hands_labels_at_pose_wrist for n in CLIPS])
+    assert len(labels) > 100
+    share = float(np.mean(labels == 0))
+    figures.record("pose right = hands 'Left'", 100 * share, "%", ">= 95")
+    assert share >= 0.95
+
+
+def test_colour_only_palm_depth_from_the_body_is_plausible_and_steady(passes, figures):
+    """No depth truth for these clips (a phone selfie, a webcam): the palm must lie where a
+    hand before such a camera can (0.15-4 m), and move between frames no faster than a
+    hand does (3 m/s at 25 fps)."""
+    for name in CLIPS:
+        z = passes[name].palm_z_m
+        seen = np.isfinite(z)
+        figures.record(f"{name} palm depth median", float(np.median(z[seen])), "m")
+        assert np.all((z[seen] > 0.15) & (z[seen] < 4.0))
+        both = seen[1:] & seen[:-1]
+        step = np.abs(np.diff(z))[both]
+        figures.record(f"{name} palm depth step p95", 1e3 * float(np.percentile(step, 95)), "mm")
+        assert np.percentile(step, 95) < 0.12
+
+
+def test_pose_refuses_a_finger_point_and_the_factory_picks_the_model():
+    with pytest.raises(InputError, match="palm or the wrist"):
+        PoseDetector(TrackingConfig(model="pose", point="index_tip"))
+    with open_detector(POSE) as det:
+        assert isinstance(det, PoseDetector) and det.side == "right"
+        assert list(HAND_POINTS[det.side]) == [16, 18, 20]
+    with open_detector(TrackingConfig()) as det:
+        assert isinstance(det, HandDetector)
+
+
+@pytest.mark.bench
+def test_perception_benchmark_puts_pose_beside_hands(shared, tmp_path, figures):
+    import json
+
+    from lfd_daemon.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--only", "perception", "--json", str(out)]) == 0
+    res = json.loads(out.read_text())["perception"]
+    for key, value in res.items():
+        figures.record(key, value, "ms")
+    assert {"hands_540x720_ms", "pose_540x720_ms", "pose_body_depth_ms"} <= set(res)
+    assert all(v > 0 for v in res.values())
