@@ -1,6 +1,7 @@
 """`lfd-daemon synth`: a synthetic RGB-D + audio recording with ground truth.
 
-A real hand photo is composited onto a textured scene along a pick-and-place path, with depth
+A real hand photo is composited onto a textured scene along a pick-and-place path (or, with
+`--path s | c | line`, one free-form motion: a demonstration of a motion skill), with depth
 noise, flying pixels, holes, fingertip depth dropouts, misregistered depth and no-hand
 episodes, and keywords spoken inside other speech. `--out` may be given twice (a bundle
 directory and a `.db3`): both are written from one rendering, so they hold the same frames.
@@ -35,6 +36,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--hand-size", type=float, metavar="M",
                    help="wrist → middle MCP in metres (default: [tracking] hand_size_m)")
     p.add_argument("--no-audio", action="store_true", help="no audio.wav or transcript")
+    p.add_argument("--path", default="pick-place", choices=("pick-place", "s", "c", "line"),
+                   help="pick-place cycles (default), or one S-, C-shaped or straight motion "
+                        "whose true shape goes into the truth; each seed varies it")
     p.add_argument("--turn", action="store_true",
                    help="the hand turns along the path (±60° in the image plane, ±25° tilted "
                         "out of it, in perspective); its orientation goes into the truth")
@@ -90,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--photo {args.photo}: no such file")
     hand = cfg.tracking.hand_size_m if args.hand_size is None else args.hand_size
     syn = plan(SynthSpec(args.photo, synth_cfg, hand, args.seed, args.duration,
-                         audio=not args.no_audio, turn=args.turn))
+                         audio=not args.no_audio, turn=args.turn, path=args.path))
     if not syn.truth["photo"]["index_tip_visible"]:
         logging.getLogger("lfd-daemon.synth").warning(
             "%s: the index fingertip is hidden in this photo; the truth still follows its "

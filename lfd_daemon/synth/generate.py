@@ -55,6 +55,7 @@ class SynthSpec:
     duration_s: float | None = None  # clip the recording to its first seconds
     audio: bool = True
     turn: bool = False  # the hand turns (±60° in the image, ±25° out of it); orientation truth
+    path: str = "pick-place"  # or a free-form motion: s | c | line (path.py)
 
 
 @dataclass(frozen=True, eq=False)
@@ -109,6 +110,8 @@ def plan(spec: SynthSpec) -> Synthetic:
     cfg = spec.cfg
     if cfg.cycles < 1:
         raise InputError("--cycles must be at least 1")
+    if spec.path not in pth.PATHS:
+        raise InputError(f"--path {spec.path!r}: expected one of {', '.join(pth.PATHS)}")
     if cfg.fps <= 0 or cfg.width < 64 or cfg.height < 64:
         raise InputError("fps must be positive and the image at least 64×64")
     if not 0.3 <= cfg.distance_m <= 3.0:
@@ -135,12 +138,15 @@ def plan(spec: SynthSpec) -> Synthetic:
     extent = {"max_roll": pth.MAX_TURN_ROLL} if turn else {}
     motion = None
     for _ in range(_TRIES):
-        try:
-            kp = pth.sample_keypoints(k, offsets_m, cfg.distance_m, cfg.cycles, scene.up, r_path,
-                                      **extent)
-        except ValueError:
-            continue
-        cand = pth.build_plan(kp, scene.up, r_path)
+        if spec.path != "pick-place":
+            cand = pth.sample_motion(k, spec.path, cfg.distance_m, scene.up, r_path)
+        else:
+            try:
+                kp = pth.sample_keypoints(k, offsets_m, cfg.distance_m, cfg.cycles, scene.up,
+                                          r_path, **extent)
+            except ValueError:
+                continue
+            cand = pth.build_plan(kp, scene.up, r_path)
         t = pth.frame_times(cand, cfg.fps)
         if turn is not None:
             cand = dataclasses.replace(cand, turn=turn)
@@ -156,9 +162,14 @@ def plan(spec: SynthSpec) -> Synthetic:
     t_all = pth.frame_times(motion, cfg.fps)
     tips = pth.position(motion, t_all)
     image_vel = np.gradient(pth.project(k, tips), t_all, axis=0)
-    episodes = pth.place_episodes(
-        motion, cfg.fps, r_path, dropout_s=cfg.dropout_s, misreg_s=cfg.misregistration_s,
-        no_hand_s=cfg.no_hand_s, misreg_px=cfg.misregistration_px, image_vel=image_vel)
+    if motion.curve is not None:
+        episodes = pth.place_motion_episodes(
+            motion, cfg.fps, r_path, dropout_s=cfg.dropout_s, misreg_s=cfg.misregistration_s,
+            misreg_px=cfg.misregistration_px, image_vel=image_vel)
+    else:
+        episodes = pth.place_episodes(
+            motion, cfg.fps, r_path, dropout_s=cfg.dropout_s, misreg_s=cfg.misregistration_s,
+            no_hand_s=cfg.no_hand_s, misreg_px=cfg.misregistration_px, image_vel=image_vel)
     t = pth.frame_times(motion, cfg.fps, spec.duration_s)
     n = len(t)
     episodes = tuple(pth.Episode(e.kind, e.first, min(e.last, n - 1), e.t_start,
@@ -166,7 +177,7 @@ def plan(spec: SynthSpec) -> Synthetic:
                      for e in episodes if e.first < n)
 
     sound = None
-    keywords = [(w, ts) for c in range(cfg.cycles)
+    keywords = [(w, ts) for c in range(len(motion.grasp_t))
                 for w, ts in (("grasp", motion.grasp_t[c]), ("release", motion.release_t[c]))]
     keywords = [(w, ts) for w, ts in keywords if ts < t[-1]]
     if spec.audio:
@@ -305,7 +316,34 @@ def _truth(spec: SynthSpec, k: Intrinsics, scene: Scene, cut: HandCutout, motion
         }
         d["frames"]["hand_quat_wxyz"] = tr.rounded(
             quat.continuous(hand_frame_truth(cut, pth.turn_quats(turn, t))), 9)
+    if motion.curve is not None:
+        d["motion"] = _motion_truth(motion.curve)
     return d
+
+
+MOTION_SAMPLES = 201
+
+
+def _motion_truth(c: pth.Curve) -> dict[str, Any]:
+    """The demonstration's curve and the true shape it varies (path.py)."""
+    u = np.linspace(0.0, 1.0, MOTION_SAMPLES)
+    return {
+        "path": c.path,
+        "definition": ("p(u) = start + u chord + amplitude |chord| shape(u) across + "
+                       "sum_j sin(j pi u) noise_m[j-1], u = min_jerk((t - t_start) / "
+                       "duration_s); shape: s sin(2 pi u), c sin(pi u), line 0"),
+        "t_start": round(c.t0, 6),
+        "duration_s": round(c.T, 6),
+        "start_m": tr.rounded(c.start_m, 9),
+        "goal_m": tr.rounded(c.start_m + c.chord_m, 9),
+        "across": tr.rounded(c.across, 9),
+        "amplitude": round(c.amplitude, 9),
+        "amplitude_nominal": pth.NOMINAL_AMPLITUDE[c.path],
+        "noise_m": tr.rounded(c.noise_m, 9),
+        "true_path_xyz": tr.rounded(
+            c.at_progress(u, pth.NOMINAL_AMPLITUDE[c.path], noise=False), 9),
+        "path_xyz": tr.rounded(c.at_progress(u), 9),
+    }
 
 
 def write_wav(path: Path, pcm: np.ndarray) -> None:

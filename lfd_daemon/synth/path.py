@@ -1,9 +1,18 @@
-"""The pick-and-place path of the tracked point, its timeline and the artefact episodes (pure).
+"""The path of the tracked point, its timeline and the artefact episodes (pure).
 
-A cycle is: rest, reach (rest → pick), a pause at the grasp, move (pick → above the place,
-with a lift), a slow final approach (the position motion), a pause before release, retreat.
+`synth --path pick-place` (the default): a cycle is: rest, reach (rest → pick), a pause at
+the grasp, move (pick → above the place, with a lift), a slow final approach (the position
+motion), a pause before release, retreat.
 Each motion is a minimum-jerk submovement (Flash & Hogan 1985), so speed is zero at both ends
 and the final approach shows as its own, smaller speed peak.
+
+`synth --path s | c | line`: one free-form motion (`Curve`) between two rests, a
+demonstration of a motion skill. The true shape is fixed per path: in units of the chord
+(start → goal, length L), the point moves u along it and `NOMINAL_AMPLITUDE`·shape(u) across
+it, towards world up, with u a minimum-jerk progress in time (s: sin 2πu, c: sin πu, line:
+0). Each seed is one demonstration of it, varied as a person repeats a motion: the amplitude
+±15 %, the duration ±20 %, and a smooth deviation Σ_j c_j sin(jπu) (j = 1..3, c_j ~ N(0,
+`NOISE_M`) per axis) that leaves the start and the goal where they are.
 """
 
 from __future__ import annotations
@@ -93,6 +102,56 @@ def turn_quats(turn: Turn, t_s: np.ndarray) -> np.ndarray:
     return qt.mul(rx, qt.mul(ry, qt.exp(roll[:, None] * ez)))
 
 
+PATHS = ("pick-place", "s", "c", "line")
+NOMINAL_AMPLITUDE = {"s": 0.2, "c": 0.3, "line": 0.0}  # peak across the chord / its length
+AMPLITUDE_SPREAD = 0.15  # a demonstration's amplitude: nominal × (1 ± this)
+MOTION_S = 2.0  # nominal duration of the motion ...
+TIMING_SPREAD = 0.2  # ... × (1 ± this)
+NOISE_M = 0.003  # σ of each deviation harmonic's coefficient, per axis
+CHORD_M = (0.2, 0.3)  # start → goal length
+
+
+def shape(path: str, u: np.ndarray) -> np.ndarray:
+    """The path's offset across the chord at progress u in [0, 1], in chord lengths, for an
+    amplitude of 1."""
+    u = np.asarray(u, float)
+    if path == "s":
+        return np.sin(2.0 * np.pi * u)
+    if path == "c":
+        return np.sin(np.pi * u)
+    return np.zeros_like(u)
+
+
+@dataclass(frozen=True, eq=False)
+class Curve:
+    """One demonstration of a free-form motion over [t0, t0 + T] (C, metres)."""
+
+    path: str  # s | c | line
+    t0: float
+    T: float
+    start_m: np.ndarray  # (3,)
+    chord_m: np.ndarray  # (3,) start → goal
+    across: np.ndarray  # (3,) unit, ⟂ chord: world up without its part along the chord
+    amplitude: float  # this demonstration's, in chord lengths
+    noise_m: np.ndarray  # (3, 3) deviation coefficients, rows the harmonics j = 1, 2, 3
+
+    def at_progress(self, u: np.ndarray, amplitude: float | None = None,
+                    noise: bool = True) -> np.ndarray:
+        """(N, 3) points at progress u; by default this demonstration's own."""
+        u = np.asarray(u, float)
+        amp = self.amplitude if amplitude is None else amplitude
+        length = float(np.linalg.norm(self.chord_m))
+        out = (self.start_m + u[:, None] * self.chord_m
+               + (amp * length * shape(self.path, u))[:, None] * self.across)
+        if noise:
+            harmonics = np.sin(np.pi * np.outer(u, np.arange(1, 4)))  # (N, 3)
+            out = out + harmonics @ self.noise_m
+        return out
+
+    def progress(self, t_s: np.ndarray) -> np.ndarray:
+        return min_jerk((np.asarray(t_s, float) - self.t0) / self.T)
+
+
 @dataclass(frozen=True, eq=False)
 class Plan:
     """The whole designed motion; evaluate it with `position` at any times."""
@@ -108,6 +167,7 @@ class Plan:
     tilt_rad: tuple[float, float] = (0.0, 0.0)  # about the image's vertical and horizontal axes
     episodes: tuple[Episode, ...] = field(default_factory=tuple)
     turn: Turn | None = None  # a turning hand: drawn in perspective, `roll`/`tilt` unused
+    curve: Curve | None = None  # a free-form motion (`--path s | c | line`): `moves` is empty
 
 
 def min_jerk(s: np.ndarray) -> np.ndarray:
@@ -119,6 +179,8 @@ def min_jerk(s: np.ndarray) -> np.ndarray:
 def position(plan: Plan, t_s: np.ndarray) -> np.ndarray:
     """(N, 3) noise-free tip positions in C at times `t_s`."""
     t_s = np.asarray(t_s, dtype=np.float64)
+    if plan.curve is not None:
+        return plan.curve.at_progress(plan.curve.progress(t_s.reshape(-1)))
     out = np.broadcast_to(plan.start_m, (t_s.size, 3)).copy()
     for m in plan.moves:
         s = min_jerk((t_s - m.t0) / m.T)
@@ -381,3 +443,51 @@ def fits(k: Intrinsics, tip_m: np.ndarray, roll: np.ndarray, offsets_m: np.ndarr
 
 
 _UNIT = Intrinsics(1.0, 1.0, 0.0, 0.0, 1, 1)
+
+
+def sample_motion(k: Intrinsics, path: str, distance_m: float, up: np.ndarray,
+                  rng: np.random.Generator) -> Plan:
+    """One demonstration of `path`: rest, the motion, rest. The chord runs sideways across
+    the view (either way, turned up to ±15° in depth) at about `distance_m`, a little above
+    the image centre (the hand hangs below its fingertip); the caller checks it fits."""
+    length = float(rng.uniform(*CHORD_M))
+    yaw = float(rng.uniform(-0.26, 0.26))
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    chord = length * np.array([sign * np.cos(yaw), 0.0, np.sin(yaw)])
+    across = up - np.dot(up, chord) / length**2 * chord
+    across /= np.linalg.norm(across)
+    v = k.height * float(rng.uniform(0.3, 0.42))
+    z = distance_m + float(rng.uniform(-0.03, 0.03))
+    centre = np.array([float(rng.uniform(-0.03, 0.03)), (v - k.cy) / k.fy * z, z])
+    amp = NOMINAL_AMPLITUDE[path] * float(rng.uniform(1 - AMPLITUDE_SPREAD, 1 + AMPLITUDE_SPREAD))
+    start = centre - chord / 2 - 0.5 * amp * length * shape(path, np.array([0.5]))[0] * across
+    rest = float(rng.uniform(0.6, 0.8))
+    T = MOTION_S * float(rng.uniform(1 - TIMING_SPREAD, 1 + TIMING_SPREAD))
+    curve = Curve(path, rest, T, start, chord, across, amp, rng.normal(0.0, NOISE_M, (3, 3)))
+    roll = (float(rng.uniform(-0.15, 0.15)), float(rng.uniform(0.05, 0.1)),
+            float(rng.uniform(3.0, 5.0)), float(rng.uniform(0, 2 * np.pi)))
+    tilt = (float(rng.uniform(-0.25, 0.25)), float(rng.uniform(-0.15, 0.15)))
+    end = rest + T
+    phases = (Phase("rest", 0.0, rest, 0), Phase("motion", rest, end, 0),
+              Phase("rest", end, end + 0.6, 0))
+    return Plan(start.copy(), up, (), phases, (), (), end + 0.6, roll, tilt, curve=curve)
+
+
+def place_motion_episodes(plan: Plan, fps: float, rng: np.random.Generator, *, dropout_s: float,
+                          misreg_s: float, misreg_px: tuple[float, float],
+                          image_vel: np.ndarray) -> tuple[Episode, ...]:
+    """A misregistration in the fast middle of the motion (offset against the image motion)
+    and a fingertip dropout in it; no no-hand episode (a motion is learned whole)."""
+    c = plan.curve
+    assert c is not None
+    t0 = _within(rng, c.t0 + 0.35 * c.T, c.t0 + 0.65 * c.T - misreg_s)
+    first, last = _frames(t0, misreg_s, fps)
+    v = image_vel[min((first + last) // 2, len(image_vel) - 1)]
+    ang = np.arctan2(-v[1], -v[0]) + rng.uniform(-0.35, 0.35)
+    mag = rng.uniform(*misreg_px)
+    eps = [Episode("misregistration", first, last, first / fps, last / fps,
+                   (float(mag * np.cos(ang)), float(mag * np.sin(ang))))]
+    t0 = _within(rng, c.t0 + 0.1 * c.T, c.t0 + 0.9 * c.T - dropout_s)
+    first, last = _frames(t0, dropout_s, fps)
+    eps.append(Episode("dropout", first, last, first / fps, last / fps))
+    return tuple(sorted(eps, key=lambda e: e.first))
