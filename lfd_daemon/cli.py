@@ -29,6 +29,7 @@ COMMANDS = (
     "demo",
     "record",
     "calibrate",
+    "motion",
 )
 
 PROG = "lfd-daemon"
