@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import warnings
 from pathlib import Path
 
 from lfd_daemon.errors import InputError
@@ -78,7 +79,9 @@ def run(args: argparse.Namespace) -> int:
         if not f.is_file():
             raise InputError(f"{r}: no trajectory.csv (not a run directory of `process`)")
         try:
-            traj = read_trajectory(f)
+            with warnings.catch_warnings():  # an empty file is refused below, in one line
+                warnings.simplefilter("ignore", UserWarning)
+                traj = read_trajectory(f)
         except ValueError as e:
             raise InputError(f"{f}: not a trajectory ({e})") from None
         demos.append(track_demo(traj, T, params.n_samples, rules, voice_window(r), str(f)))

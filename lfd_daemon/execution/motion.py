@@ -1,0 +1,126 @@
+"""`execute --motion` (shell over a pure plan): a motion skill on the simulated Panda.
+
+The arm goes from where it is to the motion's start along a minimum-jerk line slow enough for
+`[robot] max_speed_mps` and `max_accel_mps2` (halved: the approach is not demonstrated), runs
+the skill's rollout from the start to the goal, and holds the goal. The robot connection,
+the target stream and the files are `execution.run`'s: robot.csv, summary.json, run.rrd.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+
+from lfd_daemon.config import Config
+from lfd_daemon.errors import InputError
+from lfd_daemon.execution.plan import Plan, PlanConfig, _sample
+from lfd_daemon.execution.run import ROBOT_HEADER, _InProcess, _OverZenoh, _Robot, _targets
+from lfd_daemon.files import atomic_write_json
+from lfd_daemon.logging_rerun import paths
+from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.skills.skill import Skill
+from lfd_daemon.synth.path import min_jerk
+
+HOLD_S = 0.5
+APPROACH_LIMIT_FRACTION = 0.5  # of the robot's speed and acceleration limits
+MIN_APPROACH_S = 0.5
+_PLAN = PlanConfig()
+
+
+def approach_duration(distance_m: float, max_speed: float, max_accel: float) -> float:
+    """The shortest minimum-jerk duration over `distance_m` within the limits (its peak
+    speed is 1.875 d/T, its peak acceleration 5.774 d/T²)."""
+    return max(MIN_APPROACH_S, 1.875 * distance_m / max_speed,
+               float(np.sqrt(5.774 * distance_m / max_accel)))
+
+
+def plan_motion(skill: Skill, at: np.ndarray, start: np.ndarray, goal: np.ndarray,
+                max_speed: float, max_accel: float, cfg: PlanConfig = _PLAN) -> Plan:
+    """approach (at → start), motion (the rollout start → goal), hold (at the goal)."""
+    at, start, goal = (np.asarray(p, float) for p in (at, start, goal))
+    T = approach_duration(float(np.linalg.norm(start - at)), max_speed, max_accel)
+    t = np.arange(0.0, T + 1e-9, 1.0 / cfg.rate_hz)
+    s = min_jerk(t / T)
+    ds = np.gradient(s, t) if t.size > 1 else np.zeros_like(t)
+    pieces = [("approach", t, at + s[:, None] * (start - at), ds[:, None] * (start - at))]
+    ro = skill.rollout(start, goal)
+    pieces.append(("motion", *_sample(ro.t_s, ro.pos, ro.vel, cfg.rate_hz)))
+    th = np.arange(0.0, HOLD_S + 1e-9, 1.0 / cfg.rate_hz)
+    pieces.append(("hold", th, np.tile(ro.pos[-1], (th.size, 1)), np.zeros((th.size, 3))))
+    ts, ps, vs, labels = [], [], [], []
+    t0 = 0.0
+    for label, tt, p, v in pieces:
+        if ts:  # each piece starts where the last ended
+            tt, p, v = tt[1:], p[1:], v[1:]
+        ts.append(t0 + tt)
+        ps.append(p)
+        vs.append(v)
+        labels.append(np.full(tt.size, label, dtype=object))
+        t0 = float(ts[-1][-1])
+    n = sum(x.size for x in ts)
+    return Plan(np.concatenate(ts), np.vstack(ps), np.vstack(vs), np.full(n, cfg.open_width_m),
+                np.concatenate(labels))
+
+
+def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarray, out: Path,
+                   *, fast: bool = False, robot: str | None = None,
+                   config_path: str | None = None) -> dict:
+    """Run it; the summary has the motion's tracking RMS, the end error and the peak torque
+    against the model's limits."""
+    from lfd_daemon.robot.model import index_model, load_model
+
+    r = cfg.robot
+    lo, hi = np.asarray(r.workspace_min_m), np.asarray(r.workspace_max_m)
+    for name, p in (("--start", start), ("--goal", goal)):
+        if np.any(p < lo) or np.any(p > hi):
+            raise InputError(f"{name} {p.tolist()} is outside the robot's workspace "
+                             f"{lo.tolist()} .. {hi.tolist()} (robot.workspace_min_m/max_m)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+    tau_max = index_model(load_model()).tau_max
+    quat = np.asarray(r.gripper_down_quat_wxyz, dtype=float)
+    bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
+    rec = open_recording(out / "run.rrd")
+    rows: list[list] = []
+    tau_ratio = 0.0
+    try:
+        at = bot.reset(np.asarray(r.object_pos_m, float))
+        plan = plan_motion(skill, at, start, goal, APPROACH_LIMIT_FRACTION * r.max_speed_mps,
+                           APPROACH_LIMIT_FRACTION * r.max_accel_mps2)
+        for t, target, phase in _targets(plan, quat, 0.0):
+            s = bot.send(target, t)
+            tau_ratio = max(tau_ratio, float(np.max(np.abs(s.tau) / tau_max)))
+            rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
+            rec.set_time("time", duration=t)
+            rec.log(f"{paths.ROBOT}/target", rr.Points3D([target.position], radii=0.006,
+                                                          colors=(255, 140, 0)))
+            rec.log(f"{paths.ROBOT}/ee", rr.Points3D([s.ee_position], radii=0.006,
+                                                      colors=(0, 160, 255)))
+            rec.log(f"{paths.ROBOT}/tracking_error",
+                    rr.Scalars(float(np.linalg.norm(target.position - s.ee_position))))
+    finally:
+        bot.close()
+        rec.flush()
+    with open(out / "robot.csv", "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(ROBOT_HEADER)
+        for row in rows:
+            w.writerow([repr(float(v)) for v in row[:8]] + [row[8]])
+    arr = np.array([row[1:7] for row in rows], float)
+    motion = np.array([row[8] == "motion" for row in rows])
+    err = np.linalg.norm(arr[:, :3] - arr[:, 3:], axis=1)
+    summary = {
+        "motion": skill.name, "demonstrations": skill.count, "start": start.tolist(),
+        "goal": goal.tolist(), "fast": fast, "duration_s": rows[-1][0],
+        "tracking_error_rms_m": float(np.sqrt(np.mean(err[motion] ** 2))),
+        "tracking_error_max_m": float(err[motion].max()),
+        "end_error_m": float(np.linalg.norm(arr[-1, 3:] - goal)),
+        "peak_torque_fraction": tau_ratio,
+    }
+    atomic_write_json(out / "summary.json", summary)
+    return summary
