@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
-from lfd_daemon.config import CameraConfig, KalmanConfig, TrackingConfig
+from lfd_daemon.config import CameraConfig, TrackingConfig, load_config
 from lfd_daemon.errors import InputError
 from lfd_daemon.perception.body import HAND_POINTS
 from lfd_daemon.perception.hands import HandDetector
-from lfd_daemon.perception.landmarks import WRIST, point_weights
-from lfd_daemon.perception.observe import ObservationBuilder
+from lfd_daemon.perception.landmarks import WRIST
 from lfd_daemon.perception.pose import PoseDetector, open_detector
+from lfd_daemon.pipeline.track import HandTrack
 from lfd_daemon.sources.video import VideoFileSource
 
 # clip: (Pose's rate of the right hand at least, Hands' rate as measured before Pose)
@@ -28,7 +29,7 @@ class Pass:
     hands_found: np.ndarray  # (N,) any hand from Hands
     pose_wrist_px: np.ndarray  # (N, 2) Pose's right wrist, NaN where not seen
     hands_labels_at_pose_wrist: list[int]  # Hands' label of the hand nearest Pose's wrist
-    palm_z_m: np.ndarray  # (N,) colour-only depth of the tracked palm
+    palm_z_m: np.ndarray  # (N,) colour-only depth of the tracked palm (Kalman, NaN: no track)
 
 
 @pytest.fixture(scope="session")
@@ -36,9 +37,7 @@ def passes(shared) -> dict[str, Pass]:
     out = {}
     for name in CLIPS:
         src = VideoFileSource(shared / "videos" / name, CameraConfig(), None, None)
-        ob = ObservationBuilder(POSE, KalmanConfig(), point_weights("palm"))
-        w = point_weights("palm")
-        idx = np.flatnonzero(w)
+        track = HandTrack(dataclasses.replace(load_config(), tracking=POSE))
         pf, hf, wrist, labels, z = [], [], [], [], []
         with PoseDetector(POSE) as pose, HandDetector(TrackingConfig()) as hands:
             for i, fr in enumerate(src.frames()):
@@ -50,8 +49,8 @@ def passes(shared) -> dict[str, Pass]:
                 if ph and hh:
                     d = [np.linalg.norm(h.px[WRIST] - ph[0].px[WRIST]) for h in hh]
                     labels.append(hh[int(np.argmin(d))].handedness)
-                o = ob.build(i, fr.t, ph, None, fr.intrinsics)
-                z.append(float(w[idx] @ o.xyz[idx, 2]) if o.detected else np.nan)
+                _, state = track.step(i, fr.t, ph, None, fr.intrinsics)
+                z.append(float(state.pos[2]) if state.valid else np.nan)
         src.close()
         out[name] = Pass(len(pf), np.array(pf), np.array(hf), np.array(wrist), labels,
                          np.array(z))
@@ -79,14 +78,17 @@ def test_pose_right_is_the_hand_hands_labels_left(passes, figures):
 
 
 def test_colour_only_palm_depth_from_the_body_is_plausible_and_steady(passes, figures):
-    """No depth truth for these clips (a phone selfie, a webcam): the palm must lie where a
-    hand before such a camera can (0.15-4 m), and move between frames no faster than a
-    hand does (3 m/s at 25 fps)."""
+    """The pose hand through the tracking stage (observation, 21-landmark Kalman, tracked
+    palm). No depth truth for these clips (a phone selfie, a webcam): the palm must lie where
+    a hand before such a camera can (0.1-4 m: closer, it would fill the image), and move
+    between frames no faster than a hand does (3 m/s at 25 fps)."""
     for name in CLIPS:
         z = passes[name].palm_z_m
         seen = np.isfinite(z)
+        figures.record(f"{name} palm tracked", 100 * seen.mean(), "%")
+        assert seen.mean() >= passes[name].pose_found.mean() - 0.05
         figures.record(f"{name} palm depth median", float(np.median(z[seen])), "m")
-        assert np.all((z[seen] > 0.15) & (z[seen] < 4.0))
+        assert np.all((z[seen] > 0.1) & (z[seen] < 4.0))
         both = seen[1:] & seen[:-1]
         step = np.abs(np.diff(z))[both]
         figures.record(f"{name} palm depth step p95", 1e3 * float(np.percentile(step, 95)), "mm")

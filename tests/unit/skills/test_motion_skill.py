@@ -129,3 +129,20 @@ def test_file_round_trip_and_incremental_absorption():
     bad["skills"]["s"]["count"] = 7
     with pytest.raises(InputError, match="malformed"):
         from_dict(bad, "f")
+
+
+def test_voice_window_is_the_first_start_to_the_next_stop(tmp_path):
+    import json
+
+    from lfd_daemon.commands.motion import voice_window
+
+    assert voice_window(tmp_path) is None  # no voice.jsonl
+    ev = [("stop", 0.5), ("start", 1.0), ("grasp", 1.5), ("start", 2.0), ("stop", 3.0)]
+    (tmp_path / "voice.jsonl").write_text("".join(
+        json.dumps({"word": w, "t_start": t, "t_end": t + 0.3}) + "\n" for w, t in ev))
+    assert voice_window(tmp_path) == (1.0, 3.0)
+    (tmp_path / "voice.jsonl").write_text(json.dumps({"word": "start", "t_start": 1.0}) + "\n")
+    assert voice_window(tmp_path) is None  # never stopped: the whole track
+    (tmp_path / "voice.jsonl").write_text("{not json\n")
+    with pytest.raises(InputError, match="malformed voice events"):
+        voice_window(tmp_path)
