@@ -28,6 +28,7 @@ class Pass:
     pose_found: np.ndarray  # (N,) the right hand's palm from Pose
     hands_found: np.ndarray  # (N,) any hand from Hands
     pose_wrist_px: np.ndarray  # (N, 2) Pose's right wrist, NaN where not seen
+    pose_left_wrist_px: np.ndarray  # (N, 2) and its left wrist in the same frames
     hands_labels_at_pose_wrist: list[int]  # Hands' label of the hand nearest Pose's wrist
     palm_z_m: np.ndarray  # (N,) colour-only depth of the tracked palm (Kalman, NaN: no track)
 
@@ -38,7 +39,7 @@ def passes(shared) -> dict[str, Pass]:
     for name in CLIPS:
         src = VideoFileSource(shared / "videos" / name, CameraConfig(), None, None)
         track = HandTrack(dataclasses.replace(load_config(), tracking=POSE))
-        pf, hf, wrist, labels, z = [], [], [], [], []
+        pf, hf, wrist, left, labels, z = [], [], [], [], [], []
         with PoseDetector(POSE) as pose, HandDetector(TrackingConfig()) as hands:
             for i, fr in enumerate(src.frames()):
                 rgb = fr.rgb()
@@ -46,14 +47,15 @@ def passes(shared) -> dict[str, Pass]:
                 pf.append(bool(ph))
                 hf.append(bool(hh))
                 wrist.append(ph[0].px[WRIST] if ph else np.full(2, np.nan))
+                left.append(ph[0].body.px[HAND_POINTS["left"][0]] if ph else np.full(2, np.nan))
                 if ph and hh:
                     d = [np.linalg.norm(h.px[WRIST] - ph[0].px[WRIST]) for h in hh]
                     labels.append(hh[int(np.argmin(d))].handedness)
                 _, state = track.step(i, fr.t, ph, None, fr.intrinsics)
                 z.append(float(state.pos[2]) if state.valid else np.nan)
         src.close()
-        out[name] = Pass(len(pf), np.array(pf), np.array(hf), np.array(wrist), labels,
-                         np.array(z))
+        out[name] = Pass(len(pf), np.array(pf), np.array(hf), np.array(wrist), np.array(left),
+                         labels, np.array(z))
     return out
 
 
@@ -93,6 +95,37 @@ def test_colour_only_palm_depth_from_the_body_is_plausible_and_steady(passes, fi
         step = np.abs(np.diff(z))[both]
         figures.record(f"{name} palm depth step p95", 1e3 * float(np.percentile(step, 95)), "mm")
         assert np.percentile(step, 95) < 0.12
+
+
+def test_a_mirrored_image_with_mirrored_true_tracks_the_same_hand(shared, passes, figures):
+    """The slp clip flipped left-right (a selfie preview): with `mirrored = true` the
+    tracked hand is the same physical hand: its wrist, mapped back, is nearer the unflipped
+    clip's right wrist than its left. (Pose is not exactly mirror-symmetric: the two passes
+    see the hand in different frames and place it some pixels apart.)"""
+    name = "slp_pose_test_video.mp4"
+    src = VideoFileSource(shared / "videos" / name, CameraConfig(), None, None)
+    cfg = dataclasses.replace(POSE, mirrored=True)
+    wrist = []
+    with PoseDetector(cfg) as pose:
+        for fr in src.frames():
+            ph = pose.detect(np.ascontiguousarray(fr.rgb()[:, ::-1]))
+            wrist.append(ph[0].px[WRIST] if ph else np.full(2, np.nan))
+    width = fr.rgb().shape[1]
+    src.close()
+    wrist = np.array(wrist)
+    wrist[:, 0] = width - wrist[:, 0]  # back into the unflipped image
+    p = passes[name]
+    both = np.isfinite(wrist[:, 0]) & np.isfinite(p.pose_wrist_px[:, 0])
+    d = np.linalg.norm(wrist[both] - p.pose_wrist_px[both], axis=1) / width
+    d_left = np.linalg.norm(wrist[both] - p.pose_left_wrist_px[both], axis=1) / width
+    figures.record("mirrored: frames with the hand in both", 100 * both.mean(), "%")
+    figures.record("mirrored: to the right wrist, median", 100 * float(np.median(d)),
+                   "% of width")
+    figures.record("mirrored: to the left wrist, median", 100 * float(np.median(d_left)),
+                   "% of width")
+    share = float(np.mean(d < d_left))
+    figures.record("mirrored: nearer the right wrist", 100 * share, "%", ">= 90")
+    assert both.sum() >= 20 and share >= 0.9
 
 
 def test_pose_refuses_a_finger_point_and_the_factory_picks_the_model():
