@@ -42,7 +42,9 @@ def plan_motion(skill: Skill, at: np.ndarray, start: np.ndarray, goal: np.ndarra
     """approach (at → start), motion (the rollout start → goal), hold (at the goal)."""
     at, start, goal = (np.asarray(p, float) for p in (at, start, goal))
     T = approach_duration(float(np.linalg.norm(start - at)), max_speed, max_accel)
-    t = np.arange(0.0, T + 1e-9, 1.0 / cfg.rate_hz)
+    n = int(np.ceil(T * cfg.rate_hz - 1e-9))  # on the target grid, ending at the start
+    T = n / cfg.rate_hz
+    t = np.arange(n + 1) / cfg.rate_hz
     s = min_jerk(t / T)
     ds = np.gradient(s, t) if t.size > 1 else np.zeros_like(t)
     pieces = [("approach", t, at + s[:, None] * (start - at), ds[:, None] * (start - at))]
