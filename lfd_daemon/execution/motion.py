@@ -2,8 +2,12 @@
 
 The arm goes from where it is to the motion's start along a minimum-jerk line slow enough for
 `[robot] max_speed_mps` and `max_accel_mps2` (halved: the approach is not demonstrated), runs
-the skill's rollout from the start to the goal, and holds the goal. The robot connection,
-the target stream and the files are `execution.run`'s: robot.csv, summary.json, run.rrd.
+the skill's rollout from the start to the goal, and holds the goal. A goal farther than the
+demonstrations' scales the speeds up with the shape; the rollout is then slowed (a DMP's
+duration scales its speed by 1/τ and its acceleration by 1/τ²) until its peaks are within
+`MOTION_LIMIT_FRACTION` of the limits, so the sim's reference limiter never has to cut it.
+The robot connection, the target stream and the files are `execution.run`'s: robot.csv,
+summary.json, run.rrd.
 """
 
 from __future__ import annotations
@@ -21,12 +25,13 @@ from lfd_daemon.execution.run import ROBOT_HEADER, _InProcess, _OverZenoh, _Robo
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.logger import open_recording
-from lfd_daemon.skills.skill import Skill
+from lfd_daemon.skills.skill import Rollout, Skill
 from lfd_daemon.synth.path import min_jerk
 
 HOLD_S = 0.5
 APPROACH_LIMIT_FRACTION = 0.5  # of the robot's speed and acceleration limits
 MIN_APPROACH_S = 0.5
+MOTION_LIMIT_FRACTION = 0.9
 _PLAN = PlanConfig()
 
 
@@ -37,18 +42,33 @@ def approach_duration(distance_m: float, max_speed: float, max_accel: float) -> 
                float(np.sqrt(5.774 * distance_m / max_accel)))
 
 
+def within_limits(skill: Skill, start: np.ndarray, goal: np.ndarray, max_speed: float,
+                  max_accel: float) -> Rollout:
+    """The rollout at the demonstrations' duration, or slowed just enough for the limits."""
+    ro = skill.rollout(start, goal)
+    v = float(np.linalg.norm(ro.vel, axis=1).max())
+    a = float(np.linalg.norm(np.gradient(ro.vel, ro.t_s, axis=0), axis=1).max())
+    k = max(v / max_speed, np.sqrt(a / max_accel))
+    if k <= 1.0:
+        return ro
+    return skill.rollout(start, goal, skill.defaults()[0] * k)
+
+
 def plan_motion(skill: Skill, at: np.ndarray, start: np.ndarray, goal: np.ndarray,
                 max_speed: float, max_accel: float, cfg: PlanConfig = _PLAN) -> Plan:
-    """approach (at → start), motion (the rollout start → goal), hold (at the goal)."""
+    """approach (at → start) at half the limits, motion (the rollout start → goal) within
+    `MOTION_LIMIT_FRACTION` of them, hold (at the goal)."""
     at, start, goal = (np.asarray(p, float) for p in (at, start, goal))
-    T = approach_duration(float(np.linalg.norm(start - at)), max_speed, max_accel)
+    T = approach_duration(float(np.linalg.norm(start - at)),
+                          APPROACH_LIMIT_FRACTION * max_speed, APPROACH_LIMIT_FRACTION * max_accel)
     n = int(np.ceil(T * cfg.rate_hz - 1e-9))  # on the target grid, ending at the start
     T = n / cfg.rate_hz
     t = np.arange(n + 1) / cfg.rate_hz
     s = min_jerk(t / T)
     ds = np.gradient(s, t) if t.size > 1 else np.zeros_like(t)
     pieces = [("approach", t, at + s[:, None] * (start - at), ds[:, None] * (start - at))]
-    ro = skill.rollout(start, goal)
+    ro = within_limits(skill, start, goal, MOTION_LIMIT_FRACTION * max_speed,
+                       MOTION_LIMIT_FRACTION * max_accel)
     pieces.append(("motion", *_sample(ro.t_s, ro.pos, ro.vel, cfg.rate_hz)))
     th = np.arange(0.0, HOLD_S + 1e-9, 1.0 / cfg.rate_hz)
     pieces.append(("hold", th, np.tile(ro.pos[-1], (th.size, 1)), np.zeros((th.size, 3))))
@@ -92,8 +112,7 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
     tau_ratio = 0.0
     try:
         at = bot.reset(np.asarray(r.object_pos_m, float))
-        plan = plan_motion(skill, at, start, goal, APPROACH_LIMIT_FRACTION * r.max_speed_mps,
-                           APPROACH_LIMIT_FRACTION * r.max_accel_mps2)
+        plan = plan_motion(skill, at, start, goal, r.max_speed_mps, r.max_accel_mps2)
         for t, target, phase in _targets(plan, quat, 0.0):
             s = bot.send(target, t)
             tau_ratio = max(tau_ratio, float(np.max(np.abs(s.tau) / tau_max)))
@@ -119,6 +138,7 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
     summary = {
         "motion": skill.name, "demonstrations": skill.count, "start": start.tolist(),
         "goal": goal.tolist(), "fast": fast, "duration_s": rows[-1][0],
+        "motion_duration_s": float(np.ptp(plan.t[plan.phase == "motion"])),
         "tracking_error_rms_m": float(np.sqrt(np.mean(err[motion] ** 2))),
         "tracking_error_max_m": float(err[motion].max()),
         "end_error_m": float(np.linalg.norm(arr[-1, 3:] - goal)),

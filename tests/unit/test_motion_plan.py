@@ -23,15 +23,15 @@ def _skill():
 def test_approach_keeps_within_the_limits_then_runs_the_motion_and_holds():
     at, start, goal = np.array([0.3, 0.0, 0.5]), np.array([0.35, -0.2, 0.2]), np.array(
         [0.55, 0.2, 0.35])
-    plan = plan_motion(_skill(), at, start, goal, max_speed=0.5, max_accel=2.0)
+    plan = plan_motion(_skill(), at, start, goal, max_speed=1.0, max_accel=4.0)
     labels = list(plan.phase)
     assert [p for i, p in enumerate(labels) if i == 0 or p != labels[i - 1]] == [
         "approach", "motion", "hold"]
     assert np.all(np.diff(plan.t) > 0)
-    assert np.abs(np.diff(plan.t) - 0.01).max() < 1e-9  # one target stream, no seams
+    assert np.diff(plan.t).max() <= 0.01 + 1e-9  # 100 Hz (a rollout keeps its end)
     app = plan.phase == "approach"
     speed = np.linalg.norm(plan.vel[app], axis=1)
-    assert speed.max() <= 0.5 * 1.001
+    assert speed.max() <= 0.5 * 1.001  # half the limits
     acc = np.linalg.norm(np.gradient(plan.vel[app], plan.t[app], axis=0), axis=1)
     assert acc.max() <= 2.0 * 1.05
     np.testing.assert_allclose(plan.pos[0], at)
@@ -48,3 +48,21 @@ def test_approach_duration():
     assert approach_duration(0.0, 1.0, 4.0) == 0.5  # a minimum, even standing
     assert approach_duration(1.0, 0.5, 100.0) == 1.875 / 0.5  # speed-bound
     assert approach_duration(1.0, 100.0, 1.0) == np.sqrt(5.774)  # acceleration-bound
+
+
+def test_a_far_goal_is_slowed_to_the_limits_with_its_shape():
+    from lfd_daemon.execution.motion import MOTION_LIMIT_FRACTION, within_limits
+    from lfd_daemon.skills.shape import shape_error
+
+    sk = _skill()
+    start = np.array([0.35, -0.3, 0.2])
+    near, far = np.array([0.45, -0.2, 0.2]), np.array([0.6, 0.3, 0.45])
+    ro_near = within_limits(sk, start, near, 1.0, 4.0)
+    assert ro_near.t_s.size == sk.rollout(start, near).t_s.size  # slow enough already
+    fast = sk.rollout(start, far)
+    assert np.linalg.norm(fast.vel, axis=1).max() > 1.0  # the demonstrated duration is too fast
+    ro = within_limits(sk, start, far, MOTION_LIMIT_FRACTION, MOTION_LIMIT_FRACTION * 4.0)
+    v = np.linalg.norm(ro.vel, axis=1).max()
+    a = np.linalg.norm(np.gradient(ro.vel, ro.t_s, axis=0), axis=1).max()
+    assert v <= MOTION_LIMIT_FRACTION * 1.01 and a <= MOTION_LIMIT_FRACTION * 4.0 * 1.05
+    assert shape_error(ro.pos, fast.pos) < 5e-3  # slower, the same path
