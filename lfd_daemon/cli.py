@@ -30,6 +30,7 @@ COMMANDS = (
     "record",
     "calibrate",
     "tasks",
+    "motion",
 )
 
 PROG = "lfd-daemon"
