@@ -142,6 +142,7 @@ class RobotConfig:
     max_target_speed_mps: float = 3.0  # a target velocity above this is rejected
     deadman_s: float = 0.2  # no valid pose target this long → decelerate, then hold
     max_target_age_s: float = 0.1  # received longer ago than this (sim clock) → dropped
+    max_seq_jump: int = 1000  # a live stream's seq jumping further ahead → rejected
     target_period_s: float = 1.0 / 30.0  # first guess of the target period, then measured
     gripper_speed_mps: float = 0.1  # width command rate limit
     gripper_max_width_m: float = 0.08

@@ -6,14 +6,17 @@ Pure (numpy + messages); every time is an argument on the sim clock.
   unknown kinds, a quaternion far from unit norm, a velocity above `max_target_speed_mps`,
   a position more than `workspace_reject_m` outside the workspace box.
 - `TargetGate` drops what is merely late: received longer than `max_target_age_s` ago, or a
-  sequence number not newer than the last accepted one. A stream that has been silent for
-  the deadman time may restart its numbering (a new daemon starts at 1).
+  sequence number not newer than the last accepted one; it rejects a live stream's sequence
+  number that jumps ahead by more than `max_seq_jump` (one forged 2^64−1 would otherwise
+  lock the stream out). A stream that has been silent for the deadman time may restart its
+  numbering (a new daemon starts at 1).
 - `ReferenceShaper` moves the Cartesian reference towards the interpolated one within the
-  speed, acceleration and jerk limits (below Franka's 1.7 m/s, 13 m/s², 6500 m/s³), stays in
-  the workspace box (a clamped axis gets no feed-forward velocity) and, for the deadman or a
-  hold, decelerates at the braking limit and then holds. The braking limit is a fraction of
-  the acceleration limit: the arm lags its reference at the onset (torque-rate limit) and
-  then brakes up to ~9 % harder to catch up, and must itself stay within the limit.
+  speed, acceleration and jerk limits (below Franka's 1.7 m/s, 13 m/s², 6500 m/s³), brakes
+  before each face of the workspace box so that neither it nor the arm's TCP crosses it (a
+  clamped axis gets no feed-forward velocity) and, for the deadman or a hold, decelerates at
+  the braking limit and then holds. The braking limit is a fraction of the acceleration
+  limit: the arm lags its reference at the onset (torque-rate limit) and then brakes up to
+  ~9 % harder to catch up, and must itself stay within the limit.
 """
 
 from __future__ import annotations
@@ -95,6 +98,10 @@ class TargetGate:
             self.rejected += 1
             return Verdict.REJECTED
         stream_alive = t_now - self.t_last < self.cfg.deadman_s
+        if stream_alive and target.seq - self.last_seq > self.cfg.max_seq_jump:
+            # adopted, it would make every later target of the stream look old
+            self.rejected += 1
+            return Verdict.REJECTED
         late = t_recv < t_now - self.cfg.max_target_age_s
         if late or (stream_alive and target.seq <= self.last_seq):
             self.dropped += 1
@@ -139,17 +146,21 @@ class ReferenceShaper:
     K_V = 60.0  # 1/s, velocity tracking gain
     STOPPED_MPS = 1e-4
 
-    def __init__(self, cfg: RobotConfig, dt: float) -> None:
+    def __init__(self, cfg: RobotConfig, dt: float, x_arm: np.ndarray | None = None) -> None:
         self.dt = dt
         self.v_max = cfg.max_speed_mps
         self.a_max = cfg.max_accel_mps2
         self.a_brake = cfg.brake_accel_fraction * cfg.max_accel_mps2
         self.da_max = cfg.max_jerk_mps3 * dt
+        self.a_face = self.a_brake
+        # one step, plus full acceleration to full braking at the jerk limit
+        self.lead_s = dt + (self.a_max + self.a_brake) / cfg.max_jerk_mps3
         self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
         self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
         self.x = np.zeros(3)
         self.v = np.zeros(3)
         self.a = np.zeros(3)
+        self.x_arm = self.x if x_arm is None else x_arm  # the tracking arm's TCP, read each step
         self._dx = np.zeros(3)
         self._cmd = np.zeros(3)
         self.stopped = True
@@ -198,6 +209,7 @@ class ReferenceShaper:
 
     def _integrate(self, a_cmd: np.ndarray, a_lim: float | None = None) -> None:
         _clip_norm(a_cmd, self.a_max if a_lim is None else a_lim)
+        self._brake_before_faces(a_cmd)
         a_cmd -= self.a
         _clip_norm(a_cmd, self.da_max)
         self.a += a_cmd
@@ -209,6 +221,34 @@ class ReferenceShaper:
             self.a[:] = (self.v - v_prev) / self.dt
         self.x += self.v * self.dt
         clamp_to_box(self.x, self.v, self.lo, self.hi, self.a)
+
+    def _brake_before_faces(self, a_cmd: np.ndarray) -> None:
+        """Cap a_cmd per axis so that the velocity after this step can still stop at each face
+        of the box braking at a_face: v ≤ √(2·a_face·(d − |v|·lead)), d the distance to the
+        face ahead, lead the time the jerk limit needs to turn full acceleration into full
+        braking. A reference stopped at a face only by the clamp leaves the arm (which lags
+        it) to overshoot by its momentum: 7-15 mm at 0.25-0.5 m/s (issue 12)."""
+        v, x, dt = self.v, self.x, self.dt
+        arm = self.x_arm
+        room_hi = self.hi - np.maximum(x, arm) - self.lead_s * np.maximum(v, 0.0)
+        room_lo = np.minimum(x, arm) - self.lo - self.lead_s * np.maximum(-v, 0.0)
+        v_hi = np.sqrt(2.0 * self.a_face * np.maximum(room_hi, 0.0))
+        v_lo = np.sqrt(2.0 * self.a_face * np.maximum(room_lo, 0.0))
+        a_hi = (v_hi - v) / dt
+        a_lo = (-v_lo - v) / dt
+        capped = (a_cmd > a_hi) | (a_cmd < a_lo)
+        if not capped.any():
+            return
+        np.clip(a_cmd, a_lo, a_hi, out=a_cmd)
+        # braking comes first; the other axes share what is left of the acceleration limit
+        n2 = float(a_cmd[capped] @ a_cmd[capped])
+        if n2 >= self.a_max**2:
+            a_cmd[capped] *= self.a_max / math.sqrt(n2)
+            a_cmd[~capped] = 0.0
+        else:
+            free = a_cmd[~capped]
+            _clip_norm(free, math.sqrt(self.a_max**2 - n2))
+            a_cmd[~capped] = free
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:

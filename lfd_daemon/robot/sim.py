@@ -42,12 +42,12 @@ class PandaSim:
         self.dt = float(self.m.opt.timestep)
         self.controller = ImpedanceController(self.m, self.d, self.idx, cfg)
         self.gate = TargetGate(cfg)
-        self.shaper = ReferenceShaper(cfg, self.dt)
+        self.x_tcp = np.zeros(3)  # TCP at the instant of the last control step
+        self.shaper = ReferenceShaper(cfg, self.dt, x_arm=self.x_tcp)
         self.orient = OrientationShaper(cfg, self.dt)
         self.segment = HermiteSegment(cfg.max_accel_mps2)
         self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
         self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
-        self.x_tcp = np.zeros(3)  # TCP at the instant of the last control step
         self.t_ctrl = 0.0  # time of the last control step
         self.payload_mass_kg = float(self.m.body_mass[self.idx.payload_body])
         self.reset()

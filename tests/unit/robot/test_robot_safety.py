@@ -248,3 +248,13 @@ def test_orientation_turns_at_most_at_the_angular_speed_limit() -> None:
     assert max(angles) <= CFG.max_angular_speed_radps * (1 + 1e-6)
     assert np.linalg.norm(quat_error(goal, o.q)) < 1e-6
     np.testing.assert_allclose(quat_error(goal, DOWN), [0.0, 0.0, 1.5], atol=1e-12)
+
+
+def test_a_sequence_jump_beyond_the_bound_is_rejected_and_the_stream_goes_on() -> None:
+    g = TargetGate(CFG)
+    assert g.judge(_target(10), t_recv=1.0, t_now=1.0) is Verdict.ACCEPTED
+    assert g.judge(_target(2**64 - 1), t_recv=1.01, t_now=1.01) is Verdict.REJECTED
+    assert g.judge(_target(11 + CFG.max_seq_jump), t_recv=1.01, t_now=1.01) is Verdict.REJECTED
+    assert g.judge(_target(11), t_recv=1.02, t_now=1.02) is Verdict.ACCEPTED  # not locked out
+    assert g.judge(_target(11 + CFG.max_seq_jump), t_recv=1.03, t_now=1.03) is Verdict.ACCEPTED
+    assert (g.accepted, g.rejected, g.dropped) == (3, 2, 0)

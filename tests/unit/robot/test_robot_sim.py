@@ -178,7 +178,7 @@ def test_workspace_corners_keep_joints_inside_their_limits(cfg, corner, reachabl
     tr = drv.move(beyond, 1.5, DOWN, settle_s=1.0)
     lo, hi = np.asarray(cfg.workspace_min_m), np.asarray(cfg.workspace_max_m)
     assert np.all(tr.x_ref >= lo - 1e-12) and np.all(tr.x_ref <= hi + 1e-12)
-    np.testing.assert_allclose(tr.x_ref[-1], corner, atol=1e-9)
+    np.testing.assert_allclose(tr.x_ref[-1], corner, atol=1e-6)  # braked by the TCP: within 1 µm
     margin = float(min((tr.q - sim.idx.q_min).min(), (sim.idx.q_max - tr.q).min()))
     err = float(np.linalg.norm(tr.x_tcp[-1] - corner))
     label = "_".join(f"{c:g}" for c in corner)
@@ -261,3 +261,55 @@ def test_reset_places_the_object_and_rejects_nonsense() -> None:
 def test_a_config_the_loop_cannot_run_with_is_refused(fields: dict, reason: str) -> None:
     with pytest.raises(ConfigError, match=re.escape(reason)):
         PandaSim(dataclasses.replace(CFG, **fields))
+
+
+FACES = {"y_max": (1, 1.0), "x_max": (0, 1.0), "floor": (2, -1.0)}
+
+
+@pytest.mark.parametrize("speed", [0.25, 0.5, 1.0, 3.0])
+@pytest.mark.parametrize("face", list(FACES))
+def test_a_stream_moving_out_across_a_face_stops_the_tcp_at_it(face: str, speed: float,
+                                                               figures) -> None:
+    """30 Hz targets at `speed` (3 m/s: above the 1 m/s speed limit, below the 3 m/s the sim
+    accepts) from START out through a face to 9 cm beyond it (inside the reject margin), then
+    held there: the reference brakes before the face, so the TCP overshoots it by ≤ 2 mm
+    (a reference clamped at the face overshot by 4-15 mm at 0.25-0.5 m/s)."""
+    axis, sign = FACES[face]
+    sim, drv = _settled()
+    boundary = (HI if sign > 0 else LO)[axis]
+    p0 = sim.x_ref.copy()
+    end = boundary + sign * 0.09
+    seq, k, worst = drv.seq, 0, -math.inf
+    t0 = sim.t
+    for _ in range(4000):
+        if sim.t - t0 >= k / 30.0 - 1e-9:
+            p, v = p0.copy(), np.zeros(3)
+            p[axis] += sign * speed * k / 30.0
+            v[axis] = sign * speed
+            if sign * (p[axis] - end) > 0:
+                p[axis], v[axis] = end, 0.0
+            seq, k = seq + 1, k + 1
+            assert sim.submit(Target(seq, sim.t, TargetKind.POSE, p, DOWN, v, math.nan), sim.t)
+        sim.step(1)
+        worst = max(worst, sign * (sim.x_tcp[axis] - boundary))
+        assert np.all(sim.x_ref >= LO - 1e-12) and np.all(sim.x_ref <= HI + 1e-12)
+    figures.record(f"{face}_{speed:g}mps_tcp_overshoot", worst * 1e3, "mm", "<= 2")
+    assert worst <= 0.002
+    assert abs(sim.x_tcp[axis] - boundary) < 0.001  # and it does reach the face
+
+
+def test_one_forged_sequence_number_does_not_lock_the_stream_out() -> None:
+    """A target with seq 2^64−1 amid a 30 Hz stream is rejected and counted; every later
+    target of the stream is accepted (adopted, it made them look old for the deadman's 0.2 s)."""
+    sim, drv = _settled()
+    goal = sim.x_ref + np.array([0.0, 0.1, 0.0])
+    drv.move(goal, 0.3, DOWN, record=False)
+    forged = Target(2**64 - 1, sim.t, TargetKind.POSE, goal, DOWN, np.zeros(3), math.nan)
+    assert not sim.submit(forged, sim.t)
+    accepted, rejected = sim.gate.accepted, sim.gate.rejected
+    tr = drv.move(goal - [0.0, 0.1, 0.0], 0.5, DOWN, settle_s=0.2)
+    n_sent = round(0.7 * 30)
+    assert sim.gate.rejected == rejected == 1
+    assert sim.gate.accepted - accepted >= n_sent - 1
+    assert sim.gate.dropped == 0
+    assert np.linalg.norm(tr.x_tcp[-1] - tr.path[-1]) < 0.002  # it followed the stream
