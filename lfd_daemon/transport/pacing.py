@@ -43,3 +43,26 @@ class Pacer:
     @property
     def sim_time_s(self) -> float:
         return self.steps * self.dt_s
+
+
+@dataclass
+class TokenBucket:
+    """At most `rate_hz` events a second on average, `burst` at once (pure: time is an argument).
+
+    Starts full; `take` spends a token when one is there."""
+
+    rate_hz: float
+    burst: float
+    tokens: float = math.nan
+    t_last_s: float = math.nan
+
+    def take(self, now_s: float) -> bool:
+        if math.isnan(self.tokens):
+            self.tokens = self.burst
+        else:
+            self.tokens = min(self.burst, self.tokens + (now_s - self.t_last_s) * self.rate_hz)
+        self.t_last_s = now_s
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True

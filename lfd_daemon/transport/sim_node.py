@@ -2,8 +2,14 @@
 
 Zenoh's threads decode and validate targets (a malformed one is counted and dropped there,
 never raised) and append them to an inbox; commands arrive on a queryable channel. The loop
-thread drains both between batches of steps, so MuJoCo is only ever touched from one thread
-and a flood of garbage costs the loop nothing but the inbox lock.
+thread drains both between batches of steps, so MuJoCo is only ever touched from one thread.
+A flood is shed in the callback before anything else: beyond `TARGET_RATE_HZ` (a token
+bucket, far above any sender's rate) a target is counted and dropped undecoded, and its
+receive thread pauses, so the flooding link pushes back on its sender (whose publisher then
+drops) instead of taking the GIL from the loop hundreds of thousands of times a second. The
+inbox is short: the loop judges at most a few targets per batch. An unthrottled flood from
+another process on loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of
+0.97-1.0 in every 1 s window; the 1024-deep inbox without shedding let it fall to 0.07-0.33.
 
 Startup: queryables, subscriber, publishers, liveliness token, then the readiness line.
 Shutdown (reverse): stop taking targets, hold, publish a last state, drop the token, close.
@@ -26,9 +32,12 @@ from lfd_daemon.errors import LfdError, ProtocolError
 from lfd_daemon.messages import RobotState, Target
 from lfd_daemon.transport.codec import decode_target, encode_state
 from lfd_daemon.transport.keys import Keys
-from lfd_daemon.transport.pacing import Pacer
+from lfd_daemon.transport.pacing import Pacer, TokenBucket
 
-INBOX_MAX = 1024  # targets waiting for the loop; beyond it the oldest are dropped and counted
+INBOX_MAX = 16  # targets waiting for the loop; beyond it the oldest are dropped and counted
+TARGET_RATE_HZ = 2000.0  # targets a second the callback passes on (senders: 30-100 Hz) ...
+TARGET_BURST = 50.0  # ... and at once; the rest are shed: counted, not decoded
+SHED_PAUSE_S = 2e-3  # a shed target holds its link's receive thread this long (backpressure)
 FAST_BATCH = 10  # steps between inbox drains when free-running
 PACE_BATCH = 4  # paced: sleep until this many steps are due (a target wakes it at once)
 PACE_MAX_BATCH = 20  # behind the clock: catch up this many at a time, inbox drained between
@@ -68,6 +77,8 @@ class SimNode:
         self._wake = threading.Event()
         self.codec_rejected = 0
         self.inbox_dropped = 0
+        self.shed = 0
+        self._bucket = TokenBucket(TARGET_RATE_HZ, TARGET_BURST)
         self.received = 0
         self.last_reject = ""
         self.states_sent = 0
@@ -139,6 +150,13 @@ class SimNode:
 
     def _on_target(self, sample: zenoh.Sample) -> None:
         t_recv = time.monotonic()
+        with self._lock:
+            passed = self._bucket.take(t_recv)
+            if not passed:
+                self.shed += 1
+        if not passed:
+            time.sleep(SHED_PAUSE_S)  # hold this link's receive thread: its sender slows down
+            return
         try:
             target = decode_target(sample.payload.to_bytes())
         except ProtocolError as e:
@@ -167,7 +185,7 @@ class SimNode:
 
     def _with_counts(self, s: RobotState) -> RobotState:
         with self._lock:
-            rejected, dropped = self.codec_rejected, self.inbox_dropped
+            rejected, dropped = self.codec_rejected, self.inbox_dropped + self.shed
         return dataclasses.replace(s, rejected=s.rejected + rejected, dropped=s.dropped + dropped)
 
     def _serve_commands(self) -> None:
@@ -184,7 +202,7 @@ class SimNode:
                 obj = request.get("object")
                 self.sim.reset(object_pos=None if obj is None else _vec3(obj, "object"))
                 with self._lock:  # the sim's counters restart with the scene; so do these
-                    self.codec_rejected = self.inbox_dropped = 0
+                    self.codec_rejected = self.inbox_dropped = self.shed = 0
             else:
                 self.sim.hold()
             s = self.sim.state()
@@ -200,8 +218,8 @@ class SimNode:
     def _publish_health(self, rtf: float, pacer: Pacer, uptime_s: float) -> None:
         s = self.state()
         with self._lock:
-            received, codec_rejected, last_reject = (
-                self.received, self.codec_rejected, self.last_reject,
+            received, codec_rejected, last_reject, shed = (
+                self.received, self.codec_rejected, self.last_reject, self.shed,
             )
         health = {
             "node": "sim", "robot": self.keys.robot, "t": s.t, "uptime_s": uptime_s,
@@ -209,7 +227,7 @@ class SimNode:
             "fast": self.fast, "steps": pacer.steps, "skipped_steps": pacer.skipped,
             "states_sent": self.states_sent, "targets_received": received,
             "accepted": s.accepted, "rejected": s.rejected, "rejected_codec": codec_rejected,
-            "dropped": s.dropped, "inbox_dropped": self.inbox_dropped,
+            "dropped": s.dropped, "inbox_dropped": self.inbox_dropped, "shed": shed,
             "last_seq": s.last_seq, "last_reject": last_reject,
         }
         self._health_pub.put(json.dumps(health))

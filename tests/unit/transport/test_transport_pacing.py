@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd_daemon.transport.pacing import Pacer
+from lfd_daemon.transport.pacing import Pacer, TokenBucket
 
 
 def _drive(pacer: Pacer, wall: np.ndarray) -> None:
@@ -35,3 +35,12 @@ def test_stall_is_skipped_and_counted() -> None:
     assert p.skipped > 900
     assert p.steps + p.skipped == 1200
     assert p.sim_time_s / 1.2 < 0.3  # the real-time factor shows the stall
+
+
+def test_token_bucket_passes_its_rate_and_burst_and_no_more() -> None:
+    b = TokenBucket(rate_hz=1000.0, burst=10.0)
+    assert sum(b.take(0.0) for _ in range(50)) == 10  # the burst, at once
+    # then one per ms: 100 ms of a 100 kHz flood passes 100 (99 by rounding)
+    assert 99 <= sum(b.take(1e-5 * i) for i in range(1, 10_001)) <= 100
+    assert b.take(1.0)  # refilled after a pause, up to the burst
+    assert sum(b.take(1.0) for _ in range(50)) == 9
