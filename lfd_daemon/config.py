@@ -23,58 +23,82 @@ from lfd_daemon.errors import ConfigError
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "default.toml"
 
+def _range(lo: float, hi: float, open_lo: bool = False) -> dict[str, Any]:
+    return {"range": (lo, hi, open_lo)}
+
+
+def within(default: Any, lo: float, hi: float) -> Any:
+    """A field whose value (each element of a tuple, each value of a table) is in [lo, hi]."""
+    return field(default=default, metadata=_range(lo, hi))
+
+
+def above(default: Any, lo: float, hi: float) -> Any:
+    """A field whose value is in (lo, hi]."""
+    return field(default=default, metadata=_range(lo, hi, True))
+
+
 TrackedPoint = Literal["index_tip", "pinch", "palm", "wrist"]
 
 
 @dataclass(frozen=True)
 class CameraConfig:
-    hfov_deg: float = 60.0  # webcam/video field of view when no intrinsics are given
-    fps: float = 30.0  # image folders without timestamps
-    max_depth_m: float = 1.0  # the source paper's clip distance
-    width: int = 640
-    height: int = 480
-    intrinsics: tuple[float, ...] = ()  # fx, fy, cx, cy (px) from `calibrate`, else from the FOV
-    intrinsics_size: tuple[int, ...] = ()  # width, height the intrinsics were measured at
-    distortion: tuple[float, ...] = ()  # k1, k2, p1, p2, k3 (OpenCV) from `calibrate`
+    hfov_deg: float = above(60.0, 0, 179)  # webcam/video field of view when no intrinsics are given
+    fps: float = above(30.0, 0, 1000)  # image folders without timestamps
+    max_depth_m: float = above(1.0, 0, 20)  # the source paper's clip distance
+    width: int = within(640, 1, 16384)
+    height: int = within(480, 1, 16384)
+    # fx, fy, cx, cy (px) from `calibrate`, else from the FOV
+    intrinsics: tuple[float, ...] = within((), -1e5, 1e5)
+    # width, height the intrinsics were measured at
+    intrinsics_size: tuple[int, ...] = within((), 1, 16384)
+    # k1, k2, p1, p2, k3 (OpenCV) from `calibrate`
+    distortion: tuple[float, ...] = within((), -1000, 1000)
 
 
 @dataclass(frozen=True)
 class TrackingConfig:
     point: TrackedPoint = "index_tip"
-    max_num_hands: int = 2
-    model_complexity: int = 1
-    min_detection_confidence: float = 0.5
-    min_tracking_confidence: float = 0.5
-    hand_size_m: float = 0.085  # wrist → middle MCP of an adult hand, for monocular depth
+    max_num_hands: int = within(2, 1, 4)
+    model_complexity: int = within(1, 0, 1)
+    min_detection_confidence: float = within(0.5, 0, 1)
+    min_tracking_confidence: float = within(0.5, 0, 1)
+    # wrist → middle MCP of an adult hand, for monocular depth
+    hand_size_m: float = within(0.085, 0.03, 0.3)
     hand_photo: str = ""  # a close-up of the user's open hand: its proportions, for monocular depth
-    depth_band_m: float = 0.03  # keep pixels within ± this of the hand's median depth
-    depth_percentile: float = 20.0
-    tip_fraction: float = 0.25  # sample the tip a quarter of the way from TIP to DIP
-    outlier_m: float = 0.05  # a landmark depth this far from the hand's is not used
+    depth_band_m: float = above(0.03, 0, 1)  # keep pixels within ± this of the hand's median depth
+    depth_percentile: float = within(20.0, 0, 100)
+    tip_fraction: float = within(0.25, 0, 1)  # sample the tip a quarter of the way from TIP to DIP
+    outlier_m: float = above(0.05, 0, 1)  # a landmark depth this far from the hand's is not used
 
 
 @dataclass(frozen=True)
 class KalmanConfig:
-    accel_std: float = 8.0  # m/s², white-acceleration process noise
-    meas_std_m: float = 0.004  # depth measurement std at 1 m (grows with z²)
-    px_std_m: float = 0.002  # lateral std from pixel noise at 1 m
-    monocular_std_m: float = 0.03  # monocular depth std
-    other_landmarks_std_m: float = 0.012
-    gate_chi2: float = 16.27  # χ²(3) at p = 0.001
-    max_coast_s: float = 0.3  # predict-only this long without a detection, then lose the track
-    init_vel_std_mps: float = 1.0  # velocity std of a new track (it starts at rest)
-    reinit_frames: int = 3  # a landmark gated out this many frames in a row restarts there
-    reinit_s: float = 0.15  # ... or gated out for this long
+    accel_std: float = above(8.0, 0, 1000)  # m/s², white-acceleration process noise
+    meas_std_m: float = above(0.004, 0, 1)  # depth measurement std at 1 m (grows with z²)
+    px_std_m: float = above(0.002, 0, 1)  # lateral std from pixel noise at 1 m
+    monocular_std_m: float = above(0.03, 0, 1)  # monocular depth std
+    other_landmarks_std_m: float = above(0.012, 0, 1)
+    gate_chi2: float = above(16.27, 0, 10000)  # χ²(3) at p = 0.001
+    # predict-only this long without a detection, then lose the track
+    max_coast_s: float = above(0.3, 0, 10)
+    init_vel_std_mps: float = above(1.0, 0, 100)  # velocity std of a new track (it starts at rest)
+    # a landmark gated out this many frames in a row restarts there
+    reinit_frames: int = within(3, 1, 1000)
+    reinit_s: float = above(0.15, 0, 10)  # ... or gated out for this long
 
 
 @dataclass(frozen=True)
 class SegmentationConfig:
-    smooth_accel_std: float = 1.5  # m/s², RTS smoother's white-acceleration noise
-    smooth_meas_std_m: float = 0.005  # std the smoother gives each filtered position (hand jitter)
-    prominence_frac: float = 0.3  # move/position split: peak prominence ≥ this × window peak
-    min_samples: int = 3  # tracked samples a continuous segment needs
-    max_gap_s: float = 1.0  # a longer track gap inside grasp→release drops move and position
-    max_window_s: float = 120.0  # state history kept; a longer segment keeps its last part
+    smooth_accel_std: float = above(1.5, 0, 1000)  # m/s², RTS smoother's white-acceleration noise
+    # std the smoother gives each filtered position (hand jitter)
+    smooth_meas_std_m: float = above(0.005, 0, 1)
+    # move/position split: peak prominence ≥ this × window peak
+    prominence_frac: float = above(0.3, 0, 1)
+    min_samples: int = within(3, 3, 10000)  # tracked samples a continuous segment needs
+    # a longer track gap inside grasp→release drops move and position
+    max_gap_s: float = above(1.0, 0, 60)
+    # state history kept; a longer segment keeps its last part
+    max_window_s: float = above(120.0, 0, 3600)
 
 
 @dataclass(frozen=True)
@@ -91,9 +115,9 @@ class CalibrationConfig:
 
 @dataclass(frozen=True)
 class RerunConfig:
-    depth_hz: float = 5.0
-    image_hz: float = 15.0
-    jpeg_quality: int = 75
+    depth_hz: float = above(5.0, 0, 100)
+    image_hz: float = above(15.0, 0, 1000)
+    jpeg_quality: int = within(75, 1, 100)
 
 
 @dataclass(frozen=True)
@@ -102,10 +126,12 @@ class ZenohConfig:
     robot: str = "panda"  # one key chunk: lfd/<robot>/target
     listen: str = "tcp/127.0.0.1:7447"  # where the sim listens
     connect: tuple[str, ...] = ("tcp/127.0.0.1:7447",)  # where every other node connects
-    retry_init_ms: int = 100  # connect retry period, doubling up to retry_max_ms
-    retry_max_ms: int = 500
-    state_hz: float = 250.0  # sim → lfd/<robot>/state (plus one right after a new target)
-    health_hz: float = 1.0  # sim → lfd/health/sim (rates, real-time factor, counters)
+    retry_init_ms: int = within(100, 1, 60000)  # connect retry period, doubling up to retry_max_ms
+    retry_max_ms: int = within(500, 1, 600000)
+    # sim → lfd/<robot>/state (plus one right after a new target)
+    state_hz: float = above(250.0, 0, 1000)
+    # sim → lfd/health/sim (rates, real-time factor, counters)
+    health_hz: float = above(1.0, 0, 100)
     config_file: str = ""  # optional zenoh JSON5 (router mode, TLS, access control) as the base
 
 
@@ -113,72 +139,92 @@ class ZenohConfig:
 class RobotConfig:
     """The simulated Panda's 1 kHz loop: impedance gains, target safety, scene defaults."""
 
-    stiffness_trans_npm: float = 1500.0  # K_t, N/m (DESIGN.md starting point)
-    stiffness_rot_nmprad: float = 150.0  # K_r, Nm/rad
-    nullspace_stiffness_nmprad: float = 10.0  # posture spring towards home_q, in the null space
-    max_task_inertia: float = 200.0  # cap on Λ's eigenvalues (kg, kg·m²) near singularities
-    lambda_refresh_steps: int = 4  # refresh Λ, sqrtm(Λ) and the null-space projector at 250 Hz
-    torque_rate_nm_per_s: float = 1000.0  # 1 Nm per ms on the torque excluding gravity
-    joint_limit_margin_rad: float = 0.15  # a repulsive spring acts within this of a joint limit
-    joint_limit_stiffness_nmprad: float = 1000.0
-    joint_limit_damping_nmsprad: float = 10.0
-    max_error_trans_m: float = 0.05  # the pose error is saturated: an unreachable reference
-    max_error_rot_rad: float = 0.5  # pulls with at most K·this, not into a joint limit
-    max_feedforward_force_n: float = 60.0  # saturation of Λ·(a_ref − J̇·q̇): ~3× what a path
-    max_feedforward_torque_nm: float = 6.0  # at the speed limits needs
-    singular_inertia: float = 50.0  # kg: along directions of Λ heavier than this (near a
-    # singularity) the damping design uses this much and the feed-forward fades out (gone at 2×)
-    max_speed_mps: float = 1.0  # reference limits, well below Franka's 1.7 m/s,
-    max_accel_mps2: float = 4.0  # 13 m/s²,
-    max_jerk_mps3: float = 1000.0  # 6500 m/s³
-    max_angular_speed_radps: float = 1.0  # and 2.5 rad/s
-    brake_accel_fraction: float = 0.9  # deadman/hold brake the reference at this × max_accel:
-    # the arm lags at the onset (torque-rate limit) and then brakes up to ~9 % harder
+    stiffness_trans_npm: float = above(1500.0, 0, 10000)  # K_t, N/m (DESIGN.md starting point)
+    stiffness_rot_nmprad: float = above(150.0, 0, 1000)  # K_r, Nm/rad
+    # posture spring towards home_q, in the null space
+    nullspace_stiffness_nmprad: float = within(10.0, 0, 1000)
+    # cap on Λ's eigenvalues (kg, kg·m²) near singularities
+    max_task_inertia: float = above(200.0, 0, 10000)
+    # refresh Λ, sqrtm(Λ) and the null-space projector at 250 Hz
+    lambda_refresh_steps: int = within(4, 1, 1000)
+    # 1 Nm per ms on the torque excluding gravity
+    torque_rate_nm_per_s: float = above(1000.0, 0, 100000)
+    # a repulsive spring acts within this of a joint limit
+    joint_limit_margin_rad: float = within(0.15, 0, 1)
+    joint_limit_stiffness_nmprad: float = within(1000.0, 0, 100000)
+    joint_limit_damping_nmsprad: float = within(10.0, 0, 10000)
+    # the pose error is saturated: an unreachable reference
+    max_error_trans_m: float = above(0.05, 0, 1)
+    # pulls with at most K·this, not into a joint limit
+    max_error_rot_rad: float = above(0.5, 0, 3.2)
+    # saturations of Λ·(a_ref − J̇·q̇): ~3× what a path at the speed limits needs
+    max_feedforward_force_n: float = within(60.0, 0, 1000)
+    max_feedforward_torque_nm: float = within(6.0, 0, 100)
+    # kg: along directions of Λ heavier than this (near a singularity) the damping design
+    # uses this much and the feed-forward fades out (gone at 2×)
+    singular_inertia: float = above(50.0, 0, 10000)
+    # reference limits, well below Franka's 1.7 m/s, 13 m/s², 6500 m/s³ and 2.5 rad/s (and
+    # bounded by them)
+    max_speed_mps: float = above(1.0, 0, 1.7)
+    max_accel_mps2: float = above(4.0, 0, 13)
+    max_jerk_mps3: float = above(1000.0, 0, 6500)
+    max_angular_speed_radps: float = above(1.0, 0, 2.5)
+    # deadman/hold brake the reference at this × max_accel: the arm lags at the onset
+    # (torque-rate limit) and then brakes up to ~9 % harder
+    brake_accel_fraction: float = above(0.9, 0, 1)
     # the base-frame box the TCP reference stays in: all of it reachable gripper down with
     # 0.15 rad to spare at every joint (the arm's reach, not the table's, bounds it)
-    workspace_min_m: tuple[float, float, float] = (0.3, -0.35, 0.015)
-    workspace_max_m: tuple[float, float, float] = (0.6, 0.35, 0.5)
-    workspace_reject_m: float = 0.1  # targets farther than this outside the box are rejected
-    max_target_speed_mps: float = 3.0  # a target velocity above this is rejected
-    deadman_s: float = 0.2  # no valid pose target this long → decelerate, then hold
-    max_target_age_s: float = 0.1  # received longer ago than this (sim clock) → dropped
-    max_seq_jump: int = 1000  # a live stream's seq jumping further ahead → rejected
-    target_period_s: float = 1.0 / 30.0  # first guess of the target period, then measured
-    gripper_speed_mps: float = 0.1  # width command rate limit
-    gripper_max_width_m: float = 0.08
-    home_q: tuple[float, ...] = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
-    gripper_down_quat_wxyz: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 0.0)
-    object_pos_m: tuple[float, float, float] = (0.5, 0.0, 0.02)  # reset's default, on the table
+    workspace_min_m: tuple[float, float, float] = within((0.3, -0.35, 0.015), -2, 2)
+    workspace_max_m: tuple[float, float, float] = within((0.6, 0.35, 0.5), -2, 2)
+    # targets farther than this outside the box are rejected
+    workspace_reject_m: float = within(0.1, 0, 1)
+    max_target_speed_mps: float = above(3.0, 0, 10)  # a target velocity above this is rejected
+    deadman_s: float = above(0.2, 0, 10)  # no valid pose target this long → decelerate, then hold
+    # received longer ago than this (sim clock) → dropped
+    max_target_age_s: float = above(0.1, 0, 10)
+    # a live stream's seq jumping further ahead → rejected
+    max_seq_jump: int = within(1000, 1, 2**32)
+    # first guess of the target period, then measured
+    target_period_s: float = above(1.0 / 30.0, 0, 1)
+    gripper_speed_mps: float = above(0.1, 0, 1)  # width command rate limit
+    gripper_max_width_m: float = above(0.08, 0, 0.08)  # the Franka Hand opens 0.08 m at most
+    home_q: tuple[float, ...] = within(
+        (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398), -3.2, 3.2)
+    gripper_down_quat_wxyz: tuple[float, float, float, float] = within((0.0, 1.0, 0.0, 0.0), -1, 1)
+    # reset's default, on the table
+    object_pos_m: tuple[float, float, float] = within((0.5, 0.0, 0.02), -2, 2)
 
 
 @dataclass(frozen=True)
 class SkillsConfig:
     """DMP learning (DESIGN.md, Skills): weights per skill, statistics in a canonical frame."""
 
-    n_weights: int = 50  # Gaussians per dimension, evenly spaced in time
-    n_samples: int = 200  # every segment is resampled onto this many samples
-    alpha_y: float = 25.0  # D of the transformation system; K = alpha_y * beta_y
-    beta_y: float = 6.25  # alpha_y / 4: critically damped
-    ridge: float = 1e-6  # added once to the accumulated Phi^T Phi
-    dt_s: float = 0.001  # rollout step
-    min_duration_s: float = 0.25  # shorter segments are rejected
-    min_samples: int = 8  # segments with fewer samples are rejected
+    n_weights: int = within(50, 2, 1000)  # Gaussians per dimension, evenly spaced in time
+    n_samples: int = within(200, 2, 10000)  # every segment is resampled onto this many samples
+    alpha_y: float = above(25.0, 0, 1000)  # D of the transformation system; K = alpha_y * beta_y
+    beta_y: float = above(6.25, 0, 1000)  # alpha_y / 4: critically damped
+    ridge: float = within(1e-6, 0, 1000)  # added once to the accumulated Phi^T Phi
+    dt_s: float = within(0.001, 1e-4, 0.1)  # rollout step
+    min_duration_s: float = above(0.25, 0, 60)  # shorter segments are rejected
+    min_samples: int = within(8, 2, 10000)  # segments with fewer samples are rejected
 
 
 @dataclass(frozen=True)
 class SynthConfig:
-    width: int = 424
-    height: int = 240
-    fps: float = 15.0
-    hfov_deg: float = 69.4  # a D435-class colour camera
-    distance_m: float = 0.65  # the hand's typical depth; it varies ± 8 cm about this
-    cycles: int = 1  # pick-and-place cycles
-    depth_noise_mm: float = 2.5  # σ(z) = this × z² (z in m)
-    dropout_s: float = 0.3  # fingertip depth missing while the hand stays visible
-    misregistration_s: float = 0.4  # depth shifted against colour ...
-    misregistration_px: tuple[float, float] = (20.0, 30.0)  # ... by this many pixels
-    no_hand_s: float = 0.15  # no hand in the image
-    snr_db: float = 20.0  # speech over room noise
+    width: int = within(424, 16, 4096)
+    height: int = within(240, 16, 4096)
+    fps: float = within(15.0, 1, 240)
+    hfov_deg: float = within(69.4, 10, 170)  # a D435-class colour camera
+    # the hand's typical depth; it varies ± 8 cm about this
+    distance_m: float = within(0.65, 0.2, 2.0)
+    cycles: int = within(1, 1, 100)  # pick-and-place cycles
+    depth_noise_mm: float = within(2.5, 0, 100)  # σ(z) = this × z² (z in m)
+    dropout_s: float = within(0.3, 0, 10)  # fingertip depth missing while the hand stays visible
+    misregistration_s: float = within(0.4, 0, 10)  # depth shifted against colour ...
+    # ... by this many pixels
+    misregistration_px: tuple[float, float] = within((20.0, 30.0), -1000, 1000)
+    no_hand_s: float = within(0.15, 0, 10)  # no hand in the image
+    snr_db: float = within(20.0, -20, 100)  # speech over room noise
 
 
 VoiceEngine = Literal["auto", "vosk", "pocketsphinx", "transcript"]
@@ -201,24 +247,26 @@ class VoiceConfig:
     engine: VoiceEngine = "auto"  # auto: vosk when vosk_model is set, else pocketsphinx
     language: str = "en"  # which keywords table to use
     keywords: dict[str, dict[str, tuple[str, ...]]] = field(default_factory=_default_keywords)
-    debounce_s: float = 1.0  # hits of one event closer than this are one event
-    min_conf: float = 0.0  # hits below this confidence are logged and dropped
-    chunk_s: float = 0.1  # audio block fed to the engine (file or microphone)
+    debounce_s: float = within(1.0, 0, 60)  # hits of one event closer than this are one event
+    min_conf: float = within(0.0, 0, 1)  # hits below this confidence are logged and dropped
+    chunk_s: float = within(0.1, 0.005, 2)  # audio block fed to the engine (file or microphone)
     vosk_model: str = ""  # model directory; $LFD_VOSK_MODEL
     vosk_fillers: dict[str, tuple[str, ...]] = field(default_factory=_default_fillers)
-    vosk_partial_hold_s: float = 0.1  # a keyword partial stable this long ends the utterance
+    # a keyword partial stable this long ends the utterance
+    vosk_partial_hold_s: float = within(0.1, 0, 10)
     # per form or form(n), its n-th pronunciation; 0 = off (calibrated, voice/calibrate.py)
-    pocketsphinx_thresholds: dict[str, float] = field(default_factory=lambda: {
+    pocketsphinx_thresholds: dict[str, float] = field(metadata=_range(0, 1), default_factory=lambda: {  # noqa: E501
         "grasp": 1e-15, "grasp(2)": 1e-10, "grasp(3)": 1e-10, "grasp(4)": 0.0, "grasp(5)": 1e-5,
         "release": 0.0, "release(2)": 0.1})
     pocketsphinx_pronunciations: dict[str, tuple[str, ...]] = field(  # beyond CMUdict's
         default_factory=lambda: {
             "grasp": ("G R AA S P", "B M AE S T", "D M AE S T", "D M AA S T"),  # see TOML
             "release": ("R IH L IY S",)})
-    pocketsphinx_min_duration_s: float = 0.34  # shorter detections are look-alikes
-    pocketsphinx_min_prob: float = 0.82  # kws posterior below this: dropped
-    mic_latency_s: float = -1.0  # input latency; < 0: the one PortAudio reports
-    mic_queue: int = 50  # blocks buffered between the audio callback and the spotter
+    pocketsphinx_min_duration_s: float = within(0.34, 0, 10)  # shorter detections are look-alikes
+    pocketsphinx_min_prob: float = within(0.82, 0, 1)  # kws posterior below this: dropped
+    mic_latency_s: float = within(-1.0, -1, 10)  # input latency; < 0: the one PortAudio reports
+    # blocks buffered between the audio callback and the spotter
+    mic_queue: int = within(50, 1, 10000)
 
 
 @dataclass(frozen=True)
@@ -329,65 +377,86 @@ def config_from_dict(data: dict[str, Any]) -> Config:
     return cfg
 
 
-# (section, key): (low, high, low inclusive); values outside are refused before anything opens
-_RANGES: dict[tuple[str, str], tuple[float, float, bool]] = {
-    **{("camera", k): (0.0, math.inf, False) for k in ("hfov_deg", "fps", "max_depth_m")},
-    ("camera", "width"): (1, math.inf, True), ("camera", "height"): (1, math.inf, True),
-    ("tracking", "model_complexity"): (0, 1, True),
-    ("tracking", "min_detection_confidence"): (0.0, 1.0, True),
-    ("tracking", "min_tracking_confidence"): (0.0, 1.0, True),
-    **{("tracking", k): (0.0, math.inf, False)
-       for k in ("hand_size_m", "depth_band_m", "outlier_m")},
-    ("tracking", "depth_percentile"): (0.0, 100.0, True),
-    ("tracking", "tip_fraction"): (0.0, 1.0, True),
-    **{("kalman", k): (0.0, math.inf, False)
-       for k in ("accel_std", "meas_std_m", "other_landmarks_std_m", "gate_chi2", "max_coast_s",
-                 "init_vel_std_mps", "reinit_s")},
-    **{("segmentation", k): (0.0, math.inf, False)
-       for k in ("smooth_accel_std", "smooth_meas_std_m", "max_gap_s", "max_window_s")},
-    ("skills", "n_weights"): (2, math.inf, True),
-    **{("skills", k): (0.0, math.inf, False)
-       for k in ("alpha_y", "beta_y", "dt_s", "min_duration_s")},
-    ("skills", "ridge"): (0.0, math.inf, True),
-    ("rerun", "jpeg_quality"): (1, 100, True),
-    **{("rerun", k): (0.0, math.inf, False) for k in ("depth_hz", "image_hz")},
-    **{("zenoh", k): (0.0, math.inf, False) for k in ("state_hz", "health_hz")},
-    **{("voice", k): (0.0, math.inf, False) for k in ("debounce_s", "chunk_s")},
-}
+def _out_of_range(key: str, value: Any, rng: tuple[float, float, bool]) -> ConfigError | None:
+    lo, hi, open_lo = rng
+    values = (value.values() if isinstance(value, dict)
+              else value if isinstance(value, tuple) else (value,))
+    for v in values:
+        if not ((lo < v if open_lo else lo <= v) and v <= hi):
+            low = "(" if open_lo else "["
+            return ConfigError(f"{key} = {value!r}: must be in {low}{lo:g}, {hi:g}]")
+    return None
+
+
+def check_ranges(section: Any, prefix: str) -> None:
+    """ConfigError for the first field of a config section outside its metadata range."""
+    for f in dataclasses.fields(section):
+        rng = f.metadata.get("range")
+        if rng is not None:
+            err = _out_of_range(f"{prefix}.{f.name}", getattr(section, f.name), rng)
+            if err is not None:
+                raise err
+
+
+MAX_TRANSLATION_M = 5.0  # the camera is in the robot's room
+
+
+def check_robot(rc: RobotConfig) -> None:
+    """The [robot] checks beyond ranges that need no model (the joint limits need one)."""
+    check_ranges(rc, "robot")
+    lo, hi = np.asarray(rc.workspace_min_m), np.asarray(rc.workspace_max_m)
+    if not np.all(lo < hi):
+        raise ConfigError(
+            f"robot.workspace_min_m {lo.tolist()} must be below workspace_max_m {hi.tolist()}"
+            " on every axis")
+    if abs(float(np.linalg.norm(rc.gripper_down_quat_wxyz)) - 1.0) > 1e-3:
+        raise ConfigError("robot.gripper_down_quat_wxyz must be a unit quaternion (w, x, y, z)")
+    if len(rc.home_q) != 7:
+        raise ConfigError(f"robot.home_q {list(rc.home_q)}: expected 7 joint angles")
+
+
+def check_transform(value: Any, key: str) -> np.ndarray:
+    """The rigid base←camera transform `value`, its translation in metres (else ConfigError)."""
+    try:
+        T = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        T = np.zeros(0)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        raise ConfigError(f"{key} must be a 4×4 matrix of finite numbers")
+    R = T[:3, :3]
+    if (not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            or np.linalg.det(R) < 0):
+        raise ConfigError(f"{key} must be a rigid transform: a rotation (orthonormal, "
+                          "det +1), a translation, last row 0 0 0 1")
+    t = float(np.linalg.norm(T[:3, 3]))
+    if t > MAX_TRANSLATION_M:
+        hint = (f" (it looks like millimetres: {t / 1000:.3g} m if so)"
+                if t / 1000 <= MAX_TRANSLATION_M else "")
+        raise ConfigError(f"{key}: translation {t:.4g} m must be in [0, {MAX_TRANSLATION_M:g}] m"
+                          + hint)
+    return T
 
 
 def _validate(cfg: Config) -> None:
-    for (section, key), (lo, hi, closed) in _RANGES.items():
-        value = getattr(getattr(cfg, section), key)
-        if not ((lo <= value if closed else lo < value) and value <= hi):
-            low = f"[{lo:g}" if closed else f"({lo:g}"
-            raise ConfigError(f"{section}.{key} = {value!r}: must be in {low}, {hi:g}]")
+    for f in dataclasses.fields(cfg):
+        if f.name != "robot":
+            check_ranges(getattr(cfg, f.name), f.name)
+    check_robot(cfg.robot)
     cam = cfg.camera
     if cam.intrinsics and (len(cam.intrinsics) != 4 or min(cam.intrinsics[:2]) <= 0
-                           or len(cam.intrinsics_size) != 2 or min(cam.intrinsics_size) < 1):
+                           or len(cam.intrinsics_size) != 2):
         raise ConfigError("camera.intrinsics wants [fx, fy, cx, cy] (fx, fy > 0) and "
                           "camera.intrinsics_size [width, height]")
     if cam.distortion and len(cam.distortion) != 5:
         raise ConfigError("camera.distortion wants [k1, k2, p1, p2, k3]")
-    T = np.asarray(cfg.calibration.T_base_camera, dtype=float)
-    if T.shape != (4, 4):
-        raise ConfigError("calibration.T_base_camera must be a 4×4 matrix")
-    R = T[:3, :3]
-    if (not np.allclose(T[3], [0, 0, 0, 1]) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6)
-            or np.linalg.det(R) < 0):
-        raise ConfigError("calibration.T_base_camera must be a rigid transform: a rotation "
-                          "(orthonormal, det +1), a translation, last row 0 0 0 1")
+    check_transform(cfg.calibration.T_base_camera, "calibration.T_base_camera")
     if cfg.skills.n_samples < cfg.skills.min_samples:
         raise ConfigError("skills.n_samples must be at least skills.min_samples")
-    if not 1 <= cfg.tracking.max_num_hands <= 4:
-        raise ConfigError("tracking.max_num_hands must be 1..4")
-    if cfg.kalman.reinit_frames < 1:
-        raise ConfigError("kalman.reinit_frames must be at least 1")
-    if not 0.0 < cfg.segmentation.prominence_frac <= 1.0:
-        raise ConfigError("segmentation.prominence_frac must be in (0, 1]")
-    if cfg.segmentation.min_samples < 3:
-        raise ConfigError("segmentation.min_samples must be at least 3 (move and position "
-                          "share the split sample)")
+    if cfg.voice.language not in cfg.voice.keywords:
+        raise ConfigError(f"voice.language = {cfg.voice.language!r}: no keywords for it in "
+                          f"voice.keywords (valid: {', '.join(sorted(cfg.voice.keywords))})")
+    if cfg.zenoh.retry_max_ms < cfg.zenoh.retry_init_ms:
+        raise ConfigError("zenoh.retry_max_ms must be at least zenoh.retry_init_ms")
 
 
 def load_config(path: str | os.PathLike[str] | None = None) -> Config:

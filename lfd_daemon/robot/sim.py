@@ -11,7 +11,7 @@ import math
 import mujoco
 import numpy as np
 
-from lfd_daemon.config import RobotConfig
+from lfd_daemon.config import RobotConfig, check_robot
 from lfd_daemon.errors import ConfigError
 from lfd_daemon.messages import RobotState, Target, TargetKind
 from lfd_daemon.robot.impedance import ImpedanceController
@@ -260,42 +260,10 @@ class PandaSim:
         return self.d.qpos[o : o + 3].copy()
 
 
-_POSITIVE = (
-    "stiffness_trans_npm", "stiffness_rot_nmprad", "max_task_inertia", "singular_inertia",
-    "torque_rate_nm_per_s", "max_error_trans_m", "max_error_rot_rad", "max_speed_mps",
-    "max_accel_mps2", "max_jerk_mps3", "max_angular_speed_radps", "max_target_speed_mps",
-    "deadman_s", "max_target_age_s", "target_period_s", "gripper_speed_mps",
-    "gripper_max_width_m",
-)
-_NON_NEGATIVE = (
-    "nullspace_stiffness_nmprad", "joint_limit_margin_rad", "joint_limit_stiffness_nmprad",
-    "joint_limit_damping_nmsprad", "max_feedforward_force_n", "max_feedforward_torque_nm",
-    "workspace_reject_m",
-)
-
-
 def check_config(cfg: RobotConfig, idx: PandaIndex) -> None:
-    """ConfigError for a [robot] section the loop cannot run safely with."""
-    for name in _POSITIVE:
-        if not getattr(cfg, name) > 0:
-            raise ConfigError(f"robot.{name} = {getattr(cfg, name)!r}: must be positive")
-    for name in _NON_NEGATIVE:
-        if not getattr(cfg, name) >= 0:
-            raise ConfigError(f"robot.{name} = {getattr(cfg, name)!r}: must not be negative")
-    if not 0.0 < cfg.brake_accel_fraction <= 1.0:
-        raise ConfigError("robot.brake_accel_fraction must be in (0, 1]")
-    if cfg.lambda_refresh_steps < 1:
-        raise ConfigError("robot.lambda_refresh_steps must be at least 1")
-    lo, hi = np.asarray(cfg.workspace_min_m), np.asarray(cfg.workspace_max_m)
-    if not np.all(lo < hi):
-        raise ConfigError(
-            f"robot.workspace_min_m {lo.tolist()} must be below workspace_max_m {hi.tolist()}"
-            " on every axis"
-        )
+    """ConfigError for a [robot] section the loop cannot run safely with: its ranges (also
+    for a config built in code, not loaded) and the model's joint limits."""
+    check_robot(cfg)
     q = np.asarray(cfg.home_q, dtype=float)
-    if q.shape != (7,) or np.any(q < idx.q_min) or np.any(q > idx.q_max):
+    if np.any(q < idx.q_min) or np.any(q > idx.q_max):
         raise ConfigError(f"robot.home_q {q.tolist()}: 7 angles within the joint limits")
-    if cfg.gripper_max_width_m > 0.08:
-        raise ConfigError("robot.gripper_max_width_m: the Franka Hand opens 0.08 m at most")
-    if abs(float(np.linalg.norm(cfg.gripper_down_quat_wxyz)) - 1.0) > 1e-3:
-        raise ConfigError("robot.gripper_down_quat_wxyz must be a unit quaternion (w, x, y, z)")

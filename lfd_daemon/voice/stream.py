@@ -72,7 +72,6 @@ def make_spotter(vc: VoiceConfig, engine: str | None = None, vosk_model: object 
                  ) -> KeywordSpotter:
     """The configured audio engine, loaded and checked (model, vocabulary, dictionary);
     `vosk_model` reuses an already loaded `vosk.Model`."""
-    _check(vc)
     kws = keyword_set(vc)
     engine = engine or engine_name(vc)
     if engine == "vosk":
@@ -88,21 +87,6 @@ def make_spotter(vc: VoiceConfig, engine: str | None = None, vosk_model: object 
                                    vc.pocketsphinx_pronunciations,
                                    vc.pocketsphinx_min_duration_s, vc.pocketsphinx_min_prob)
     raise ConfigError(f"voice engine {engine!r}: valid are vosk, pocketsphinx")
-
-
-def _check(vc: VoiceConfig) -> None:
-    if vc.debounce_s < 0:
-        raise ConfigError("voice.debounce_s must be ≥ 0")
-    if not 0.005 <= vc.chunk_s <= 2.0:
-        raise ConfigError("voice.chunk_s must be in [0.005, 2] s")
-    if vc.vosk_partial_hold_s < 0:
-        raise ConfigError("voice.vosk_partial_hold_s must be ≥ 0")
-    if vc.mic_queue < 1:
-        raise ConfigError("voice.mic_queue must be at least 1")
-    bad = [k for k, t in vc.pocketsphinx_thresholds.items() if not 0.0 <= t <= 1.0]
-    if bad:
-        raise ConfigError(f"voice.pocketsphinx_thresholds: {', '.join(bad)} must be in [0, 1] "
-                          "(0 = off)")
 
 
 def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
@@ -180,7 +164,6 @@ def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = N
     of emission); a microphone's stream ends at `close()`.
     """
     vc = cfg.voice
-    _check(vc)
     if spec is None:
         if vc.engine == "transcript" or bundle_audio_path is None:
             if bundle_transcript_path is not None:

@@ -58,3 +58,63 @@ def test_out_of_range_values_are_refused(tmp_path, toml, fragment):
     path.write_text(toml)
     with pytest.raises(ConfigError, match=fragment):
         load_config(path)
+
+
+@pytest.mark.parametrize("toml, message", [
+    ("[skills]\nn_samples = 100000000000\n",
+     "skills.n_samples = 100000000000: must be in [2, 10000]"),
+    ("[skills]\nn_weights = 10000000\n", "skills.n_weights = 10000000: must be in [2, 1000]"),
+    ("[skills]\ndt_s = 1e-12\n", "skills.dt_s = 1e-12: must be in [0.0001, 0.1]"),
+    ("[robot]\nmax_speed_mps = 5.0\n", "robot.max_speed_mps = 5.0: must be in (0, 1.7]"),
+    ("[robot]\nworkspace_max_m = [0.6, 0.35, 50.0]\n", "robot.workspace_max_m = (0.6, 0.35, 50.0)"),
+    ("[camera]\nwidth = 100000\n", "camera.width = 100000: must be in [1, 16384]"),
+    ("[synth]\ncycles = 1000000\n", "synth.cycles = 1000000: must be in [1, 100]"),
+    ("[kalman]\npx_std_m = 0\n", "kalman.px_std_m = 0.0: must be in (0, 1]"),
+    ("[zenoh]\nstate_hz = 1e9\n", "zenoh.state_hz = 1000000000.0: must be in (0, 1000]"),
+    ("[voice]\nchunk_s = 100\n", "voice.chunk_s = 100.0: must be in [0.005, 2]"),
+])
+def test_every_number_has_a_physical_range(tmp_path, toml, message) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(toml)
+    with pytest.raises(ConfigError) as e:
+        load_config(path)
+    assert message in str(e.value)
+
+
+def test_every_numeric_setting_carries_its_range_as_field_metadata() -> None:
+    import dataclasses
+    import typing
+
+    from lfd_daemon.config import Config
+
+    cfg = Config()
+    for section in dataclasses.fields(Config):
+        hints = typing.get_type_hints(type(getattr(cfg, section.name)))
+        for f in dataclasses.fields(getattr(cfg, section.name)):
+            numeric = any(t in (int, float) for t in (hints[f.name], *typing.get_args(
+                hints[f.name]))) or "float" in str(hints[f.name])
+            if numeric and f"{section.name}.{f.name}" != "calibration.T_base_camera":  # own check
+                assert "range" in f.metadata, f"{section.name}.{f.name} has no range"
+
+
+def test_a_translation_in_millimetres_is_refused_with_a_hint(tmp_path) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text("[calibration]\nT_base_camera = [[0.0, 0.0, 1.0, -150.0], [-1.0, 0.0, 0.0, "
+                    "0.0], [0.0, -1.0, 0.0, 300.0], [0.0, 0.0, 0.0, 1.0]]\n")
+    with pytest.raises(ConfigError) as e:
+        load_config(path)
+    assert "calibration.T_base_camera: translation 335.4 m must be in [0, 5] m" in str(e.value)
+    assert "looks like millimetres: 0.335 m" in str(e.value)
+
+
+def test_an_out_of_range_setting_is_one_line_and_exit_2(tmp_path, capsys) -> None:
+    from lfd_daemon.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[skills]\nn_samples = 100000000000\n")
+    rc = main(["process", "--source", "nothing.mp4", "--out", str(tmp_path / "o"),
+               "--config", str(bad)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0] == ("lfd-daemon: error: skills.n_samples = 100000000000: must be in "
+                      "[2, 10000]")

@@ -250,11 +250,11 @@ def test_reset_places_the_object_and_rejects_nonsense() -> None:
 @pytest.mark.parametrize(
     ("fields", "reason"),
     [
-        (dict(max_accel_mps2=0.0), "max_accel_mps2 = 0.0: must be positive"),
-        (dict(joint_limit_margin_rad=-0.1), "must not be negative"),
+        (dict(max_accel_mps2=0.0), "robot.max_accel_mps2 = 0.0: must be in (0, 13]"),
+        (dict(joint_limit_margin_rad=-0.1), "robot.joint_limit_margin_rad = -0.1: must be in [0,"),
         (dict(workspace_min_m=(0.3, 0.4, 0.015)), "must be below workspace_max_m"),
         (dict(home_q=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)), "within the joint limits"),
-        (dict(gripper_max_width_m=0.1), "0.08 m at most"),
+        (dict(gripper_max_width_m=0.1), "robot.gripper_max_width_m = 0.1: must be in (0, 0.08]"),
         (dict(workspace_min_m=(0.4, -0.35, 0.015)), "home pose's TCP"),
     ],
 )

@@ -7,7 +7,7 @@ import logging
 
 import pytest
 
-from lfd_daemon.config import Config, VoiceConfig
+from lfd_daemon.config import Config, VoiceConfig, config_from_dict
 from lfd_daemon.errors import ConfigError, DeviceError, InputError
 from lfd_daemon.voice.stream import engine_name, open_voice, parse_spec
 
@@ -50,15 +50,23 @@ def test_auto_engine_is_logged(caplog) -> None:
 
 
 @pytest.mark.parametrize("kw, msg", [
-    ({"debounce_s": -1.0}, "debounce_s"), ({"chunk_s": 0.0}, "chunk_s"),
-    ({"language": "fr"}, "no keywords for language 'fr'"),
-    ({"pocketsphinx_thresholds": {"grasp": 2.0}}, "must be in"),
+    ({"debounce_s": -1.0}, "voice.debounce_s = -1.0: must be in"),
+    ({"chunk_s": 0.0}, "voice.chunk_s = 0.0: must be in"),
+    ({"mic_queue": 0}, "voice.mic_queue = 0: must be in"),
+    ({"language": "fr"}, "voice.language = 'fr': no keywords for it"),
+    ({"pocketsphinx_thresholds": {"grasp": 2.0}}, "voice.pocketsphinx_thresholds = .*: must be in"),
 ])
-def test_config_errors(tmp_path, kw, msg) -> None:
+def test_config_errors_are_found_when_the_config_loads(kw, msg) -> None:
+    """Before any device or model opens (they used to be found by open_voice, after the camera)."""
+    with pytest.raises(ConfigError, match=msg):
+        config_from_dict({"voice": kw})
+
+
+def test_a_language_without_keywords_is_refused_by_open_voice_too(tmp_path) -> None:
     wav = tmp_path / "a.wav"
     wav.write_bytes(b"")
-    with pytest.raises(ConfigError, match=msg):
-        open_voice(str(wav), _cfg(**kw))
+    with pytest.raises(ConfigError, match="no keywords for language 'fr'"):
+        open_voice(str(wav), _cfg(language="fr"))
 
 
 def test_missing_vosk_model_names_path_and_remedy(tmp_path) -> None:
