@@ -388,6 +388,15 @@ def _out_of_range(key: str, value: Any, rng: tuple[float, float, bool]) -> Confi
     return None
 
 
+def field_range_error(cls: type, name: str, value: Any, key: str) -> ConfigError | None:
+    """The error for `value` outside the range of field `name` of config class `cls` (None
+    when inside, or when the field has no range): for numbers read from other files."""
+    for f in dataclasses.fields(cls):
+        if f.name == name and "range" in f.metadata:
+            return _out_of_range(key, value, f.metadata["range"])
+    return None
+
+
 def check_ranges(section: Any, prefix: str) -> None:
     """ConfigError for the first field of a config section outside its metadata range."""
     for f in dataclasses.fields(section):

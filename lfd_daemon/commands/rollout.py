@@ -27,14 +27,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def parse_xyz(name: str, text: str) -> tuple[float, float, float]:
-    """`--NAME X,Y,Z` as three finite numbers (also used by `execute`)."""
+MAX_POSITION_M = 10.0  # a position in the robot's base frame (also in skills.json)
+MAX_SPEED_MPS = 10.0
+
+
+def parse_xyz(name: str, text: str, limit: float = MAX_POSITION_M,
+              unit: str = "m") -> tuple[float, float, float]:
+    """`--NAME X,Y,Z` as three finite numbers within ±limit (also used by `execute`)."""
     try:
         v = tuple(float(x) for x in text.split(","))
     except ValueError:
         raise InputError(f"--{name} {text!r}: expected three numbers X,Y,Z") from None
     if len(v) != 3 or not all(math.isfinite(x) for x in v):
         raise InputError(f"--{name} {text!r}: expected three finite numbers X,Y,Z")
+    if max(abs(x) for x in v) > limit:
+        raise InputError(f"--{name} {text!r}: each of X,Y,Z must be in "
+                         f"[-{limit:g}, {limit:g}] {unit}")
     return v  # type: ignore[return-value]
 
 
@@ -49,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     start = parse_xyz("start", args.start)
     goal = parse_xyz("goal", args.goal)
     goal_velocity = None if args.goal_velocity is None else parse_xyz(
-        "goal-velocity", args.goal_velocity)
+        "goal-velocity", args.goal_velocity, MAX_SPEED_MPS, "m/s")
     duration = None
     if args.duration is not None:
         try:
@@ -66,8 +74,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: not a file in an existing directory")
     task = TaskModel.load(args.skills)
     ro = task.skills[args.skill].rollout(start, goal, duration, None, goal_velocity)
+    rows = np.column_stack([ro.t_s, ro.pos, ro.vel])
+    if not np.all(np.isfinite(rows)):  # never a CSV of NaN with exit 0
+        raise InputError(f"rollout of {args.skill!r} from {args.skills} is not finite; "
+                         "nothing written")
     buf = io.BytesIO()
-    np.savetxt(buf, np.column_stack([ro.t_s, ro.pos, ro.vel]), delimiter=",",
+    np.savetxt(buf, rows, delimiter=",",
                header=CSV_HEADER, comments="", fmt="%.17g")
     atomic_write(out, lambda f: f.write(buf.getvalue()))
     return 0

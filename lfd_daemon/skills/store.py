@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from lfd_daemon.errors import InputError
+from lfd_daemon.config import SkillsConfig, check_transform, field_range_error
+from lfd_daemon.errors import ConfigError, InputError
 from lfd_daemon.files import atomic_write, atomic_write_text
-from lfd_daemon.skills._learn import DmpParams, Statistics
+from lfd_daemon.skills._learn import DmpParams, Statistics, ridge_weights
 from lfd_daemon.skills._resample import Demo
 from lfd_daemon.skills.skill import DemoRecord
 from lfd_daemon.skills.task import GRIPPER_SKILLS, Demonstration, TaskModel
@@ -107,8 +108,18 @@ def load_task(path: str | os.PathLike[str]) -> TaskModel:
         return _task_from_dict(data, path.parent)
     except InputError:
         raise
+    except ConfigError as e:  # a number outside its physical range
+        raise InputError(f"skills file {path}: {e}") from None
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
         raise InputError(f"skills file {path} is malformed: {type(e).__name__}: {e}") from None
+
+
+# physical ranges of what a skills file holds beyond the [skills] settings
+MAX_POSITION_M = 10.0  # |start|, |goal| in the base frame
+MAX_SPEED_MPS = 10.0  # |start_velocity|, |goal_velocity|
+MAX_DEMO_DURATION_S = 120.0  # one segment; a rollout of it at dt_s ≥ 1e-4 is ≤ 1.2 M steps
+MAX_COUNT = 100_000  # demonstrations absorbed by one skill
+MAX_FORCE = 1e6  # |target forcing term| per sample in the canonical frame, bounds |b|
 
 
 def _params(d: dict[str, Any]) -> DmpParams:
@@ -119,11 +130,49 @@ def _params(d: dict[str, Any]) -> DmpParams:
             raise ValueError(f"dmp.{f.name} = {v!r} is not a finite number")
         if f.type in (int, "int") and not isinstance(v, int):
             raise ValueError(f"dmp.{f.name} = {v!r} is not an integer")
-    if params.n_weights < 2 or params.n_samples < 2 or params.dt_s <= 0.0 or params.ridge < 0.0:
-        raise ValueError("dmp: need n_weights >= 2, n_samples >= 2, dt_s > 0, ridge >= 0")
+        err = field_range_error(SkillsConfig, f.name, v, f"dmp.{f.name}")
+        if err is not None:  # the same ranges as the [skills] settings they came from
+            raise err
     if not (0.0 < params.final_phase < 1.0 and 0.0 < params.overlap < 1.0):
         raise ValueError("dmp: final_phase and overlap must be in (0, 1)")
     return params
+
+
+def _bounded(x: Any, shape: tuple[int, ...], what: str, limit: float, unit: str) -> np.ndarray:
+    a = _finite(x, shape, what)
+    if np.any(np.abs(a) > limit):
+        raise ConfigError(f"{what} = {float(np.abs(a).max()):.4g} {unit}: must be in "
+                          f"[-{limit:g}, {limit:g}] {unit}".replace("  ", " "))
+    return a
+
+
+def _count(x: Any, what: str) -> int:
+    if isinstance(x, bool) or not isinstance(x, int) or not 0 <= x <= MAX_COUNT:
+        raise ConfigError(f"{what} = {x!r}: must be an integer in [0, {MAX_COUNT}]")
+    return x
+
+
+def _statistics(A: np.ndarray, b: np.ndarray, count: int, params: DmpParams,
+                name: str) -> Statistics:
+    """Sums of Phi^T Phi and Phi^T F: Phi's entries are in [0, 1], so |A| ≤ n_samples · count;
+    A is symmetric; and the ridge solve must give finite weights."""
+    n = params.n_samples * max(count, 1)
+    if np.any(np.abs(A) > n) or not np.allclose(A, A.T, rtol=1e-9, atol=1e-9 * n):
+        raise ConfigError(f"{name}.statistics.A: not a sum of {count} demonstrations' "
+                          f"Phi^T Phi (symmetric, entries in [0, {n}])")
+    if np.any(np.abs(b) > MAX_FORCE * n):
+        raise ConfigError(f"{name}.statistics.b: entries must be in "
+                          f"[-{MAX_FORCE * n:g}, {MAX_FORCE * n:g}]")
+    stats = Statistics(A, b, count)
+    if count:
+        try:
+            w = ridge_weights(stats, params.ridge)
+        except np.linalg.LinAlgError:
+            w = np.full(1, np.nan)
+        if not np.all(np.isfinite(w)):
+            raise ConfigError(f"{name}.statistics: singular, no finite weights with ridge "
+                              f"{params.ridge:g}")
+    return stats
 
 
 def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
@@ -135,31 +184,38 @@ def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
     params = _params(data["dmp"])
-    T = _finite(data["T_base_camera"], (4, 4), "T_base_camera")
+    T = check_transform(data["T_base_camera"], "T_base_camera")
     limits = data["segment_limits"]
-    task = TaskModel(params, T, float(limits["min_duration_s"]), int(limits["min_samples"]))
+    min_duration_s, min_samples = float(limits["min_duration_s"]), int(limits["min_samples"])
+    for key, value in (("min_duration_s", min_duration_s), ("min_samples", min_samples)):
+        err = field_range_error(SkillsConfig, key, value, f"segment_limits.{key}")
+        if err is not None:
+            raise err
+    task = TaskModel(params, T, min_duration_s, min_samples)
     nw = params.n_weights
     for name, entry in data["skills"].items():
         if name in GRIPPER_SKILLS:
-            task.gripper_counts[name] = int(entry["count"])
+            task.gripper_counts[name] = _count(entry["count"], f"{name}.count")
             continue
         if name not in task.skills:
             raise ValueError(f"unknown skill {name!r}")
         A = _finite(entry["statistics"]["A"], (nw, nw), f"{name}.statistics.A")
         b = _finite(entry["statistics"]["b"], (nw, 3), f"{name}.statistics.b")
         records = [
-            DemoRecord(int(r["demo"]), _finite(r["start"], (3,), f"{name}.start"),
-                       _finite(r["goal"], (3,), f"{name}.goal"),
-                       _finite(r["start_velocity"], (3,), f"{name}.start_velocity"),
-                       _finite(r["goal_velocity"], (3,), f"{name}.goal_velocity"),
-                       float(r["duration_s"]))
+            DemoRecord(int(r["demo"]),
+                       _bounded(r["start"], (3,), f"{name}.start", MAX_POSITION_M, "m"),
+                       _bounded(r["goal"], (3,), f"{name}.goal", MAX_POSITION_M, "m"),
+                       _bounded(r["start_velocity"], (3,), f"{name}.start_velocity",
+                                MAX_SPEED_MPS, "m/s"),
+                       _bounded(r["goal_velocity"], (3,), f"{name}.goal_velocity",
+                                MAX_SPEED_MPS, "m/s"),
+                       _duration(r["duration_s"], f"{name}.duration_s"))
             for r in entry["demos"]
         ]
-        if int(entry["count"]) != len(records) or any(
-                not r.duration_s > 0.0 for r in records):
+        if _count(entry["count"], f"{name}.count") != len(records):
             raise ValueError(f"{name}: count {entry['count']!r} does not match its "
-                             f"{len(records)} demonstrations, or a duration is not positive")
-        task.skills[name].set_state(Statistics(A, b, len(records)), records)
+                             f"{len(records)} demonstrations")
+        task.skills[name].set_state(_statistics(A, b, len(records), params, name), records)
     for d in data["demonstrations"]:
         index = int(d["index"])
         if d["file"] != _demo_name(index):
@@ -167,6 +223,13 @@ def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
                              f"expected {_demo_name(index)!r}")
         task.demos.append(_load_demo(folder / d["file"], index, int(d["cycle"])))
     return task
+
+
+def _duration(x: Any, what: str) -> float:
+    d = float(x)
+    if not 0.0 < d <= MAX_DEMO_DURATION_S:  # also NaN
+        raise ConfigError(f"{what} = {x!r}: must be in (0, {MAX_DEMO_DURATION_S:g}] s")
+    return d
 
 
 def _load_demo(path: Path, index: int, cycle: int) -> Demonstration:

@@ -132,6 +132,8 @@ def _args(skills, out, **over):
     ({"--start": "a,b,c"}, "expected three numbers"),
     ({"--goal": "nan,0,0"}, "three finite numbers"),
     ({"--goal": "1,2,inf"}, "three finite numbers"),
+    ({"--goal": "1e300,0,0"}, "--goal '1e300,0,0': each of X,Y,Z must be in [-10, 10] m"),
+    ({"--start": "20,0,0"}, "--start '20,0,0': each of X,Y,Z must be in [-10, 10] m"),
     ({"--goal-velocity": "1,2"}, "--goal-velocity"),
     ({"--skill": "grasp"}, "valid are reach, move, position"),
     ({"--skill": "wave"}, "--skill 'wave'"),
@@ -145,6 +147,33 @@ def _args(skills, out, **over):
 ])
 def test_bad_arguments(skills, tmp_path, capsys, over, fragment):
     _one_line_error(capsys, _args(skills, tmp_path / "o.csv", **over), fragment)
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_a_huge_duration_in_the_skills_file_exits_2(skills, tmp_path, capsys):
+    """It made rollout allocate ~24 GB per array (1e9 s at 1 kHz) and die with a traceback."""
+    data = json.loads(skills.read_text())
+    data["skills"]["reach"]["demos"][0]["duration_s"] = 1e9
+    bad = tmp_path / "skills.json"
+    bad.write_text(json.dumps(data))
+    _one_line_error(capsys, _args(bad, tmp_path / "o.csv"),
+                    "reach.duration_s = 1000000000.0: must be in (0, 120] s")
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_a_rollout_that_is_not_finite_is_not_written(skills, tmp_path, capsys, monkeypatch):
+    """The guard before the CSV (the real rollouts above are finite)."""
+    from lfd_daemon.skills.skill import Skill
+
+    real = Skill.rollout
+
+    def nan_rollout(self, *a, **kw):
+        ro = real(self, *a, **kw)
+        ro.pos[len(ro.pos) // 2] = np.nan
+        return ro
+
+    monkeypatch.setattr(Skill, "rollout", nan_rollout)
+    _one_line_error(capsys, _args(skills, tmp_path / "o.csv"), "is not finite; nothing written")
     assert not (tmp_path / "o.csv").exists()
 
 

@@ -191,3 +191,36 @@ def test_learn_task_takes_the_config_section():
     assert len(task.demos[0].segments["reach"].t_s) == 120
     assert [n.kind for n in notices] == ["skill-updated", "skill-updated", "skill-rejected"]
     assert "position segment" in notices[2].message and "need at least 20" in notices[2].message
+
+
+def _scale(keys, factor):
+    def edit(d):
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = (np.asarray(d[keys[-1]]) * factor).tolist()
+    return edit
+
+
+@pytest.mark.parametrize(("edit", "fragment"), [
+    # each used to allocate GiB to TiB (or raise LinAlgError) in rollout/execute/process/run
+    (_set(["skills", "move", "demos", 0, "duration_s"], 1e9),
+     "move.duration_s = 1000000000.0: must be in (0, 120] s"),
+    (_set(["dmp", "dt_s"], 1e-12), "dmp.dt_s = 1e-12: must be in [0.0001, 0.1]"),
+    (_set(["dmp", "n_weights"], 10_000_000), "dmp.n_weights = 10000000: must be in [2, 1000]"),
+    (_set(["dmp", "n_samples"], 100_000_000_000), "dmp.n_samples = 100000000000: must be in"),
+    (_scale(["skills", "move", "statistics", "A"], 1e300), "move.statistics.A: not a sum"),
+    (_scale(["skills", "move", "statistics", "b"], 1e300), "move.statistics.b: entries must be"),
+    (lambda d: (_scale(["skills", "move", "statistics", "A"], 0.0)(d),
+                _set(["dmp", "ridge"], 0.0)(d)), "move.statistics: singular"),
+    (_set(["skills", "reach", "demos", 0, "goal"], [1e300, 0, 0]), "reach.goal = 1e+300 m"),
+    (_set(["skills", "grasp", "count"], 10**12), "grasp.count = 1000000000000: must be an"),
+    (_set(["segment_limits", "min_samples"], 10**9), "segment_limits.min_samples = 1000000000"),
+    (_set(["T_base_camera"], [[1, 0, 0, 150.0], [0, 1, 0, 0], [0, 0, 1, 300.0], [0, 0, 0, 1]]),
+     "looks like millimetres"),
+])
+def test_numbers_outside_their_physical_range_are_refused(tmp_path, edit, fragment):
+    path = _corrupt(tmp_path, edit)
+    with pytest.raises(InputError) as e:
+        TaskModel.load(path)
+    assert str(e.value).startswith(f"skills file {path}")
+    assert fragment in str(e.value)
