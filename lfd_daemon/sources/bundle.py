@@ -22,11 +22,14 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.messages import Frame, Intrinsics
 from lfd_daemon.sources.base import FrameSource, clip_depth
+from lfd_daemon.sources.imagesize import MAX_SIDE_PX
 
 FORMAT = "lfd-bundle"
 VERSION = 1
 COLOR, DEPTH, TIMESTAMPS = "color.mp4", "depth.mkv", "timestamps.csv"
 AUDIO, TRANSCRIPT, TRUTH, META = "audio.wav", "transcript.csv", "truth.json", "meta.json"
+MAX_FRAMES = 10_000_000  # ~93 hours at 30 fps
+MAX_FOCAL_PX = 100_000.0
 _DEPTH_PARAMS = [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0]
 
 
@@ -107,20 +110,31 @@ def read_meta(root: Path) -> dict[str, Any]:
         raise InputError(f"{path}: unsupported version {meta.get('version')!r} "
                          f"(this build reads {VERSION})")
 
-    def number(d: dict, key: str, where: str = "") -> float:
+    def number(d: dict, key: str, lo: float, hi: float, where: str = "",
+               open_lo: bool = True) -> float:
         v = d.get(key)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise InputError(f"{path}: '{where}{key}' must be a number, got {v!r}")
+        if not ((lo < v if open_lo else lo <= v) and v <= hi):
+            low = "(" if open_lo else "["
+            raise InputError(f"{path}: '{where}{key}' = {v!r} must be in {low}{lo:g}, {hi:g}]")
         return float(v)
 
-    for key in ("fps", "width", "height", "depth_scale"):
-        if number(meta, key) <= 0:
-            raise InputError(f"{path}: '{key}' must be positive")
+    number(meta, "fps", 0, 1000)
+    width = number(meta, "width", 0, MAX_SIDE_PX)
+    height = number(meta, "height", 0, MAX_SIDE_PX)
+    number(meta, "depth_scale", 0, 1)
+    if "frames" in meta:
+        number(meta, "frames", 0, MAX_FRAMES, open_lo=False)
     intr = meta.get("intrinsics")
     if not isinstance(intr, dict):
         raise InputError(f"{path}: 'intrinsics' must be an object with fx, fy, cx, cy")
-    for key in ("fx", "fy", "cx", "cy"):
-        number(intr, key, "intrinsics.")
+    # a focal length ≤ 0 mirrors or collapses every back-projection (147 mm median tip error
+    # at fx = -300, silently); the principal point within an image's size of the image
+    for key in ("fx", "fy"):
+        number(intr, key, 0, MAX_FOCAL_PX, "intrinsics.")
+    number(intr, "cx", -width, 2 * width, "intrinsics.", open_lo=False)
+    number(intr, "cy", -height, 2 * height, "intrinsics.", open_lo=False)
     dist = intr.get("dist", [0.0] * 5)
     if (not isinstance(dist, list) or len(dist) not in (4, 5, 8, 12, 14)
             or not all(isinstance(d, int | float) and not isinstance(d, bool)
@@ -128,7 +142,7 @@ def read_meta(root: Path) -> dict[str, Any]:
         raise InputError(f"{path}: 'intrinsics.dist' must be a list of 4, 5, 8, 12 or 14 "
                          f"finite numbers (OpenCV's order), got {dist!r}")
     if "audio_offset_s" in meta:
-        number(meta, "audio_offset_s")
+        number(meta, "audio_offset_s", -3600, 3600, open_lo=False)
     return meta
 
 
@@ -152,6 +166,15 @@ def read_sidecar_meta(path: Path) -> dict[str, Any]:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         raise InputError(f"{path}: 'audio_offset_s' must be a number, got {v!r}")
     return {**meta, "audio_offset_s": float(v)}
+
+
+def _count_rows(path: Path) -> int:
+    """Data rows of a CSV file with a header (lines, less the header and blank ones)."""
+    try:
+        with open(path, "rb") as f:
+            return max(0, sum(1 for line in f if line.strip()) - 1)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror})") from None
 
 
 class BundleSource(FrameSource):
@@ -188,6 +211,13 @@ class BundleSource(FrameSource):
                                           [cv2.CAP_PROP_CONVERT_RGB, 0])
             if not self.depth.isOpened():
                 raise InputError(f"{root / DEPTH}: not a readable 16-bit video")
+        # fewer stamps than frames would end the stream early, silently (30 rows, 97 frames)
+        rows = _count_rows(root / TIMESTAMPS)
+        in_video = int(self.color.get(cv2.CAP_PROP_FRAME_COUNT))
+        expected = max(self.n_frames or 0, in_video)
+        if rows < expected:
+            self.close()
+            raise InputError(f"{root / TIMESTAMPS}: {rows} rows for {expected} frames")
 
     def _stamps(self) -> Iterator[float]:
         path = self.root / TIMESTAMPS
@@ -210,6 +240,7 @@ class BundleSource(FrameSource):
     def frames(self) -> Iterator[Frame]:
         shape = (self.intrinsics.height, self.intrinsics.width)
         t0 = None
+        i = -1
         for i, t in enumerate(self._stamps()):
             ok, img = self.color.read()
             if not ok:
@@ -226,6 +257,9 @@ class BundleSource(FrameSource):
                 depth = clip_depth(raw.astype(np.float32) * self.depth_scale, self.max_depth_m)
             t0 = t if t0 is None else t0
             yield Frame(i, t - t0, img, "bgr", depth, self.intrinsics)
+        if self.color.grab():  # a frame count the container did not state
+            raise InputError(f"{self.root / TIMESTAMPS}: {i + 1} rows, but {COLOR} has more "
+                             "frames")
 
     def close(self) -> None:
         self.color.release()

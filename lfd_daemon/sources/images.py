@@ -12,6 +12,7 @@ from lfd_daemon.config import CameraConfig
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Frame, Intrinsics
 from lfd_daemon.sources.base import FrameSource, clip_depth, with_size
+from lfd_daemon.sources.imagesize import image_size, size_problem
 
 _IMAGE_SUFFIXES = {".jpg", ".jpeg", ".png"}
 
@@ -36,13 +37,26 @@ class ImageFolderSource(FrameSource):
         self.fps = fps or cam.fps
         self.max_depth_m = max_depth_m
         self.n_frames = len(self.rgb)
-        first = self._read(self.rgb[0])
+        first = self._read_color(self.rgb[0])
         h, w = first.shape[:2]
         self.intrinsics = with_size(intrinsics, w, h, cam)
 
     @staticmethod
-    def _read(path: Path) -> np.ndarray:
-        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    def _read(path: Path, flags: int = cv2.IMREAD_COLOR) -> np.ndarray | None:
+        """The decoded image, refused from its header first when it is too large."""
+        try:
+            with open(path, "rb") as f:
+                size = image_size(f)
+        except OSError as e:
+            raise InputError(f"{path}: cannot read ({e.strerror})") from None
+        problem = None if size is None else size_problem(*size)
+        if problem:
+            raise InputError(f"{path}: {problem}")
+        return cv2.imread(str(path), flags)
+
+    @classmethod
+    def _read_color(cls, path: Path) -> np.ndarray:
+        img = cls._read(path)
         if img is None:
             raise InputError(f"{path}: not a readable image")
         return img
@@ -51,14 +65,14 @@ class ImageFolderSource(FrameSource):
         path = self.depth.get(stem)
         if path is None:
             return None
-        raw = cv2.imread(str(path), cv2.IMREAD_ANYDEPTH)
+        raw = self._read(path, cv2.IMREAD_ANYDEPTH)
         if raw is None or raw.dtype != np.uint16 or raw.shape != shape:
             raise InputError(f"{path}: not a 16-bit depth image of size {shape[1]}x{shape[0]}")
         return clip_depth(raw.astype(np.float32) * 0.001, self.max_depth_m)
 
     def frames(self) -> Iterator[Frame]:
         for i, path in enumerate(self.rgb):
-            img = self._read(path)
+            img = self._read_color(path)
             if img.shape[:2] != (self.intrinsics.height, self.intrinsics.width):
                 raise InputError(f"{path}: size differs from the first image")
             depth = self._read_depth(path.stem, img.shape[:2]) if self.has_depth else None

@@ -165,3 +165,44 @@ def test_bad_hand_photo(tmp_path, capsys, photo):
                             "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "hand_photo")
     assert photo != "no_hand" or "no hand found" in err[0]
+
+
+@pytest.mark.parametrize(("key", "value", "fragment"), [
+    ("fx", -300.0, "'intrinsics.fx' = -300.0 must be in (0, 100000]"),  # 147 mm off, silently
+    ("fy", 0.0, "'intrinsics.fy' = 0.0 must be in (0, 100000]"),
+    ("cx", 1e9, "'intrinsics.cx' = 1000000000.0 must be in [-424, 848]"),
+])
+def test_bundle_with_impossible_intrinsics(tmp_path, capsys, key, value, fragment):
+    import json
+
+    bundle = _bundle(tmp_path)
+    meta = json.loads((bundle / "meta.json").read_text())
+    meta["intrinsics"][key] = value
+    (bundle / "meta.json").write_text(json.dumps(meta))
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, fragment)
+
+
+def test_bundle_with_fewer_timestamps_than_frames(tmp_path, capsys):
+    """It processed the first rows' frames and exited 0 (30 rows for 97 frames)."""
+    bundle = _bundle(tmp_path)
+    rows = (bundle / "timestamps.csv").read_text().splitlines()
+    (bundle / "timestamps.csv").write_text("\n".join(rows[:4]) + "\n")
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, f"timestamps.csv: 3 rows for {len(rows) - 1} frames")
+
+
+def test_a_huge_image_is_refused_from_its_header(tmp_path, capsys):
+    """16000×12000 decoded to ~0.6 GB (2 GB in the process); the header says so first: the
+    file here is only the PNG signature and IHDR of such an image, nothing to decode."""
+    import struct
+    import zlib
+
+    (tmp_path / "imgs" / "rgb").mkdir(parents=True)
+    ihdr = struct.pack(">IIBBBBB", 16000, 12000, 8, 2, 0, 0, 0)
+    png = (b"\x89PNG\r\n\x1a\n" + struct.pack(">I", 13) + b"IHDR" + ihdr
+           + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr)))
+    (tmp_path / "imgs" / "rgb" / "000.png").write_bytes(png)
+    rc, err = _run(capsys, ["process", "--source", f"images:{tmp_path / 'imgs'}",
+                            "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "000.png: 16000x12000 px is beyond the 8192 px a side")
