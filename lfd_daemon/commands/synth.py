@@ -51,6 +51,15 @@ def _positive(name: str, v: float | None) -> None:
         raise InputError(f"--{name} must be a positive number, got {v}")
 
 
+def _in_range(option: str, cls: type, name: str, value: float) -> None:
+    """An option that overrides a setting has the setting's range (no 100000x100000 frames)."""
+    from lfd_daemon.config import field_range_error
+
+    err = field_range_error(cls, name, value, option)
+    if err is not None:
+        raise InputError(str(err))
+
+
 def _outputs(outs: list[Path]) -> list[Path]:
     db3 = [o for o in outs if o.suffix == ".db3"]
     bundles = [o for o in outs if o.suffix != ".db3"]
@@ -66,7 +75,7 @@ def _outputs(outs: list[Path]) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lfd_daemon.config import load_config
+    from lfd_daemon.config import SynthConfig, TrackingConfig, load_config
     from lfd_daemon.synth.generate import SynthSpec, plan, write
 
     cfg = load_config(args.config)
@@ -81,6 +90,12 @@ def run(args: argparse.Namespace) -> int:
         over["fps"] = args.fps
     if args.size is not None:
         over["width"], over["height"] = _size(args.size)
+    for name, value in over.items():
+        option = {"distance_m": "--distance", "width": "--size width",
+                  "height": "--size height"}.get(name, f"--{name}")
+        _in_range(option, SynthConfig, name, value)
+    if args.hand_size is not None:
+        _in_range("--hand-size", TrackingConfig, "hand_size_m", args.hand_size)
     synth_cfg = dataclasses.replace(cfg.synth, **over)
     outs = _outputs(args.out)
     if not args.photo.is_file():
@@ -92,7 +107,11 @@ def run(args: argparse.Namespace) -> int:
         logging.getLogger("lfd-daemon.synth").warning(
             "%s: the index fingertip is hidden in this photo; the truth still follows its "
             "annotated landmark", args.photo.name)
-    files = write(syn, outs)
+    try:
+        files = write(syn, outs)
+    except OSError as e:  # a read-only or full file system: one line, naming the file
+        raise InputError(f"cannot write {e.filename or ', '.join(map(str, outs))}: "
+                         f"{e.strerror}") from None
     eps = syn.truth["episodes"]
     print(f"{len(syn.t)} frames ({syn.t[-1]:.1f} s, {synth_cfg.width}x{synth_cfg.height} @ "
           f"{synth_cfg.fps:g} fps), hand {hand * 100:.1f} cm from {args.photo.name}, seed "

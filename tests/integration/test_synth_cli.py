@@ -129,3 +129,21 @@ def test_truth_records_hand_size_intrinsics_and_the_tip_projection(made):
     assert np.abs(proj - truth.tip_px).max() < 0.01
     wrist_mcp = np.linalg.norm(truth.landmarks_xyz[:, 9] - truth.landmarks_xyz[:, 0], axis=1)
     assert wrist_mcp == pytest.approx(truth.hand_size_m, rel=0.05)  # the drawn hand's size
+
+
+def test_sizes_beyond_the_settings_ranges_and_unwritable_outputs_exit_2(shared, tmp_path,
+                                                                         capsys):
+    """Each was a traceback: --size 100000x100000 (a 30 GB frame), an --out it cannot create
+    (sysfs refuses like a read-only file system, also for root)."""
+    photo = str(shared / "photos" / PHOTO)
+    rc = main(["synth", "--photo", photo, "--out", str(tmp_path / "b"),
+               "--size", "100000x100000"])
+    _one_line_error(capsys, rc, "--size width = 100000: must be in [16, 4096]")
+    rc = main(["synth", "--photo", photo, "--out", str(tmp_path / "b"), "--cycles", "1000000"])
+    _one_line_error(capsys, rc, "--cycles = 1000000: must be in [1, 100]")
+    rc = main(["synth", "--photo", photo, "--out", str(tmp_path / "b"), "--hand-size", "5"])
+    _one_line_error(capsys, rc, "--hand-size = 5.0: must be in [0.03, 0.3]")
+    assert not (tmp_path / "b").exists()
+    rc = main(["synth", "--photo", photo, "--out", "/sys/lfd-daemon-synth-test",
+               "--duration", "0.2"])
+    _one_line_error(capsys, rc, "cannot write /sys/lfd-daemon-synth-test")
