@@ -63,11 +63,17 @@ def run(args: argparse.Namespace) -> int:
         from lfd_daemon.daemon.live import LiveRun, RunOptions
 
         opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth)
-        summary = LiveRun(cfg, opts, keys, stop).run(
-            on_started=lambda out: print(f"lfd-daemon run: session {out}", flush=True))
+        summary = LiveRun(cfg, opts, keys, stop).run(on_started=_started)
     print(figures_table(summary))
     print(f"ended by {summary['ended_by']}; run files → {summary['session']}")
     return 0
+
+
+def _started(out: object) -> None:
+    from lfd_daemon.sdnotify import notify_ready
+
+    print(f"lfd-daemon run: session {out}", flush=True)
+    notify_ready(f"session {out}")  # Type=notify: every resource is open, frames flow
 
 
 class StopSignals:

@@ -27,6 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lfd_daemon import sdnotify
     from lfd_daemon.config import load_config
     from lfd_daemon.robot.sim import PandaSim
     from lfd_daemon.transport.keys import Keys
@@ -51,9 +52,11 @@ def run(args: argparse.Namespace) -> int:
             )
             endpoints = " ".join(listen_endpoints(zcfg))
             print(f"lfd-daemon sim: ready on {endpoints} robot={keys.robot}", flush=True)
+            sdnotify.notify_ready(f"listening on {endpoints}, robot {keys.robot}")
             try:
-                node.run(stop.is_set)
+                node.run(stop.is_set, sdnotify.Watchdog().tick)
             finally:
+                sdnotify.notify_stopping()
                 node.close()
     return 0
 

@@ -32,6 +32,7 @@ from typing import Any, TextIO
 import numpy as np
 import rerun as rr
 
+from lfd_daemon import sdnotify
 from lfd_daemon.config import Config, expand
 from lfd_daemon.daemon.node import DaemonNode
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
@@ -190,7 +191,9 @@ class LiveRun:
 
     def _loop(self, perception: Perception) -> tuple[str, BaseException | None]:
         t_health = time.monotonic()
+        watchdog = sdnotify.Watchdog()  # systemd's WatchdogSec: pinged by this loop only
         while not self.stop.is_set():
+            watchdog.tick(time.monotonic())
             try:
                 item = perception.results.get(timeout=0.1)
             except queue.Empty:

@@ -93,8 +93,10 @@ class SimNode:
         self._health_pub = session.declare_publisher(keys.health("sim"))
         self._token = session.liveliness().declare_token(keys.health("sim"))
 
-    def run(self, stop: Callable[[], bool]) -> None:
-        """Step until `stop()`; paced to time.monotonic unless fast."""
+    def run(self, stop: Callable[[], bool],
+            tick: Callable[[float], None] | None = None) -> None:
+        """Step until `stop()`; paced to time.monotonic unless fast. `tick(now)` is called
+        every pass (the systemd watchdog: a stalled loop stops vouching for itself)."""
         sim = self.sim
         pacer = Pacer(sim.dt, time.monotonic(), batch=PACE_BATCH, max_batch=PACE_MAX_BATCH,
                       max_lag_s=PACE_MAX_LAG_S)
@@ -102,6 +104,8 @@ class SimNode:
         wall0 = health_wall = time.monotonic()
         health_steps = 0
         while not stop():
+            if tick is not None:
+                tick(time.monotonic())
             self._serve_commands()
             self._wake.clear()
             if self._drain():  # echo an accepted seq at once: latency is measured on it
