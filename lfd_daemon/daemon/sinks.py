@@ -1,14 +1,22 @@
 """Rerun sinks of a live session: `run.rrd` always, plus an optional live viewer.
 
 rerun-sdk 0.23.1 has no multi-sink call, so a file plus a viewer is two streams sharing one
-recording id, and every call goes to both (`Tee`). `serve` listens on all interfaces with
-no authentication: opt-in, with a warning.
+recording id, and every call goes to both (`Tee`). `serve[:HOST:PORT]` serves without
+authentication: opt-in, on loopback (127.0.0.1:9876) unless a host is named, with a warning
+for any other. The SDK's own `serve_grpc` binds all interfaces and takes no address, so the
+server is Rerun's own `rerun --serve-grpc --bind HOST` in a child process (it dies with this
+one) and the live stream connects to it.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ipaddress
 import logging
+import signal
+import subprocess
 import uuid
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +30,9 @@ from lfd_daemon.logging_rerun.logger import open_recording
 
 log = logging.getLogger(__name__)
 
-SINKS = ("save", "spawn", "connect[:URL]", "serve[:PORT]")
+SINKS = ("save", "spawn", "connect[:URL]", "serve[:[HOST:]PORT]")
+SERVE_HOST, SERVE_PORT = "127.0.0.1", 9876
+SERVER_MEMORY_LIMIT = "25%"  # what the server buffers for viewers that connect late
 
 
 @dataclass(frozen=True)
@@ -42,8 +52,14 @@ def parse_sink(spec: str | None) -> SinkSpec:
     if kind == "connect":
         return SinkSpec(kind, arg)
     if kind == "serve":
-        if arg and not (arg.isdigit() and 0 < int(arg) < 65536):
-            raise InputError(f"--rerun serve:PORT wants a port number, got {arg!r}")
+        host, _, port = arg.rpartition(":")
+        if arg and not (port.isdigit() and 0 < int(port) < 65536):
+            raise InputError(f"--rerun serve[:HOST:PORT] wants a port number, got {arg!r}")
+        try:
+            ipaddress.ip_address(host or SERVE_HOST)
+        except ValueError:
+            raise InputError(f"--rerun serve:HOST:PORT wants an IP address, got {host!r}"
+                             ) from None
         return SinkSpec(kind, arg)
     raise InputError(f"--rerun {spec!r}: expected one of {', '.join(SINKS)}")
 
@@ -77,8 +93,49 @@ def open_sinks(save_path: Path, spec: SinkSpec) -> Any:
     elif spec.kind == "connect":
         live.connect_grpc(spec.arg or None, default_blueprint=bp)
     else:
-        url = live.serve_grpc(grpc_port=int(spec.arg) if spec.arg else None,
-                              default_blueprint=bp)
-        log.warning("rerun: serving %s on all interfaces, without authentication: anyone who "
-                    "can reach this port can watch the camera", url)
+        host, _, port = spec.arg.rpartition(":")
+        host, port = host or SERVE_HOST, int(port or SERVE_PORT)
+        server = _serve(host, port)
+        url = f"rerun+http://{_url_host(host)}:{port}/proxy"
+        if ipaddress.ip_address(host).is_loopback:
+            log.info("rerun: serving %s on loopback", url)
+        else:
+            log.warning("rerun: serving %s without authentication: anyone who can reach it "
+                        "can watch the camera", url)
+        live.connect_grpc(url, default_blueprint=bp)
+        tee = Tee(rec, live)
+        weakref.finalize(tee, _stop, server)
+        return tee
     return Tee(rec, live)
+
+
+def _url_host(host: str) -> str:
+    return f"[{host}]" if ":" in host else host
+
+
+def _serve(host: str, port: int) -> subprocess.Popen[bytes]:
+    """`rerun --serve-grpc` bound to host:port, killed by the kernel if this process dies."""
+    import rerun_cli  # the viewer binary rerun-sdk ships (its `rerun` script is a wrapper)
+
+    rerun = Path(rerun_cli.__file__).parent / "rerun"
+    try:
+        return subprocess.Popen(
+            [str(rerun), "--serve-grpc", "--bind", host, "--port", str(port),
+             "--server-memory-limit", SERVER_MEMORY_LIMIT],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            preexec_fn=_die_with_parent)
+    except OSError as e:
+        raise InputError(f"--rerun serve: cannot start {rerun}: {e.strerror}") from None
+
+
+def _die_with_parent() -> None:
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+
+
+def _stop(server: subprocess.Popen[bytes]) -> None:
+    server.terminate()
+    try:
+        server.wait(5.0)
+    except subprocess.TimeoutExpired:
+        server.kill()

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
 
 from lfd_daemon.daemon.live import session_dir
 from lfd_daemon.daemon.sinks import SinkSpec, parse_sink
@@ -124,15 +125,60 @@ def test_session_dir_is_utc_stamped_and_unique(tmp_path):
     ("connect:rerun+http://127.0.0.1:9876/proxy",
      SinkSpec("connect", "rerun+http://127.0.0.1:9876/proxy")),
     ("serve", SinkSpec("serve")), ("serve:9877", SinkSpec("serve", "9877")),
+    ("serve:0.0.0.0:9877", SinkSpec("serve", "0.0.0.0:9877")),
+    ("serve:::1:9877", SinkSpec("serve", "::1:9877")),
 ])
 def test_sink_specs(spec, want):
     assert parse_sink(spec) == want
 
 
-@pytest.mark.parametrize("spec", ["file", "serve:0", "serve:abc", "spawn:1", ""])
+@pytest.mark.parametrize("spec", ["file", "serve:0", "serve:abc", "spawn:1", "",
+                                  "serve:localhost:9877", "serve:127.0.0.1:99999"])
 def test_bad_sink_specs(spec):
     with pytest.raises(InputError):
         parse_sink(spec)
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses (hex, as /proc/net/tcp{,6} has them) in LISTEN state on `port`."""
+    out = []
+    for name in ("tcp", "tcp6"):
+        for line in Path(f"/proc/net/{name}").read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A" and int(local.rsplit(":", 1)[1], 16) == port:
+                out.append(local.rsplit(":", 1)[0])
+    return out
+
+
+def test_serve_binds_loopback_by_default(tmp_path):
+    """`--rerun serve[:HOST:PORT]`: the server listens on 127.0.0.1 only (the SDK's own
+    serve_grpc binds every interface), the live stream connects to it, and the server goes
+    when the session's recording does."""
+    import gc
+    import socket
+
+    from lfd_daemon.daemon import sinks
+    from lfd_daemon.transport.sim_process import free_tcp_endpoint
+
+    port = int(free_tcp_endpoint().rsplit(":", 1)[1])
+    rec = sinks.open_sinks(tmp_path / "run.rrd", SinkSpec("serve", str(port)))
+    try:
+        deadline = time.monotonic() + 10.0
+        while not _listening(port) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _listening(port) == ["0100007F"]  # 127.0.0.1, nowhere else
+        rec.log("probe", rr.Points3D([[0.0, 0.0, 0.0]]))
+        rec.flush()
+        with socket.create_connection(("127.0.0.1", port), timeout=2.0):
+            pass
+    finally:
+        del rec
+        gc.collect()
+    deadline = time.monotonic() + 5.0
+    while _listening(port) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _listening(port)
+    assert (tmp_path / "run.rrd").stat().st_size > 0
 
 
 def _observations(n: int) -> Iterator[HandObservation]:
