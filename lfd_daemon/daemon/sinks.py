@@ -13,6 +13,7 @@ from __future__ import annotations
 import ctypes
 import ipaddress
 import logging
+import re
 import signal
 import subprocess
 import uuid
@@ -32,6 +33,7 @@ log = logging.getLogger(__name__)
 
 SINKS = ("save", "spawn", "connect[:URL]", "serve[:[HOST:]PORT]")
 SERVE_HOST, SERVE_PORT = "127.0.0.1", 9876
+_GRPC_URL = re.compile(r"rerun(\+https?)?://[^/\s]+/proxy")
 SERVER_MEMORY_LIMIT = "25%"  # what the server buffers for viewers that connect late
 
 
@@ -50,6 +52,9 @@ def parse_sink(spec: str | None) -> SinkSpec:
     if kind in ("save", "spawn") and not arg:
         return SinkSpec(kind)
     if kind == "connect":
+        if arg and not _GRPC_URL.fullmatch(arg):  # rerun raises a RuntimeError for these
+            raise InputError(f"--rerun connect:URL wants rerun+http://HOST:PORT/proxy, "
+                             f"got {arg!r}")
         return SinkSpec(kind, arg)
     if kind == "serve":
         host, _, port = arg.rpartition(":")
@@ -104,7 +109,7 @@ def open_sinks(save_path: Path, spec: SinkSpec) -> Any:
                         "can watch the camera", url)
         live.connect_grpc(url, default_blueprint=bp)
         tee = Tee(rec, live)
-        weakref.finalize(tee, _stop, server)
+        weakref.finalize(tee, _stop, server, live)
         return tee
     return Tee(rec, live)
 
@@ -133,7 +138,10 @@ def _die_with_parent() -> None:
     ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
-def _stop(server: subprocess.Popen[bytes]) -> None:
+def _stop(server: subprocess.Popen[bytes], live: rr.RecordingStream) -> None:
+    """The stream first (what it holds reaches the server), then the server."""
+    live.flush()
+    live.disconnect()
     server.terminate()
     try:
         server.wait(5.0)

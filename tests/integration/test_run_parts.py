@@ -133,10 +133,24 @@ def test_sink_specs(spec, want):
 
 
 @pytest.mark.parametrize("spec", ["file", "serve:0", "serve:abc", "spawn:1", "",
-                                  "serve:localhost:9877", "serve:127.0.0.1:99999"])
+                                  "serve:localhost:9877", "serve:127.0.0.1:99999",
+                                  "connect:notaurl", "connect:http://127.0.0.1:9876"])
 def test_bad_sink_specs(spec):
     with pytest.raises(InputError):
         parse_sink(spec)
+
+
+def test_a_bad_viewer_url_is_one_line_and_leaves_no_session(tmp_path, capsys, monkeypatch):
+    """It was a RuntimeError traceback from rerun, after the session directory was made."""
+    from lfd_daemon.cli import main
+
+    monkeypatch.setenv("LFD_RUNS_DIR", str(tmp_path / "runs"))
+    rc = main(["run", "--source", "recordings/synth_demo", "--rerun", "connect:notaurl"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1
+    assert err[0] == ("lfd-daemon: error: --rerun connect:URL wants "
+                      "rerun+http://HOST:PORT/proxy, got 'notaurl'")
+    assert not (tmp_path / "runs").exists()
 
 
 def _listening(port: int) -> list[str]:
