@@ -7,7 +7,7 @@ A flood is shed in the callback before anything else: beyond `TARGET_RATE_HZ` (a
 bucket, far above any sender's rate) a target is counted and dropped undecoded, and its
 receive thread pauses, so the flooding link pushes back on its sender (whose publisher then
 drops) instead of taking the GIL from the loop hundreds of thousands of times a second. The
-inbox is short: the loop judges at most a few targets per batch. An unthrottled flood from
+loop judges at most `DRAIN_MAX` targets per pass, so a pass stays short. An unthrottled flood from
 another process on loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of
 0.97-1.0 in every 1 s window; the 1024-deep inbox without shedding let it fall to 0.07-0.33.
 
@@ -34,9 +34,10 @@ from lfd_daemon.transport.codec import decode_target, encode_state
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.pacing import Pacer, TokenBucket
 
-INBOX_MAX = 16  # targets waiting for the loop; beyond it the oldest are dropped and counted
+INBOX_MAX = 512  # targets waiting for the loop; beyond it the oldest are dropped and counted
+DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, twice the bucket's)
 TARGET_RATE_HZ = 2000.0  # targets a second the callback passes on (senders: 30-100 Hz) ...
-TARGET_BURST = 50.0  # ... and at once; the rest are shed: counted, not decoded
+TARGET_BURST = 500.0  # ... and at once; the rest are shed: counted, not decoded
 SHED_PAUSE_S = 2e-3  # a shed target holds its link's receive thread this long (backpressure)
 FAST_BATCH = 10  # steps between inbox drains when free-running
 PACE_BATCH = 4  # paced: sleep until this many steps are due (a target wakes it at once)
@@ -177,12 +178,14 @@ class SimNode:
         self._wake.set()
 
     def _drain(self) -> bool:
-        """Submit what arrived, each stamped with its receive time on the sim clock: as old
-        as it is on the wall clock, so a target that waited out a stall is judged stale."""
+        """Submit what arrived (at most DRAIN_MAX a pass: a pass stays short under load),
+        each stamped with its receive time on the sim clock: as old as it is on the wall
+        clock, so a target that waited out a stall is judged stale."""
         with self._lock:
             if not self._inbox:
                 return False
-            batch, self._inbox = self._inbox, deque()
+            inbox = self._inbox
+            batch = [inbox.popleft() for _ in range(min(len(inbox), DRAIN_MAX))]
         now, t_sim = time.monotonic(), self.sim.t
         accepted = [self.sim.submit(target, t_sim - (now - t_recv)) for target, t_recv in batch]
         return any(accepted)
