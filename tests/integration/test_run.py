@@ -199,7 +199,9 @@ def test_sigterm_mid_run_leaves_flushed_files(tmp_path, figures):
     figures.record("run_sigterm_exit", time.monotonic() - t_sig, "s")
     assert rc == 0, err
     assert "Traceback" not in err
-    assert "without authentication" in err  # serve warns
+    assert "without authentication" not in err  # serve is on loopback: no warning
+    with pytest.raises(ConnectionRefusedError):  # and its server went with the daemon
+        socket.create_connection(("127.0.0.1", port), timeout=2.0).close()
     traj, summary = _check_files(out)
     assert summary["ended_by"] == "signal"
     assert "/world/camera/image/color" in _entities(out / "run.rrd")  # a complete recording
