@@ -26,6 +26,7 @@ from lfd_daemon.robot.safety import (
 )
 
 OBJECT_HALF_SIZE_M = 0.02
+OBJECT_REACH_MARGIN_M = 0.1  # an object may lie this far beyond the workspace's x, y
 MAX_TARGET_GAP_S = 0.1  # targets further apart start a new stream
 OFFSET_LEAK = 1e-3  # s per s: the sender-clock offset may grow this fast (drift, stalls)
 
@@ -99,6 +100,12 @@ class PandaSim:
             pos = np.append(pos, OBJECT_HALF_SIZE_M)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)):
             raise ValueError(f"object position must be 2 or 3 finite numbers, got {pos}")
+        lo = np.append(self.lo[:2] - OBJECT_REACH_MARGIN_M, OBJECT_HALF_SIZE_M)
+        hi = np.append(self.hi[:2] + OBJECT_REACH_MARGIN_M, self.hi[2])
+        if np.any(pos < lo) or np.any(pos > hi):  # e.g. 1e300: MuJoCo's state would blow up
+            raise ValueError(f"object position {pos.round(3).tolist()} m must be on the table "
+                             f"within {OBJECT_REACH_MARGIN_M:g} m of the workspace: "
+                             f"{lo.round(3).tolist()} .. {hi.round(3).tolist()}")
         o = idx.object_qpos
         d.qpos[o : o + 3] = pos
         d.qpos[o + 3 : o + 7] = (1.0, 0.0, 0.0, 0.0)

@@ -83,6 +83,8 @@ class SimNode:
         self.received = 0
         self.last_reject = ""
         self.states_sent = 0
+        self.commands_answered = 0  # loop thread only
+        self.commands_rejected = 0
         self._cmds = {
             verb: session.declare_queryable(keys.cmd(verb)) for verb in ("reset", "hold")
         }
@@ -219,8 +221,10 @@ class SimNode:
                 "object": np.asarray(self.sim.object_position()).tolist(),
             }
             query.reply(query.key_expr, json.dumps(reply))
+            self.commands_answered += 1
         except (LfdError, ValueError) as e:
             query.reply_err(json.dumps({"ok": False, "verb": verb, "error": str(e)}))
+            self.commands_rejected += 1
 
     def _publish_health(self, rtf: float, pacer: Pacer, uptime_s: float) -> None:
         s = self.state()
@@ -236,6 +240,8 @@ class SimNode:
             "accepted": s.accepted, "rejected": s.rejected, "rejected_codec": codec_rejected,
             "dropped": s.dropped, "inbox_dropped": self.inbox_dropped, "shed": shed,
             "last_seq": s.last_seq, "last_reject": last_reject,
+            "commands_answered": self.commands_answered,
+            "commands_rejected": self.commands_rejected,
         }
         self._health_pub.put(json.dumps(health))
 
