@@ -1,4 +1,5 @@
-"""Hostile input on the target key: 10,000 malformed payloads in under 10 s, valid ones too."""
+"""Hostile input on the target key: 10,000 malformed payloads (100,000 in the slow set) at
+1250 a second, valid ones too: every one rejected and counted, the arm unharmed."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
 from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
-N_BAD = 10_000
+RATE_HZ = 1250.0  # hostile payloads a second, below the sim's shedding rate (2000/s)
 DOWN = (0.0, 1.0, 0.0, 0.0)
 
 
@@ -52,12 +53,14 @@ def _hostile(rng: np.random.Generator, i: int) -> bytes:
     return kinds[i % len(kinds)]()
 
 
+@pytest.mark.parametrize("n_bad", [10_000, pytest.param(100_000, marks=[
+    pytest.mark.slow, pytest.mark.timeout(300)])])
 @pytest.mark.timeout(90)
-def test_flood_of_malformed_targets_is_counted_and_harmless(figures) -> None:
+def test_flood_of_malformed_targets_is_counted_and_harmless(n_bad: int, figures) -> None:
     rng = np.random.default_rng(6)
     cfg = RobotConfig()
     lo, hi = np.asarray(cfg.workspace_min_m), np.asarray(cfg.workspace_max_m)
-    payloads = [_hostile(rng, i) for i in range(N_BAD)]
+    payloads = [_hostile(rng, i) for i in range(n_bad)]
     n_codec = 0  # the codec rejects all but the ones only the robot can judge
     for p in payloads:
         try:
@@ -111,23 +114,23 @@ def test_flood_of_malformed_targets_is_counted_and_harmless(figures) -> None:
         t0 = time.monotonic()
         for i, p in enumerate(payloads):
             bad_pub.put(p)
-            # spread the flood over ~8 s (1250/s) so the sim's real-time factor is measured under it
-            ahead = t0 + (i + 1) * 8.0 / N_BAD - time.monotonic()
+            # spread the flood at RATE_HZ so the sim's real-time factor is measured under it
+            ahead = t0 + (i + 1) / RATE_HZ - time.monotonic()
             if ahead > 0:
                 time.sleep(ahead)
         flood_s = time.monotonic() - t0
         stop.set()
         sender.join(2.0)
-        figures.record("flood_duration", flood_s, "s", "<= 10")
-        figures.record("flood_rate", N_BAD / flood_s, "msg/s")
-        assert flood_s <= 10.0
+        figures.record("flood_duration", flood_s, "s", f"<= {1.25 * n_bad / RATE_HZ:g}")
+        figures.record("flood_rate", n_bad / flood_s, "msg/s")
+        assert flood_s <= 1.25 * n_bad / RATE_HZ
 
         final, _ = link.wait_for(
-            lambda s: s.rejected >= N_BAD and s.last_seq == sent_valid[0], timeout_s=5.0
+            lambda s: s.rejected >= n_bad and s.last_seq == sent_valid[0], timeout_s=5.0
         )
-        figures.record("rejected", final.rejected, "", f"== {N_BAD}")
+        figures.record("rejected", final.rejected, "", f"== {n_bad}")
         figures.record("valid_accepted", final.accepted, "", f"of {sent_valid[0]}")
-        assert final.rejected == N_BAD
+        assert final.rejected == n_bad
         assert final.accepted >= 0.95 * sent_valid[0]
         assert final.accepted + final.dropped <= sent_valid[0]
 
@@ -143,7 +146,7 @@ def test_flood_of_malformed_targets_is_counted_and_harmless(figures) -> None:
         figures.record("rtf_min_since_flood_start", min(since), "", ">= 0.95")
         assert min(since) >= 0.95
         deadline = time.monotonic() + 3.0
-        while health[-1]["rejected"] < N_BAD and time.monotonic() < deadline:
+        while health[-1]["rejected"] < n_bad and time.monotonic() < deadline:
             time.sleep(0.05)
         assert health[-1]["rejected_codec"] == n_codec  # the rest the robot's safety rejected
 
