@@ -4,12 +4,14 @@ Zenoh's threads decode and validate targets (a malformed one is counted and drop
 never raised) and append them to an inbox; commands arrive on a queryable channel. The loop
 thread drains both between batches of steps, so MuJoCo is only ever touched from one thread.
 A flood is shed in the callback before anything else: beyond `TARGET_RATE_HZ` (a token
-bucket, far above any sender's rate) a target is counted and dropped undecoded, and its
-receive thread pauses, so the flooding link pushes back on its sender (whose publisher then
-drops) instead of taking the GIL from the loop hundreds of thousands of times a second. The
-loop judges at most `DRAIN_MAX` targets per pass, so a pass stays short. An unthrottled flood from
-another process on loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of
-0.97-1.0 in every 1 s window; the 1024-deep inbox without shedding let it fall to 0.07-0.33.
+bucket, far above any sender's rate) a target is counted and dropped undecoded, and the
+callback pauses: zenoh-python's callback thread sits behind a bounded channel, so the
+transport pushes back on the sender (whose publisher then drops) instead of taking the GIL
+from the loop hundreds of thousands of times a second. The loop judges at most `DRAIN_MAX`
+targets per pass, so a pass stays short. An unthrottled flood from another process on
+loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of 0.97-1.0 in every
+1 s window (on a machine that leaves the sim a core); the 1024-deep inbox without shedding
+let it fall to 0.07-0.33.
 
 Startup: queryables, subscriber, publishers, liveliness token, then the readiness line.
 Shutdown (reverse): stop taking targets, hold, publish a last state, drop the token, close.
@@ -38,7 +40,7 @@ INBOX_MAX = 512  # targets waiting for the loop; beyond it the oldest are droppe
 DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, twice the bucket's)
 TARGET_RATE_HZ = 2000.0  # targets a second the callback passes on (senders: 30-100 Hz) ...
 TARGET_BURST = 500.0  # ... and at once; the rest are shed: counted, not decoded
-SHED_PAUSE_S = 2e-3  # a shed target holds its link's receive thread this long (backpressure)
+SHED_PAUSE_S = 2e-3  # a shed target holds the callback thread this long (backpressure)
 FAST_BATCH = 10  # steps between inbox drains when free-running
 PACE_BATCH = 4  # paced: sleep until this many steps are due (a target wakes it at once)
 PACE_MAX_BATCH = 20  # behind the clock: catch up this many at a time, inbox drained between
@@ -162,7 +164,7 @@ class SimNode:
             if not passed:
                 self.shed += 1
         if not passed:
-            time.sleep(SHED_PAUSE_S)  # hold this link's receive thread: its sender slows down
+            time.sleep(SHED_PAUSE_S)  # hold the callback thread: the sender is pushed back
             return
         try:
             target = decode_target(sample.payload.to_bytes())
