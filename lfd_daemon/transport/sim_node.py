@@ -175,11 +175,13 @@ class SimNode:
             return
         with self._lock:
             self.received += 1
+            first = not self._inbox
             if len(self._inbox) >= INBOX_MAX:
                 self._inbox.popleft()
                 self.inbox_dropped += 1
             self._inbox.append((target, t_recv))
-        self._wake.set()
+        if first:  # the loop wakes for the first target since it drained, not for each one
+            self._wake.set()
 
     def _drain(self) -> bool:
         """Submit what arrived (at most DRAIN_MAX a pass: a pass stays short under load),
