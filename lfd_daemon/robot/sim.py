@@ -11,7 +11,7 @@ import math
 import mujoco
 import numpy as np
 
-from lfd_daemon.config import RobotConfig
+from lfd_daemon.config import RobotConfig, check_robot
 from lfd_daemon.errors import ConfigError
 from lfd_daemon.messages import RobotState, Target, TargetKind
 from lfd_daemon.robot.impedance import ImpedanceController
@@ -26,6 +26,7 @@ from lfd_daemon.robot.safety import (
 )
 
 OBJECT_HALF_SIZE_M = 0.02
+OBJECT_REACH_MARGIN_M = 0.1  # an object may lie this far beyond the workspace's x, y
 MAX_TARGET_GAP_S = 0.1  # targets further apart start a new stream
 OFFSET_LEAK = 1e-3  # s per s: the sender-clock offset may grow this fast (drift, stalls)
 
@@ -42,12 +43,12 @@ class PandaSim:
         self.dt = float(self.m.opt.timestep)
         self.controller = ImpedanceController(self.m, self.d, self.idx, cfg)
         self.gate = TargetGate(cfg)
-        self.shaper = ReferenceShaper(cfg, self.dt)
+        self.x_tcp = np.zeros(3)  # TCP at the instant of the last control step
+        self.shaper = ReferenceShaper(cfg, self.dt, x_arm=self.x_tcp)
         self.orient = OrientationShaper(cfg, self.dt)
         self.segment = HermiteSegment(cfg.max_accel_mps2)
         self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
         self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
-        self.x_tcp = np.zeros(3)  # TCP at the instant of the last control step
         self.t_ctrl = 0.0  # time of the last control step
         self.payload_mass_kg = float(self.m.body_mass[self.idx.payload_body])
         self.reset()
@@ -99,6 +100,12 @@ class PandaSim:
             pos = np.append(pos, OBJECT_HALF_SIZE_M)
         if pos.shape != (3,) or not np.all(np.isfinite(pos)):
             raise ValueError(f"object position must be 2 or 3 finite numbers, got {pos}")
+        lo = np.append(self.lo[:2] - OBJECT_REACH_MARGIN_M, OBJECT_HALF_SIZE_M)
+        hi = np.append(self.hi[:2] + OBJECT_REACH_MARGIN_M, self.hi[2])
+        if np.any(pos < lo) or np.any(pos > hi):  # e.g. 1e300: MuJoCo's state would blow up
+            raise ValueError(f"object position {pos.round(3).tolist()} m must be on the table "
+                             f"within {OBJECT_REACH_MARGIN_M:g} m of the workspace: "
+                             f"{lo.round(3).tolist()} .. {hi.round(3).tolist()}")
         o = idx.object_qpos
         d.qpos[o : o + 3] = pos
         d.qpos[o + 3 : o + 7] = (1.0, 0.0, 0.0, 0.0)
@@ -260,42 +267,10 @@ class PandaSim:
         return self.d.qpos[o : o + 3].copy()
 
 
-_POSITIVE = (
-    "stiffness_trans_npm", "stiffness_rot_nmprad", "max_task_inertia", "singular_inertia",
-    "torque_rate_nm_per_s", "max_error_trans_m", "max_error_rot_rad", "max_speed_mps",
-    "max_accel_mps2", "max_jerk_mps3", "max_angular_speed_radps", "max_target_speed_mps",
-    "deadman_s", "max_target_age_s", "target_period_s", "gripper_speed_mps",
-    "gripper_max_width_m",
-)
-_NON_NEGATIVE = (
-    "nullspace_stiffness_nmprad", "joint_limit_margin_rad", "joint_limit_stiffness_nmprad",
-    "joint_limit_damping_nmsprad", "max_feedforward_force_n", "max_feedforward_torque_nm",
-    "workspace_reject_m",
-)
-
-
 def check_config(cfg: RobotConfig, idx: PandaIndex) -> None:
-    """ConfigError for a [robot] section the loop cannot run safely with."""
-    for name in _POSITIVE:
-        if not getattr(cfg, name) > 0:
-            raise ConfigError(f"robot.{name} = {getattr(cfg, name)!r}: must be positive")
-    for name in _NON_NEGATIVE:
-        if not getattr(cfg, name) >= 0:
-            raise ConfigError(f"robot.{name} = {getattr(cfg, name)!r}: must not be negative")
-    if not 0.0 < cfg.brake_accel_fraction <= 1.0:
-        raise ConfigError("robot.brake_accel_fraction must be in (0, 1]")
-    if cfg.lambda_refresh_steps < 1:
-        raise ConfigError("robot.lambda_refresh_steps must be at least 1")
-    lo, hi = np.asarray(cfg.workspace_min_m), np.asarray(cfg.workspace_max_m)
-    if not np.all(lo < hi):
-        raise ConfigError(
-            f"robot.workspace_min_m {lo.tolist()} must be below workspace_max_m {hi.tolist()}"
-            " on every axis"
-        )
+    """ConfigError for a [robot] section the loop cannot run safely with: its ranges (also
+    for a config built in code, not loaded) and the model's joint limits."""
+    check_robot(cfg)
     q = np.asarray(cfg.home_q, dtype=float)
-    if q.shape != (7,) or np.any(q < idx.q_min) or np.any(q > idx.q_max):
+    if np.any(q < idx.q_min) or np.any(q > idx.q_max):
         raise ConfigError(f"robot.home_q {q.tolist()}: 7 angles within the joint limits")
-    if cfg.gripper_max_width_m > 0.08:
-        raise ConfigError("robot.gripper_max_width_m: the Franka Hand opens 0.08 m at most")
-    if abs(float(np.linalg.norm(cfg.gripper_down_quat_wxyz)) - 1.0) > 1e-3:
-        raise ConfigError("robot.gripper_down_quat_wxyz must be a unit quaternion (w, x, y, z)")

@@ -2,8 +2,16 @@
 
 Zenoh's threads decode and validate targets (a malformed one is counted and dropped there,
 never raised) and append them to an inbox; commands arrive on a queryable channel. The loop
-thread drains both between batches of steps, so MuJoCo is only ever touched from one thread
-and a flood of garbage costs the loop nothing but the inbox lock.
+thread drains both between batches of steps, so MuJoCo is only ever touched from one thread.
+A flood is shed in the callback before anything else: beyond `TARGET_RATE_HZ` (a token
+bucket, far above any sender's rate) a target is counted and dropped undecoded, and the
+callback pauses: zenoh-python's callback thread sits behind a bounded channel, so the
+transport pushes back on the sender (whose publisher then drops) instead of taking the GIL
+from the loop hundreds of thousands of times a second. The loop judges at most `DRAIN_MAX`
+targets per pass, so a pass stays short. An unthrottled flood from another process on
+loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of 0.97-1.0 in every
+1 s window (on a machine that leaves the sim a core); the 1024-deep inbox without shedding
+let it fall to 0.07-0.33.
 
 Startup: queryables, subscriber, publishers, liveliness token, then the readiness line.
 Shutdown (reverse): stop taking targets, hold, publish a last state, drop the token, close.
@@ -26,9 +34,13 @@ from lfd_daemon.errors import LfdError, ProtocolError
 from lfd_daemon.messages import RobotState, Target
 from lfd_daemon.transport.codec import decode_target, encode_state
 from lfd_daemon.transport.keys import Keys
-from lfd_daemon.transport.pacing import Pacer
+from lfd_daemon.transport.pacing import Pacer, TokenBucket
 
-INBOX_MAX = 1024  # targets waiting for the loop; beyond it the oldest are dropped and counted
+INBOX_MAX = 512  # targets waiting for the loop; beyond it the oldest are dropped and counted
+DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, twice the bucket's)
+TARGET_RATE_HZ = 2000.0  # targets a second the callback passes on (senders: 30-100 Hz) ...
+TARGET_BURST = 500.0  # ... and at once; the rest are shed: counted, not decoded
+SHED_PAUSE_S = 2e-3  # a shed target holds the callback thread this long (backpressure)
 FAST_BATCH = 10  # steps between inbox drains when free-running
 PACE_BATCH = 4  # paced: sleep until this many steps are due (a target wakes it at once)
 PACE_MAX_BATCH = 20  # behind the clock: catch up this many at a time, inbox drained between
@@ -68,9 +80,13 @@ class SimNode:
         self._wake = threading.Event()
         self.codec_rejected = 0
         self.inbox_dropped = 0
+        self.shed = 0
+        self._bucket = TokenBucket(TARGET_RATE_HZ, TARGET_BURST)
         self.received = 0
         self.last_reject = ""
         self.states_sent = 0
+        self.commands_answered = 0  # loop thread only
+        self.commands_rejected = 0
         self._cmds = {
             verb: session.declare_queryable(keys.cmd(verb)) for verb in ("reset", "hold")
         }
@@ -82,8 +98,10 @@ class SimNode:
         self._health_pub = session.declare_publisher(keys.health("sim"))
         self._token = session.liveliness().declare_token(keys.health("sim"))
 
-    def run(self, stop: Callable[[], bool]) -> None:
-        """Step until `stop()`; paced to time.monotonic unless fast."""
+    def run(self, stop: Callable[[], bool],
+            tick: Callable[[float], None] | None = None) -> None:
+        """Step until `stop()`; paced to time.monotonic unless fast. `tick(now)` is called
+        every pass (the systemd watchdog: a stalled loop stops vouching for itself)."""
         sim = self.sim
         pacer = Pacer(sim.dt, time.monotonic(), batch=PACE_BATCH, max_batch=PACE_MAX_BATCH,
                       max_lag_s=PACE_MAX_LAG_S)
@@ -91,6 +109,8 @@ class SimNode:
         wall0 = health_wall = time.monotonic()
         health_steps = 0
         while not stop():
+            if tick is not None:
+                tick(time.monotonic())
             self._serve_commands()
             self._wake.clear()
             if self._drain():  # echo an accepted seq at once: latency is measured on it
@@ -139,6 +159,13 @@ class SimNode:
 
     def _on_target(self, sample: zenoh.Sample) -> None:
         t_recv = time.monotonic()
+        with self._lock:
+            passed = self._bucket.take(t_recv)
+            if not passed:
+                self.shed += 1
+        if not passed:
+            time.sleep(SHED_PAUSE_S)  # hold the callback thread: the sender is pushed back
+            return
         try:
             target = decode_target(sample.payload.to_bytes())
         except ProtocolError as e:
@@ -148,26 +175,30 @@ class SimNode:
             return
         with self._lock:
             self.received += 1
+            first = not self._inbox
             if len(self._inbox) >= INBOX_MAX:
                 self._inbox.popleft()
                 self.inbox_dropped += 1
             self._inbox.append((target, t_recv))
-        self._wake.set()
+        if first:  # the loop wakes for the first target since it drained, not for each one
+            self._wake.set()
 
     def _drain(self) -> bool:
-        """Submit what arrived, each stamped with its receive time on the sim clock: as old
-        as it is on the wall clock, so a target that waited out a stall is judged stale."""
+        """Submit what arrived (at most DRAIN_MAX a pass: a pass stays short under load),
+        each stamped with its receive time on the sim clock: as old as it is on the wall
+        clock, so a target that waited out a stall is judged stale."""
         with self._lock:
             if not self._inbox:
                 return False
-            batch, self._inbox = self._inbox, deque()
+            inbox = self._inbox
+            batch = [inbox.popleft() for _ in range(min(len(inbox), DRAIN_MAX))]
         now, t_sim = time.monotonic(), self.sim.t
         accepted = [self.sim.submit(target, t_sim - (now - t_recv)) for target, t_recv in batch]
         return any(accepted)
 
     def _with_counts(self, s: RobotState) -> RobotState:
         with self._lock:
-            rejected, dropped = self.codec_rejected, self.inbox_dropped
+            rejected, dropped = self.codec_rejected, self.inbox_dropped + self.shed
         return dataclasses.replace(s, rejected=s.rejected + rejected, dropped=s.dropped + dropped)
 
     def _serve_commands(self) -> None:
@@ -184,7 +215,7 @@ class SimNode:
                 obj = request.get("object")
                 self.sim.reset(object_pos=None if obj is None else _vec3(obj, "object"))
                 with self._lock:  # the sim's counters restart with the scene; so do these
-                    self.codec_rejected = self.inbox_dropped = 0
+                    self.codec_rejected = self.inbox_dropped = self.shed = 0
             else:
                 self.sim.hold()
             s = self.sim.state()
@@ -194,14 +225,16 @@ class SimNode:
                 "object": np.asarray(self.sim.object_position()).tolist(),
             }
             query.reply(query.key_expr, json.dumps(reply))
+            self.commands_answered += 1
         except (LfdError, ValueError) as e:
             query.reply_err(json.dumps({"ok": False, "verb": verb, "error": str(e)}))
+            self.commands_rejected += 1
 
     def _publish_health(self, rtf: float, pacer: Pacer, uptime_s: float) -> None:
         s = self.state()
         with self._lock:
-            received, codec_rejected, last_reject = (
-                self.received, self.codec_rejected, self.last_reject,
+            received, codec_rejected, last_reject, shed = (
+                self.received, self.codec_rejected, self.last_reject, self.shed,
             )
         health = {
             "node": "sim", "robot": self.keys.robot, "t": s.t, "uptime_s": uptime_s,
@@ -209,8 +242,10 @@ class SimNode:
             "fast": self.fast, "steps": pacer.steps, "skipped_steps": pacer.skipped,
             "states_sent": self.states_sent, "targets_received": received,
             "accepted": s.accepted, "rejected": s.rejected, "rejected_codec": codec_rejected,
-            "dropped": s.dropped, "inbox_dropped": self.inbox_dropped,
+            "dropped": s.dropped, "inbox_dropped": self.inbox_dropped, "shed": shed,
             "last_seq": s.last_seq, "last_reject": last_reject,
+            "commands_answered": self.commands_answered,
+            "commands_rejected": self.commands_rejected,
         }
         self._health_pub.put(json.dumps(health))
 
