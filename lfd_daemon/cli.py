@@ -14,7 +14,7 @@ import sys
 import typing
 from collections.abc import Sequence
 
-from lfd_daemon.errors import LfdError
+from lfd_daemon.errors import LfdError, StageError
 
 COMMANDS = (
     "process",
@@ -68,6 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LfdError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
+    except StageError as e:  # the session was finished with what it had
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except Exception:

@@ -19,3 +19,12 @@ class DeviceError(LfdError):
 
 class ProtocolError(LfdError):
     """A malformed message on the wire."""
+
+
+class StageError(Exception):
+    """A stage of the live daemon failed after startup: exit status 1, one line naming it."""
+
+    def __init__(self, stage: str, cause: BaseException) -> None:
+        super().__init__(f"stage {stage} failed: {type(cause).__name__}: {cause}")
+        self.stage = stage
+        self.cause = cause

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum, StrEnum
 from typing import Literal
 
 import numpy as np
@@ -80,8 +81,8 @@ class HandState:
     coasting: bool
 
 
-class TargetKind:
-    """`lfd/<robot>/target` kinds (DESIGN.md, Zenoh)."""
+class TargetKind(IntEnum):
+    """`lfd/<robot>/target` kinds (DESIGN.md, Zenoh); the values are the wire's kind byte."""
 
     POSE = 1
     HOLD = 2
@@ -94,7 +95,7 @@ class Target:
 
     seq: int
     t_sent: float
-    kind: int  # TargetKind
+    kind: TargetKind
     position: np.ndarray  # (3,) m
     quat_wxyz: np.ndarray  # (4,)
     velocity: np.ndarray  # (3,) m/s
@@ -157,10 +158,29 @@ class Segment:
         return self.label in ("grasp", "release")
 
 
+class NoticeKind(StrEnum):
+    """Every kind of `Notice`, one spelling (the keys of a summary's `notices`)."""
+
+    STALE_STATE = "stale_state"
+    TRACK_LOST = "track_lost"
+    UNKNOWN_WORD = "unknown_word"
+    BAD_TIME = "bad_time"
+    UNFINISHED_CYCLE = "unfinished_cycle"
+    OUT_OF_ORDER = "out_of_order"
+    DUPLICATE_GRASP = "duplicate_grasp"
+    NO_TRACK = "no_track"
+    RELEASE_WITHOUT_GRASP = "release_without_grasp"
+    TRACK_GAP = "track_gap"
+    TOO_FEW_SAMPLES = "too_few_samples"
+    WINDOW_TRUNCATED = "window_truncated"
+    SKILL_UPDATED = "skill_updated"
+    SKILL_REJECTED = "skill_rejected"
+
+
 @dataclass(frozen=True)
 class Notice:
     """Something a stage reports without failing: out-of-order words, a lost track, a reject."""
 
-    kind: str
+    kind: NoticeKind
     t: float
     message: str

@@ -51,3 +51,8 @@ class TeleopMapper:
         pos, vel = to_base(self.T_base_camera, state.pos, state.vel)
         return Target(seq, t_sent, TargetKind.POSE, pos, self.quat_wxyz.copy(), vel,
                       float(gripper_width))
+
+    def hold(self, seq: int, t_sent: float) -> Target:
+        """Stay where you are (the end of a teleop session): position and velocity unused."""
+        return Target(seq, t_sent, TargetKind.HOLD, np.zeros(3), self.quat_wxyz.copy(),
+                      np.zeros(3), math.nan)

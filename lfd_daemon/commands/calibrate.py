@@ -90,10 +90,10 @@ def run(args: argparse.Namespace) -> int:
         moved_px,
     )
     from lfd_daemon.commands.process import positive
-    from lfd_daemon.commands.run import StopSignals
     from lfd_daemon.config import load_config
     from lfd_daemon.errors import InputError
     from lfd_daemon.files import atomic_write_text
+    from lfd_daemon.signals import StopSignals
     from lfd_daemon.sources import open_source
 
     cfg = load_config(args.config)

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_daemon.config import REPO_ROOT, Config
+from lfd_daemon.contracts import EndedBy, Summary
 
 log = logging.getLogger(__name__)
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
@@ -48,17 +49,19 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or expand(cfg.paths.runs_dir) / f"demo-{datetime.now(UTC):%Y%m%dT%H%M%SZ}"
     pick, place = np.array(PICK), np.array(PLACE)
     if args.fast:
-        from lfd_daemon.pipeline.process import process
+        from lfd_daemon.offline import process
 
         run_dir = out / "process"
-        learned = process(cfg, str(DEMO), run_dir)
+        learned: Summary | None = process(cfg, str(DEMO), run_dir)
         s = (execute(cfg, run_dir / "skills.json", pick, place, out / "execute", fast=True)
              if (run_dir / "skills.json").is_file() else None)
     else:
         learned, run_dir, s = _live(cfg, args.config, out, pick, place)
+    if learned is None:  # a signal before the daemon's session began
+        return 130
     print(figures_table(learned, _robot_rows(learned, s, pick, place)))
     print(f"run files → {run_dir} and {out / 'execute'} (open run.rrd in each with rerun)")
-    if s is None and learned.get("ended_by") == "signal":
+    if s is None and learned.ended_by == EndedBy.SIGNAL:
         return 130
     if s is None:
         log.error("no task was learned from the demo (see %s/summary.json)", run_dir)
@@ -67,12 +70,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
-          place: np.ndarray) -> tuple[dict, Path, dict | None]:
+          place: np.ndarray) -> tuple[Summary | None, Path, dict | None]:
     """Sim process + daemon over Zenoh on a fresh loopback port, then `execute` on that sim."""
-    from lfd_daemon.commands.run import StopSignals
-    from lfd_daemon.daemon.live import LiveRun, RunOptions
+    from lfd_daemon.daemon.live import RunOptions, run_live
     from lfd_daemon.execution.run import execute
-    from lfd_daemon.pipeline.process import accuracy_against_truth
+    from lfd_daemon.signals import StopSignals
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
@@ -81,26 +83,28 @@ def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
     cfg = dataclasses.replace(cfg, zenoh=zc,
                               paths=dataclasses.replace(cfg.paths, runs_dir=str(out)))
     with SimProcess(listen=endpoint, robot=zc.robot, config=config_path), StopSignals() as stop:
-        learned = LiveRun(cfg, RunOptions(str(DEMO)), Keys(zc.prefix, zc.robot), stop).run(
-            on_started=lambda d: print(f"lfd-daemon demo: daemon session {d}", flush=True))
-        run_dir = Path(learned["session"])
-        learned["accuracy"] = accuracy_against_truth(DEMO / "truth.json", run_dir,
-                                                     cfg.tracking.point)
-        if stop.is_set() or not (run_dir / "skills.json").is_file():
+        learned = run_live(cfg, RunOptions(str(DEMO)), Keys(zc.prefix, zc.robot),
+                           on_started=lambda d: print(f"lfd-daemon demo: daemon session {d}",
+                                                      flush=True))
+        if learned is None:
+            return None, out, None
+        run_dir = Path(learned.session)
+        if (stop.is_set() or learned.ended_by == EndedBy.SIGNAL
+                or not (run_dir / "skills.json").is_file()):
             return learned, run_dir, None  # stopped by a signal, or nothing learned
         s = execute(cfg, run_dir / "skills.json", pick, place, out / "execute")
     return learned, run_dir, s
 
 
-def _robot_rows(learned: dict, s: dict | None, pick: np.ndarray,
+def _robot_rows(learned: Summary, s: dict | None, pick: np.ndarray,
                 place: np.ndarray) -> list[tuple[str, str]]:
     rows = []
-    tele = learned.get("teleop")
+    tele = learned.teleop
     if tele:
-        rows.append(("teleop", f"{tele['targets_sent']} targets sent, {tele['robot_states']} "
-                     f"robot states back, {tele['robot_rejected']} rejected"))
+        rows.append(("teleop", f"{tele.targets_sent} targets sent, {tele.robot_states} "
+                     f"robot states back, {tele.robot_rejected} rejected"))
     if s is None:
-        rows.append(("execute", "not run: " + ("stopped" if learned.get("ended_by") == "signal"
+        rows.append(("execute", "not run: " + ("stopped" if learned.ended_by == EndedBy.SIGNAL
                                                else "no task learned")))
     else:
         rows += [("execute at", f"pick {list(pick)}, place {list(place)} (m, base frame)"),

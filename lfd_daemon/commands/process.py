@@ -6,6 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
+from lfd_daemon.contracts import Summary
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Intrinsics
 
@@ -51,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
         intr = Intrinsics(fx, fy, cx, cy, 0, 0)
     positive("--max-depth", args.max_depth)
     positive("--fps", args.fps)
-    from lfd_daemon.pipeline.process import process
+    from lfd_daemon.offline import process
 
     s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
                 max_depth_m=args.max_depth, voice=args.voice)
@@ -60,29 +61,29 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def figures_table(s: dict, more: list[tuple[str, str]] | None = None) -> str:
+def figures_table(s: Summary, more: list[tuple[str, str]] | None = None) -> str:
     """The run's figures (and `more` rows after them), one per line, for the terminal."""
-    rows = [("frames", f"{s['frames']}"),
-            ("detected", f"{s['detection_rate']:.1%}"),
-            ("valid", f"{s['valid_rate']:.1%}"),
-            ("depth sources", ", ".join(f"{k} {v}" for k, v in s["depth_sources"].items() if v)),
-            ("wall time", f"{s['wall_s']:.1f} s ({s['frames'] / max(s['wall_s'], 1e-9):.1f} fps)")]
-    rows += [(f"latency {k}", f"p50 {v['p50_ms']:.1f} ms, p99 {v['p99_ms']:.1f} ms")
-             for k, v in s["latency"].items()]
-    acc = s.get("accuracy")
-    if acc and acc["median_mm"] is None:
+    rows = [("frames", f"{s.frames}"),
+            ("detected", f"{s.detection_rate:.1%}"),
+            ("valid", f"{s.valid_rate:.1%}"),
+            ("depth sources", ", ".join(f"{k} {v}" for k, v in s.depth_sources.items() if v)),
+            ("wall time", f"{s.wall_s:.1f} s ({s.frames / max(s.wall_s, 1e-9):.1f} fps)")]
+    rows += [(f"latency {k}", f"p50 {v.p50_ms:.1f} ms, p99 {v.p99_ms:.1f} ms")
+             for k, v in s.latency.items()]
+    acc = s.accuracy
+    if acc and acc.median_mm is None:
         rows.append(("tip error vs truth", "n/a (no valid frame with the hand in view)"))
     elif acc:
-        rows.append(("tip error vs truth", f"median {acc['median_mm']:.1f} mm, "
-                     f"p95 {acc['p95_mm']:.1f} mm, valid in view {acc['valid_in_view']:.1%}"))
-    rows.append(("voice events", f"{s['voice_events']}"))
-    rows.append(("segments", ", ".join(f"{k} {v}" for k, v in s["segments"].items()) or "none"))
-    for name, sk in s["skills"].items():
-        rmse = sk["reproduction_rmse_m"]
-        rows.append((f"skill {name}", f"{sk['demonstrations']} demonstration(s), reproduction "
+        rows.append(("tip error vs truth", f"median {acc.median_mm:.1f} mm, "
+                     f"p95 {acc.p95_mm:.1f} mm, valid in view {acc.valid_in_view:.1%}"))
+    rows.append(("voice events", f"{s.voice_events}"))
+    rows.append(("segments", ", ".join(f"{k} {v}" for k, v in s.segments.items()) or "none"))
+    for name, sk in s.skills.items():
+        rmse = sk.reproduction_rmse_m
+        rows.append((f"skill {name}", f"{sk.demonstrations} demonstration(s), reproduction "
                      + ("RMSE n/a" if rmse is None else f"RMSE {rmse * 1e3:.2f} mm")))
-    if s["notices"]:
-        rows.append(("notices", ", ".join(f"{k} {v}" for k, v in s["notices"].items())))
+    if s.notices:
+        rows.append(("notices", ", ".join(f"{k} {v}" for k, v in s.notices.items())))
     rows += more or []
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)

@@ -29,12 +29,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from lfd_daemon.commands.process import positive
-    from lfd_daemon.commands.run import StopSignals
     from lfd_daemon.config import load_config
     from lfd_daemon.errors import InputError
-    from lfd_daemon.pipeline.record import record
+    from lfd_daemon.signals import StopSignals
     from lfd_daemon.sources import open_source
     from lfd_daemon.sources.base import LIVE_KINDS
+    from lfd_daemon.sources.record import record
     from lfd_daemon.voice.audio import MicSource
     from lfd_daemon.voice.stream import parse_spec
 
@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
         with StopSignals() as stop:
             print(f"lfd-daemon record: {args.source} → {args.out}"
                   + (" (Ctrl-C stops)" if live else ""), flush=True)
-            s = record(cfg, src, args.out, mic=mic, duration_s=args.duration, stop=stop)
+            s = record(cfg, src, args.out, mic=mic, duration_s=args.duration, stop=stop.stop)
     audio = "" if s["audio_s"] is None else f", audio {s['audio_s']:.1f} s"
     print(f"{s['frames']} frames ({s['duration_s']:.1f} s at {s['fps']:g} fps"
           f"{', with depth' if s['has_depth'] else ''}{audio}) → {s['path']}")

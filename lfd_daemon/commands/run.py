@@ -5,7 +5,8 @@ recording's audio or transcript); tracks the hand, segments and learns the demon
 (--mode learn), teleoperates the robot over Zenoh (--mode teleop), or both. Each start is a
 new session directory under paths.runs_dir (printed on stdout), streamed as it goes.
 SIGTERM or SIGINT stops it cleanly with every file flushed and exit status 0; a second
-signal aborts.
+signal aborts at once. A stage failing mid-session (camera, MediaPipe, keyword spotting,
+Rerun, Zenoh) ends it with the files of what it had and exit status 1, naming the stage.
 """
 
 from __future__ import annotations
@@ -13,10 +14,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
-import os
-import signal
-import threading
-from types import FrameType
 
 log = logging.getLogger(__name__)
 
@@ -59,37 +56,14 @@ def run(args: argparse.Namespace) -> int:
     voice = args.voice
     if voice is None and args.source.split(":")[0] in LIVE_KINDS:
         voice = "mic"
-    with StopSignals() as stop:
-        from lfd_daemon.daemon.live import LiveRun, RunOptions
+    from lfd_daemon.daemon.live import RunOptions, run_live
 
-        opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth)
-        summary = LiveRun(cfg, opts, keys, stop).run(
-            on_started=lambda out: print(f"lfd-daemon run: session {out}", flush=True))
+    opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth)
+    summary = run_live(cfg, opts, keys,
+                       on_started=lambda out: print(f"lfd-daemon run: session {out}", flush=True))
+    if summary is None:
+        print("stopped by a signal before the session began")
+        return 0
     print(figures_table(summary))
-    print(f"ended by {summary['ended_by']}; run files → {summary['session']}")
+    print(f"ended by {summary.ended_by}; run files → {summary.session}")
     return 0
-
-
-class StopSignals:
-    """The first SIGTERM/SIGINT asks the run to stop (it flushes and exits 0); the second
-    aborts at once, since something is stuck."""
-
-    def __init__(self) -> None:
-        self.stop = threading.Event()
-        self._old: dict[int, object] = {}
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:  # noqa: ARG002
-        if self.stop.is_set():
-            os.write(2, b"lfd-daemon: error: second signal, aborting\n")
-            os._exit(130)
-        log.warning("signal %d: stopping, flushing the session files", signum)
-        self.stop.set()
-
-    def __enter__(self) -> threading.Event:
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self.stop
-
-    def __exit__(self, *_exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)  # type: ignore[arg-type]

@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import signal
 import sys
-from types import FrameType
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -29,6 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from lfd_daemon.config import load_config
     from lfd_daemon.robot.sim import PandaSim
+    from lfd_daemon.signals import StopSignals
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
     from lfd_daemon.transport.sim_node import SimNode
@@ -43,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         zc = dataclasses.replace(zc, robot=args.robot)
     keys = Keys(zc.prefix, zc.robot)
     zcfg = session_config(zc, "sim", listen=None if args.listen is None else [args.listen])
-    with _StopFlag() as stop:
+    with StopSignals() as stop:
         sim = PandaSim(cfg.robot)
         with open_session(zcfg) as session:
             node = SimNode(
@@ -57,27 +56,3 @@ def run(args: argparse.Namespace) -> int:
                 node.close()
     return 0
 
-
-class _StopFlag:
-    """Signal handlers only set a flag; the second signal raises KeyboardInterrupt."""
-
-    def __init__(self) -> None:
-        self._set = False
-        self._old: dict[int, object] = {}
-
-    def is_set(self) -> bool:
-        return self._set
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:  # noqa: ARG002
-        if self._set:
-            raise KeyboardInterrupt
-        self._set = True
-
-    def __enter__(self) -> _StopFlag:
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *_exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)  # type: ignore[arg-type]

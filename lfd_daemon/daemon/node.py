@@ -16,6 +16,7 @@ from typing import Any
 import zenoh
 
 from lfd_daemon.config import ZenohConfig
+from lfd_daemon.contracts import EventKind, Health, to_json
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
@@ -47,14 +48,14 @@ class DaemonNode:
                     "until they arrive)", self.keys.health("sim"), timeout_s)
         return False
 
-    def event(self, kind: str, record: dict[str, Any]) -> None:
+    def event(self, kind: EventKind, record: dict[str, Any]) -> None:
         pub = self._event_pubs.get(kind)
         if pub is None:
             pub = self._event_pubs[kind] = self.session.declare_publisher(self.keys.event(kind))
         pub.put(json.dumps(record))
 
-    def health(self, record: dict[str, Any]) -> None:
-        self._health_pub.put(json.dumps(record))
+    def health(self, health: Health) -> None:
+        self._health_pub.put(json.dumps(to_json(health)))
 
     def set_skills(self, skills: dict[str, Any]) -> None:
         """Replace what the queryable answers: skill name → its JSON-ready dict."""

@@ -1,13 +1,16 @@
-"""Worker threads of the live daemon: camera reader → latest-wins slot → MediaPipe → results.
+"""Worker threads of the live daemon: camera reader → latest-wins slot → MediaPipe → the loop.
 
 A live camera must never build a backlog: the reader overwrites the slot's frame when
-MediaPipe is still busy (counted as a drop), so the detector always takes the newest frame.
-Everything a thread raises is handed to the consumer, so no thread dies silently.
+MediaPipe is still busy (counted as a drop), so the detector always takes the newest frame,
+and hands its result to the event loop (`deliver`, through `call_soon_threadsafe`) into a
+latest-wins `LoopSlot`. Everything a thread raises is handed on, so no thread dies silently.
 """
 
 from __future__ import annotations
 
-import queue
+import asyncio
+import contextlib
+import logging
 import threading
 import time
 from collections.abc import Callable, Iterable
@@ -17,9 +20,9 @@ from typing import Generic, TypeVar
 from lfd_daemon.messages import Frame
 from lfd_daemon.perception.hands import HandDetector
 from lfd_daemon.perception.observe import RawHand
-from lfd_daemon.queues import put_unless_stopped
 
 T = TypeVar("T")
+log = logging.getLogger(__name__)
 
 
 class LatestSlot(Generic[T]):
@@ -66,19 +69,66 @@ class Detected:
     detect_s: float
 
 
+@dataclass(frozen=True)
 class End:
-    """The end of the stream, or the error that ended it."""
+    """The end of the stream, or the error that ended it and the stage it came from."""
 
-    def __init__(self, error: BaseException | None = None) -> None:
-        self.error = error
+    error: BaseException | None = None
+    stage: str = ""
+
+
+class LoopSlot(Generic[T]):
+    """The loop's latest-wins slot: `put` (on the loop; a thread goes through
+    `call_soon_threadsafe`) replaces a waiting item (`dropped` counts it); `end` marks the
+    stream's end, which `get` returns once the last item is taken."""
+
+    def __init__(self) -> None:
+        self._item: T | None = None
+        self._full = False
+        self._end: End | None = None
+        self._ready = asyncio.Event()
+        self.dropped = 0
+
+    def put(self, item: T) -> None:
+        if self._full:
+            self.dropped += 1
+        self._item, self._full = item, True
+        self._ready.set()
+
+    def end(self, end: End) -> None:
+        if self._end is None:
+            self._end = end
+        self._ready.set()
+
+    async def get(self) -> T | End:
+        while not self._full and self._end is None:
+            self._ready.clear()
+            await self._ready.wait()
+        if not self._full:
+            assert self._end is not None
+            return self._end
+        item, self._item, self._full = self._item, None, False
+        return item  # type: ignore[return-value]
+
+
+def to_loop(loop: asyncio.AbstractEventLoop, fn: Callable[..., None]) -> Callable[..., None]:
+    """`fn` called on `loop` from any thread; dropped once the loop is closed (shut down)."""
+
+    def call(*args: object) -> None:
+        with contextlib.suppress(RuntimeError):  # the loop is closed: the session is over
+            loop.call_soon_threadsafe(fn, *args)
+
+    return call
 
 
 class Perception:
-    """Reader and detector threads; results (and one final `End`) arrive on `results`."""
+    """Reader and detector threads; each result goes to `deliver`, then one `End` to `end`
+    (both called in the detector thread)."""
 
-    def __init__(self, frames: Iterable[Frame], detector: HandDetector) -> None:
+    def __init__(self, frames: Iterable[Frame], detector: HandDetector,
+                 deliver: Callable[[Detected], None], end: Callable[[End], None]) -> None:
         self.slot: LatestSlot[tuple[Frame, float]] = LatestSlot()
-        self.results: queue.Queue[Detected | End] = queue.Queue(maxsize=2)
+        self._deliver, self._end = deliver, end
         self._frames = frames
         self._detector = detector
         self._stop = threading.Event()
@@ -96,17 +146,19 @@ class Perception:
         self._reader.start()
         return self
 
-    def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop reading and detecting; wait for both threads (a frame in MediaPipe finishes)."""
+    def stop(self, timeout_s: float = 5.0) -> bool:
+        """Stop reading and detecting; wait for both threads (a frame in MediaPipe finishes).
+        Whether both ended (a camera stuck in its driver may not: logged)."""
         self._stop.set()
         self.slot.close()
-        while True:  # unblock a detector waiting to hand over its last result
-            try:
-                self.results.get_nowait()
-            except queue.Empty:
-                break
-        self._worker.join(timeout_s)
-        self._reader.join(timeout_s)
+        deadline = time.monotonic() + timeout_s
+        for t in (self._worker, self._reader):
+            t.join(max(deadline - time.monotonic(), 0.0))
+        alive = [t.name for t in (self._worker, self._reader) if t.is_alive()]
+        if alive:
+            log.warning("perception: %s still running %g s after stop", ", ".join(alive),
+                        timeout_s)
+        return not alive
 
     def _read(self) -> None:
         try:
@@ -130,30 +182,29 @@ class Perception:
                 frame, t_recv = item
                 t0 = time.monotonic()
                 hands = self._detector.detect(frame.rgb())
-                self._put(Detected(frame, hands, t_recv, time.monotonic() - t0))
+                if not self._stop.is_set():
+                    self._deliver(Detected(frame, hands, t_recv, time.monotonic() - t0))
         except BaseException as e:
-            end = End(e)
+            end = End(e, "hands")
         self._reader.join()
         if end.error is None and self._error is not None:
-            end = End(self._error)
-        self._put(end)
-
-    def _put(self, item: Detected | End) -> None:
-        put_unless_stopped(self.results, item, self._stop)
+            end = End(self._error, "camera")
+        self._end(end)
 
 
 class LatestWorker(Generic[T]):
     """Calls `fn` on the newest item in a thread of its own: the caller never waits for it,
     and what it has no time for is dropped and counted (Rerun logging, image encoding).
 
-    An exception stops the worker and is kept in `error` for the caller to raise.
+    An exception stops the worker and goes to `on_error` (in the worker's thread).
     """
 
-    def __init__(self, fn: Callable[[T], None], name: str) -> None:
+    def __init__(self, fn: Callable[[T], None], name: str,
+                 on_error: Callable[[BaseException], None]) -> None:
         self.slot: LatestSlot[T] = LatestSlot()
-        self.error: BaseException | None = None
         self.done = 0
         self._fn = fn
+        self._on_error = on_error
         self._thread = threading.Thread(target=self._work, name=name, daemon=True)
         self._thread.start()
 
@@ -175,4 +226,4 @@ class LatestWorker(Generic[T]):
                 self._fn(item)
                 self.done += 1
         except BaseException as e:  # handed to the caller
-            self.error = e
+            self._on_error(e)

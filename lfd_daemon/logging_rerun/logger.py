@@ -1,12 +1,14 @@
 """Logs a run to Rerun under DESIGN.md's entity paths, on the `time` and `frame` timelines.
 
 Images are JPEG-encoded and depth decimated in time (`rerun.depth_hz`) so a run file stays
-small.
+small. One lock serialises every call: the daemon logs frames from a worker thread and events
+from its loop, and `at` reads the frame index the frame logging appends to.
 """
 
 from __future__ import annotations
 
 import bisect
+import threading
 import uuid
 from pathlib import Path
 
@@ -16,10 +18,23 @@ import pyarrow as pa
 import rerun as rr
 
 from lfd_daemon.config import RerunConfig
+from lfd_daemon.contracts import Health
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.blueprint import default_blueprint
-from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics, Segment, VoiceEvent
+from lfd_daemon.messages import (
+    Frame,
+    HandObservation,
+    HandState,
+    Intrinsics,
+    RobotState,
+    Segment,
+    Target,
+    VoiceEvent,
+)
 from lfd_daemon.perception.landmarks import CONNECTIONS, NAMES
+from lfd_daemon.skills.rerun_log import log_rollout
+
+FRAME_INDEX_MAX = 20_000  # frames `at` can place an event on (11 min at 30 fps), then halved
 
 _SEGMENT_COLORS = {
     "reach": (66, 135, 245), "grasp": (245, 66, 66), "move": (66, 245, 111),
@@ -53,10 +68,15 @@ class RunLogger:
         self._t_depth = -np.inf
         self._t_image = -np.inf
         self._pinhole: Intrinsics | None = None
-        self._frame_t: list[float] = []  # times and indices of logged frames, for `at`
+        self._lock = threading.RLock()
+        self._frame_t: list[float] = []  # times and indices of recent frames, for `at`
         self._frame_i: list[int] = []
 
     def log_static(self, T_base_cam: np.ndarray) -> None:
+        with self._lock:
+            self._log_static(T_base_cam)
+
+    def _log_static(self, T_base_cam: np.ndarray) -> None:
         rec = self.rec
         rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log(paths.CAMERA, rr.Transform3D(translation=T_base_cam[:3, 3],
@@ -68,18 +88,28 @@ class RunLogger:
         self.rec.set_time("frame", sequence=index)
         self.rec.set_time("time", duration=t)
         if not self._frame_t or t > self._frame_t[-1]:
+            if len(self._frame_t) >= FRAME_INDEX_MAX:
+                del self._frame_t[: FRAME_INDEX_MAX // 2], self._frame_i[: FRAME_INDEX_MAX // 2]
             self._frame_t.append(t)
             self._frame_i.append(index)
 
     def at(self, t: float) -> None:
         """Both timelines at run time `t`: `frame` is the last frame logged at or before it, so
-        a voice event or segment logged late (at release) still sits where it happened."""
-        k = bisect.bisect_right(self._frame_t, t + 1e-9) - 1
-        self.rec.set_time("frame", sequence=self._frame_i[k] if k >= 0 else 0)
-        self.rec.set_time("time", duration=t)
+        a voice event or segment logged late (at release) still sits where it happened
+        (before the frames kept: the oldest kept)."""
+        with self._lock:
+            k = bisect.bisect_right(self._frame_t, t + 1e-9) - 1
+            i = self._frame_i[max(k, 0)] if self._frame_i else 0
+            self.rec.set_time("frame", sequence=i)
+            self.rec.set_time("time", duration=t)
 
     def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
                   raw_tip: np.ndarray) -> None:
+        with self._lock:
+            self._log_frame(frame, obs, state, raw_tip)
+
+    def _log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
+                   raw_tip: np.ndarray) -> None:
         rec = self.rec
         self._time(frame.index, frame.t)
         k = frame.intrinsics
@@ -119,12 +149,49 @@ class RunLogger:
             rec.log(paths.TIP_FILTERED, rr.Clear(recursive=False))
 
     def log_voice(self, ev: VoiceEvent) -> None:
-        self.at(ev.t)
-        self.rec.log(paths.VOICE_WORDS, rr.TextLog(
-            f"{ev.word} ('{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
-            level=rr.TextLogLevel.INFO))
+        with self._lock:
+            self.at(ev.t)
+            self.rec.log(paths.VOICE_WORDS, rr.TextLog(
+                f"{ev.word} ('{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
+                level=rr.TextLogLevel.INFO))
+
+    def log_rollout(self, name: str, t0: float, t: np.ndarray, pos: np.ndarray,
+                    demo_pos: np.ndarray | None) -> None:
+        """A skill's rollout (times `t`), beside its demonstration, where it started (`t0`)."""
+        with self._lock:
+            self.at(t0)
+            log_rollout(self.rec, name, t, pos, demo_pos)
+
+    def log_target(self, state: HandState, target: Target | None,
+                   robot: RobotState | None) -> None:
+        """Teleop at this frame: the target sent (cleared when none) and the arm's EE."""
+        with self._lock:
+            rec = self.rec
+            rec.set_time("frame", sequence=state.index)
+            rec.set_time("time", duration=state.t)
+            if target is None:
+                rec.log(f"{paths.ROBOT}/target", rr.Clear(recursive=False))
+            else:
+                rec.log(f"{paths.ROBOT}/target", rr.Points3D(
+                    target.position[None], radii=0.01, colors=(255, 200, 0)))
+            if robot is not None:
+                rec.log(f"{paths.ROBOT}/ee", rr.Points3D(robot.ee_position[None], radii=0.01,
+                                                         colors=(0, 200, 255)))
+
+    def log_health(self, t: float, health: Health, rerun_frames_dropped: int) -> None:
+        with self._lock:
+            self.rec.set_time("time", duration=t)
+            for name, value in (("frames_dropped", health.frames_dropped),
+                                ("rerun_frames_dropped", rerun_frames_dropped),
+                                ("hands_p50_ms", health.hands_p50_ms)):
+                self.rec.log(f"{paths.HEALTH}/{name}",
+                             rr.Scalars(np.nan if value is None else float(value)))
 
     def log_segment(self, seg: Segment) -> None:
+        with self._lock:
+            self._log_segment(seg)
+
+    def _log_segment(self, seg: Segment) -> None:
         color = _SEGMENT_COLORS[seg.label]
         path = f"{paths.SEGMENTS}/{seg.label}"
         self.at(seg.t_start)

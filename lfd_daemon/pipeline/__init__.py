@@ -1,1 +1,2 @@
-"""Stages wired in flow order: tracking (pure), the offline `process` run, run files."""
+"""Tracking-stage micro-benchmarks (`lfd-daemon bench`); the stages themselves live in
+`session` (per-frame core) and `perception`."""

@@ -26,7 +26,7 @@ from collections import deque
 import numpy as np
 
 from lfd_daemon.config import SegmentationConfig
-from lfd_daemon.messages import HandState, MtmLabel, Notice, Segment, VoiceEvent
+from lfd_daemon.messages import HandState, MtmLabel, Notice, NoticeKind, Segment, VoiceEvent
 from lfd_daemon.segmentation.smooth import rts_smooth
 from lfd_daemon.segmentation.split import split_index
 
@@ -52,13 +52,13 @@ class OnlineSegmenter:
 
     def on_state(self, s: HandState) -> Output:
         if not s.t > self._t_now:
-            return [Notice("stale_state", s.t, f"state at t={s.t:.3f} s is not after "
+            return [Notice(NoticeKind.STALE_STATE, s.t, f"state at t={s.t:.3f} s is not after "
                            f"t={self._t_now:.3f} s; dropped")]
         out: Output = []
         tracked = _tracked(s)
         if self._tracking and not tracked:
             where = "between grasp and release" if self._held else "before grasp"
-            out.append(Notice("track_lost", s.t, f"hand track lost {where}"))
+            out.append(Notice(NoticeKind.TRACK_LOST, s.t, f"hand track lost {where}"))
         self._tracking = tracked
         self._states.append(s)
         self._t_now = s.t
@@ -68,10 +68,11 @@ class OnlineSegmenter:
 
     def on_voice(self, ev: VoiceEvent) -> Output:
         if ev.word not in EVENTS:
-            return [Notice("unknown_word", ev.t_start,
+            return [Notice(NoticeKind.UNKNOWN_WORD, ev.t_start,
                            f"event {ev.word!r} is not one of {', '.join(EVENTS)}; ignored")]
         if not np.isfinite(ev.t_start):
-            return [Notice("bad_time", ev.t_start, f"{ev.word} without a finite onset; ignored")]
+            return [Notice(NoticeKind.BAD_TIME, ev.t_start,
+                           f"{ev.word} without a finite onset; ignored")]
         bisect.insort(self._pending, (ev.t_start, self._arrivals, ev))
         self._arrivals += 1
         return self._run(final=False)
@@ -80,7 +81,7 @@ class OnlineSegmenter:
         """End of stream: handle the remaining events and report an unfinished cycle."""
         out = self._run(final=True)
         if self._held:
-            out.append(Notice("unfinished_cycle", self._t_now,
+            out.append(Notice(NoticeKind.UNFINISHED_CYCLE, self._t_now,
                               f"grasp at t={self._t_phase:.3f} s without release: move and "
                               f"position of cycle {self._cycle} not emitted"))
         return out
@@ -95,14 +96,14 @@ class OnlineSegmenter:
     def _handle(self, ev: VoiceEvent) -> Output:
         te = ev.t_start
         if not te > self._t_event:
-            return [Notice("out_of_order", te, f"{ev.word} at t={te:.3f} s is not after the "
-                           f"previous event at t={self._t_event:.3f} s; dropped")]
+            return [Notice(NoticeKind.OUT_OF_ORDER, te, f"{ev.word} at t={te:.3f} s is not "
+                           f"after the previous event at t={self._t_event:.3f} s; dropped")]
         self._t_event = te
         return self._grasp(te) if ev.word == "grasp" else self._release(te)
 
     def _grasp(self, te: float) -> Output:
         if self._held:
-            return [Notice("duplicate_grasp", te, f"grasp at t={te:.3f} s while already "
+            return [Notice(NoticeKind.DUPLICATE_GRASP, te, f"grasp at t={te:.3f} s while already "
                            f"holding since t={self._t_phase:.3f} s; dropped")]
         out: Output = []
         ts, valid, measured = self._arrays()
@@ -112,8 +113,8 @@ class OnlineSegmenter:
         before = np.flatnonzero(ts < self._t_phase)
         continuous = not lost.size and before.size > 0 and bool(valid[before[-1]])
         if not run.size:
-            out.append(Notice("no_track", te, f"grasp at t={te:.3f} s with no hand track: "
-                              f"no reach in cycle {self._cycle}"))
+            out.append(Notice(NoticeKind.NO_TRACK, te, f"grasp at t={te:.3f} s with no hand "
+                              f"track: no reach in cycle {self._cycle}"))
         else:
             t_start = self._t_phase if continuous else float(ts[run[0]])
             out += self._continuous(("reach",), ts, measured, run, t_start, te)
@@ -124,18 +125,19 @@ class OnlineSegmenter:
     def _release(self, te: float) -> Output:
         if not self._held:
             self._t_phase, self._truncated = te, False
-            return [Notice("release_without_grasp", te, f"release at t={te:.3f} s without a "
-                           f"grasp; cycle {self._cycle} restarts here")]
+            return [Notice(NoticeKind.RELEASE_WITHOUT_GRASP, te, f"release at t={te:.3f} s "
+                           f"without a grasp; cycle {self._cycle} restarts here")]
         out: Output = []
         ts, valid, measured = self._arrays()
         run = np.flatnonzero((ts >= self._t_phase) & (ts <= te) & valid)
         edges = np.r_[self._t_phase, ts[run], te]
         gap = float(np.max(np.diff(edges)))
         if run.size and gap > self.cfg.max_gap_s:
-            out.append(Notice("track_gap", te, f"hand track missing for {gap:.2f} s between "
-                              f"grasp and release: no move/position in cycle {self._cycle}"))
+            out.append(Notice(NoticeKind.TRACK_GAP, te, f"hand track missing for {gap:.2f} s "
+                              f"between grasp and release: no move/position in cycle "
+                              f"{self._cycle}"))
         elif not run.size:
-            out.append(Notice("no_track", te, f"no hand track between grasp and release: "
+            out.append(Notice(NoticeKind.NO_TRACK, te, f"no hand track between grasp and release: "
                               f"no move/position in cycle {self._cycle}"))
         else:
             out += self._continuous(("move", "position"), ts, measured, run, self._t_phase, te)
@@ -150,7 +152,7 @@ class OnlineSegmenter:
     ) -> Output:
         """Smooth the samples `run` and emit them as one segment, or split as move/position."""
         if run.size < self.cfg.min_samples:
-            return [Notice("too_few_samples", t_end, f"{run.size} tracked samples for "
+            return [Notice(NoticeKind.TOO_FEW_SAMPLES, t_end, f"{run.size} tracked samples for "
                            f"{'/'.join(labels)} in cycle {self._cycle}; not emitted")]
         t_s = ts[run]
         pos, vel = rts_smooth(t_s, np.array([self._states[i].pos for i in run]), measured[run],
@@ -185,7 +187,7 @@ class OnlineSegmenter:
         if limit > self._t_phase and states and states[0].t < limit:
             if not self._truncated:
                 self._truncated = True
-                out.append(Notice("window_truncated", self._t_now, f"phase longer than "
+                out.append(Notice(NoticeKind.WINDOW_TRUNCATED, self._t_now, f"phase longer than "
                                   f"{self.cfg.max_window_s:.0f} s: only its last part is kept"))
             while states and states[0].t < limit:
                 states.popleft()

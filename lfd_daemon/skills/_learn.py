@@ -10,10 +10,12 @@ solve, not once per demonstration.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from lfd_daemon.config import SkillsConfig
 from lfd_daemon.skills._basis import centers_widths, design_matrix
 from lfd_daemon.skills._canonical import alpha_z, phase
 from lfd_daemon.skills._frame import CanonicalFrame, canonical_frame
@@ -22,17 +24,17 @@ from lfd_daemon.skills._transform import Variant, target_forces
 
 
 @dataclass(frozen=True)
-class DmpParams:
-    """Shared DMP constants; alpha_y, beta_y are the source paper's D and K / D (DESIGN.md)."""
+class DmpParams(SkillsConfig):
+    """The configured DMP constants (`config.SkillsConfig`, whose fields and defaults these
+    are) plus the two the basis fixes; alpha_y, beta_y are the source paper's D and K / D
+    (DESIGN.md)."""
 
-    n_weights: int = 50
-    n_samples: int = 200
-    alpha_y: float = 25.0
-    beta_y: float = 6.25
     final_phase: float = 0.01  # phase at the end of the motion, as movement_primitives
     overlap: float = 0.8  # a Gaussian's value at its neighbour's centre, as movement_primitives
-    ridge: float = 1e-6
-    dt_s: float = 0.001
+
+    @classmethod
+    def from_config(cls, c: SkillsConfig) -> DmpParams:
+        return cls(**{f.name: getattr(c, f.name) for f in dataclasses.fields(SkillsConfig)})
 
     @property
     def alpha_z(self) -> float:

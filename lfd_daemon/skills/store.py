@@ -22,6 +22,7 @@ from lfd_daemon.skills.skill import DemoRecord
 from lfd_daemon.skills.task import GRIPPER_SKILLS, Demonstration, TaskModel
 
 VERSION = 1
+SEGMENT_LIMITS = ("min_duration_s", "min_samples")  # DmpParams fields stored apart
 CANONICAL_FRAME = (
     "per demonstration: origin at its start, x along start->goal, y = normalise(up x x), "
     "z = x × y, up = base z (base x when start->goal is within 10 deg of z), scaled by "
@@ -60,9 +61,9 @@ def task_to_dict(task: TaskModel) -> dict[str, Any]:
         "frame": "base",
         "T_base_camera": _arr(task.T_base_cam),
         "canonical_frame": CANONICAL_FRAME,
-        "dmp": dataclasses.asdict(task.params),
-        "segment_limits": {"min_duration_s": task.min_duration_s,
-                           "min_samples": task.min_samples},
+        "dmp": {k: v for k, v in dataclasses.asdict(task.params).items()
+                if k not in SEGMENT_LIMITS},
+        "segment_limits": {k: getattr(task.params, k) for k in SEGMENT_LIMITS},
         "order": list(task.order),
         "skills": skills,
         "demonstrations": [{"index": d.index, "cycle": d.cycle, "file": _demo_name(d.index),
@@ -111,8 +112,10 @@ def load_task(path: str | os.PathLike[str]) -> TaskModel:
         raise InputError(f"skills file {path} is malformed: {type(e).__name__}: {e}") from None
 
 
-def _params(d: dict[str, Any]) -> DmpParams:
-    params = DmpParams(**d)
+def _params(d: dict[str, Any], limits: dict[str, Any]) -> DmpParams:
+    if set(limits) != set(SEGMENT_LIMITS) or set(d) & set(SEGMENT_LIMITS):
+        raise ValueError(f"segment_limits: expected exactly {', '.join(SEGMENT_LIMITS)}")
+    params = DmpParams(**d, **limits)
     for f in dataclasses.fields(params):
         v = getattr(params, f.name)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
@@ -134,10 +137,9 @@ def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 
 def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
-    params = _params(data["dmp"])
+    params = _params(data["dmp"], data["segment_limits"])
     T = _finite(data["T_base_camera"], (4, 4), "T_base_camera")
-    limits = data["segment_limits"]
-    task = TaskModel(params, T, float(limits["min_duration_s"]), int(limits["min_samples"]))
+    task = TaskModel(params, T)
     nw = params.n_weights
     for name, entry in data["skills"].items():
         if name in GRIPPER_SKILLS:

@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lfd_daemon.messages import MTM_LABELS, Notice, Segment
+from lfd_daemon.config import SkillsConfig
+from lfd_daemon.messages import MTM_LABELS, Notice, NoticeKind, Segment
 from lfd_daemon.skills._learn import DmpParams
 from lfd_daemon.skills._resample import Demo, SegmentRejected, demo_from_segment
 from lfd_daemon.skills._transform import Variant
@@ -34,8 +35,6 @@ class Demonstration:
 class TaskModel:
     params: DmpParams = field(default_factory=DmpParams)
     T_base_cam: np.ndarray = field(default_factory=lambda: np.eye(4))
-    min_duration_s: float = 0.25
-    min_samples: int = 8
     skills: dict[str, Skill] = field(init=False)
     gripper_counts: dict[str, int] = field(init=False)
     demos: list[Demonstration] = field(default_factory=list)
@@ -46,12 +45,9 @@ class TaskModel:
         self.gripper_counts = dict.fromkeys(GRIPPER_SKILLS, 0)
 
     @classmethod
-    def from_config(cls, skills_cfg: object, T_base_cam: np.ndarray) -> TaskModel:
-        """A fresh model from `config.SkillsConfig` (duck-typed: this module stays pure)."""
-        c = skills_cfg
-        params = DmpParams(n_weights=c.n_weights, n_samples=c.n_samples, alpha_y=c.alpha_y,
-                           beta_y=c.beta_y, ridge=c.ridge, dt_s=c.dt_s)
-        return cls(params, np.asarray(T_base_cam, dtype=float), c.min_duration_s, c.min_samples)
+    def from_config(cls, skills_cfg: SkillsConfig, T_base_cam: np.ndarray) -> TaskModel:
+        """A fresh model from the configured skills section."""
+        return cls(DmpParams.from_config(skills_cfg), np.asarray(T_base_cam, dtype=float))
 
     @property
     def order(self) -> tuple[str, ...]:
@@ -67,17 +63,17 @@ class TaskModel:
                 continue
             try:
                 demo = demo_from_segment(
-                    seg, self.T_base_cam, self.params.n_samples, self.min_duration_s,
-                    self.min_samples,
+                    seg, self.T_base_cam, self.params.n_samples, self.params.min_duration_s,
+                    self.params.min_samples,
                 )
             except SegmentRejected as e:
-                notices.append(Notice("skill-rejected", seg.t_end, str(e)))
+                notices.append(Notice(NoticeKind.SKILL_REJECTED, seg.t_end, str(e)))
                 continue
             record = self._demonstration(seg.cycle, seg.label)
             record.segments[seg.label] = demo
             skill = self.skills[seg.label]
             skill.absorb(demo, record.index)
-            notices.append(Notice("skill-updated", seg.t_end,
+            notices.append(Notice(NoticeKind.SKILL_UPDATED, seg.t_end,
                                   f"{seg.label}: absorbed demonstration {record.index}, "
                                   f"{skill.count} in total"))
         return notices

@@ -35,7 +35,7 @@ _STATE_TAIL_OFFSET = _STATE_F64_OFFSET + 8 * _N_STATE_F64
 STATE_SIZE = _STATE_TAIL_OFFSET + _STATE_TAIL.size  # 272
 _STATE = struct.Struct(f"<B7xQ{_N_STATE_F64}d4I")
 
-KINDS = frozenset((TargetKind.POSE, TargetKind.HOLD, TargetKind.GRIPPER))
+KINDS = frozenset(TargetKind)
 KNOWN_FLAGS = 0  # v1 defines no flag bits; a set bit means a newer or corrupt sender
 
 MAX_ABS_POSITION_M = 10.0  # nothing a tabletop arm reaches; beyond it a value is garbage
@@ -75,8 +75,8 @@ def decode_target(buf: bytes | bytearray | memoryview) -> Target:
     pos, quat, vel = v[6:9], v[9:13], v[13:16]
     _check_target_fields(v[1], v[2], v[4], v[5], pos, quat, vel, v[16])
     return Target(
-        seq=v[4], t_sent=v[5], kind=v[1], position=np.array(pos), quat_wxyz=np.array(quat),
-        velocity=np.array(vel), gripper_width=v[16], flags=v[2],
+        seq=v[4], t_sent=v[5], kind=TargetKind(v[1]), position=np.array(pos),
+        quat_wxyz=np.array(quat), velocity=np.array(vel), gripper_width=v[16], flags=v[2],
     )
 
 

@@ -106,12 +106,16 @@ def _check(vc: VoiceConfig) -> None:
 
 
 def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
-         on_chunk: Callable[[float], None] | None = None) -> Iterator[VoiceEvent]:
+         on_chunk: Callable[[float], None] | None = None,
+         stop: threading.Event | None = None) -> Iterator[VoiceEvent]:
     """Feed chunks as a microphone would and yield each event as soon as it is found.
 
-    `on_chunk(t_after)` is told the run time after each chunk (latency measurements).
+    `on_chunk(t_after)` is told the run time after each chunk (latency measurements); a set
+    `stop` ends the stream before the next chunk (no flush: the run is over).
     """
     for pcm, t0 in chunks:
+        if stop is not None and stop.is_set():
+            return
         events = spotter.feed(pcm, t0)
         if on_chunk is not None:
             on_chunk(t0 + len(pcm) / FS_HZ)
@@ -120,32 +124,38 @@ def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
 
 
 class VoiceStream:
-    """Iterable of VoiceEvents in the order they are found; `close()` stops a microphone."""
+    """Iterable of VoiceEvents in the order they are found; `close()` stops the spotting (a
+    file's within a chunk, a microphone's at once), also from another thread."""
 
     def __init__(self, description: str, events: Iterator[VoiceEvent],
-                 mic: MicSource | None = None) -> None:
+                 mic: MicSource | None = None, stop: threading.Event | None = None) -> None:
         self.description = description
         self._events = events
         self._mic = mic
+        self._stop = stop
 
     def __iter__(self) -> Iterator[VoiceEvent]:
         return self._events
 
     def close(self) -> None:
+        if self._stop is not None:
+            self._stop.set()
         if self._mic is not None:
             self._mic.close()
 
     def start_thread(self, on_event: Callable[[VoiceEvent], None],
-                     on_error: Callable[[BaseException], None] | None = None
-                     ) -> threading.Thread:
+                     on_error: Callable[[BaseException], None] | None = None,
+                     on_end: Callable[[], None] | None = None) -> threading.Thread:
         """Spot in a worker thread of its own (the live daemon's way), calling `on_event`
-        for each event; an exception ends the thread and goes to `on_error` (logged if None),
-        so the thread never dies silently."""
+        for each event and `on_end` once the stream ends; an exception ends the thread and
+        goes to `on_error` (logged if None), so the thread never dies silently."""
 
         def work() -> None:
             try:
                 for ev in self:
                     on_event(ev)
+                if on_end is not None:
+                    on_end()
             except BaseException as e:  # handed over, not swallowed
                 if on_error is None:
                     log.exception("voice: %s stopped", self.description)
@@ -211,7 +221,9 @@ def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = N
         spotter = make_spotter(vc)
         chunks = wav_chunks(vs.path, audio_offset_s, vc.chunk_s)
         log.info("voice: %s on %s (t0 = %.3f s)", spotter.engine, vs.path, audio_offset_s)
-        return VoiceStream(f"{spotter.engine} {vs.path}", spot(spotter, chunks))
+        stop = threading.Event()
+        return VoiceStream(f"{spotter.engine} {vs.path}", spot(spotter, chunks, stop=stop),
+                           stop=stop)
     spotter = make_spotter(vc)
     mic = MicSource(vs.device, vc.chunk_s, vc.mic_latency_s, vc.mic_queue).start()
     return VoiceStream(f"{spotter.engine} mic:{vs.device or 'default'}", spot(spotter, mic), mic)

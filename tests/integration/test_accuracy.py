@@ -19,7 +19,7 @@ import pytest
 
 from lfd_daemon.cli import main
 from lfd_daemon.config import REPO_ROOT
-from lfd_daemon.pipeline.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import read_trajectory
 from lfd_daemon.synth.truth import load_truth
 
 CASES = (  # (photo, seed, distance m): every open-hand photo, the distance range end to end

@@ -34,7 +34,7 @@ def test_real_rgbd_segments_in_mtm_order(rgbd_runs, task, figures):
     # rejected with a reason, never learned from
     learned = summary["skills"]
     assert "reach" in learned
-    rejected = summary["notices"].get("skill-rejected", 0)
+    rejected = summary["notices"].get("skill_rejected", 0)
     assert len(learned) + rejected == 3
     for name, s in learned.items():
         figures.record(f"{task} {name} reproduction RMSE", s["reproduction_rmse_m"] * 1e3, "mm")
@@ -53,11 +53,15 @@ def test_rrd_holds_voice_segments_and_rollouts(rgbd_runs):
 
 def test_summary_reports_accuracy_against_truth(synthetic, synthetic_runs, rgbd_runs, capsys):
     from lfd_daemon.commands.process import figures_table
+    from lfd_daemon.contracts import Summary, from_json
 
-    s = json.loads((synthetic_runs["one", "transcript"] / "summary.json").read_text())
-    acc = s["accuracy"]
-    assert 0 < acc["median_mm"] <= acc["p95_mm"] and 0.9 <= acc["valid_in_view"] <= 1.0
+    s = from_json(Summary, json.loads((synthetic_runs["one", "transcript"] / "summary.json")
+                                      .read_text()))
+    acc = s.accuracy
+    assert acc is not None
+    assert 0 < acc.median_mm <= acc.p95_mm and 0.9 <= acc.valid_in_view <= 1.0
     table = figures_table(s)
     assert "tip error vs truth" in table and "skill move" in table
-    real = json.loads((rgbd_runs["hrt1_task_1"] / "summary.json").read_text())
-    assert real["accuracy"] is None and "tip error" not in figures_table(real)
+    real = from_json(Summary, json.loads((rgbd_runs["hrt1_task_1"] / "summary.json")
+                                         .read_text()))
+    assert real.accuracy is None and "tip error" not in figures_table(real)

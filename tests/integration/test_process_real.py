@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lfd_daemon.cli import main
-from lfd_daemon.pipeline.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import read_trajectory
 
 VIDEOS = [
     "mps_hand_landmarker_test_video.mp4",

@@ -13,8 +13,8 @@ import pytest
 
 from lfd_daemon.cli import main
 from lfd_daemon.config import REPO_ROOT, load_config
-from lfd_daemon.pipeline.record import record
 from lfd_daemon.sources import open_source
+from lfd_daemon.sources.record import record
 from lfd_daemon.sources.video import WebcamSource
 from lfd_daemon.voice.audio import MicSource
 

@@ -14,8 +14,8 @@ import pytest
 from lfd_daemon.cli import main
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.messages import HandState, Segment
-from lfd_daemon.pipeline.runfiles import TrajectoryWriter
 from lfd_daemon.segmentation.records import segment_record
+from lfd_daemon.session.runfiles import TrajectoryWriter
 from lfd_daemon.skills import learn_task
 
 T_BASE_CAM = np.array(
@@ -65,7 +65,7 @@ def run_dir(tmp_path_factory) -> Path:
             cut("position", 2.2, 2.7), Segment("release", 2.9, 2.9)]
     atomic_write_json(out / "segments.json", [segment_record(s) for s in segs])
     task, notices = learn_task(segs, T_BASE_CAM)
-    assert [n.kind for n in notices] == ["skill-updated"] * 3
+    assert [n.kind for n in notices] == ["skill_updated"] * 3
     task.save(out / "skills.json")
     return out
 

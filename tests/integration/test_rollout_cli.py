@@ -50,7 +50,7 @@ def skills(tmp_path_factory) -> Path:
         Segment("release", 2.9, 2.9),
     ]
     task, notices = learn_task(segs, T_BASE_CAM)
-    assert [n.kind for n in notices] == ["skill-updated"] * 3
+    assert [n.kind for n in notices] == ["skill_updated"] * 3
     path = tmp_path_factory.mktemp("run") / "skills.json"
     task.save(path)
     return path

@@ -21,7 +21,7 @@ import pytest
 from lfd_daemon.cli import main
 from lfd_daemon.config import REPO_ROOT, load_config
 from lfd_daemon.messages import RobotState
-from lfd_daemon.pipeline.runfiles import TRAJECTORY_HEADER, read_trajectory
+from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
 from lfd_daemon.transport.codec import decode_state
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import wait_alive

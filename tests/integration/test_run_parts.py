@@ -1,8 +1,10 @@
-"""The daemon's threaded parts alone: latest-wins slot, no backlog behind a slow detector,
-errors handed over, session names, Rerun sink specs."""
+"""The daemon's threaded parts alone: latest-wins slots, no backlog behind a slow detector,
+errors handed over, session names, Rerun sink specs, landmarks spooled."""
 
 from __future__ import annotations
 
+import asyncio
+import queue
 import re
 import threading
 import time
@@ -15,11 +17,10 @@ import pytest
 
 from lfd_daemon.daemon.live import session_dir
 from lfd_daemon.daemon.sinks import SinkSpec, parse_sink
-from lfd_daemon.daemon.spool import SpooledLandmarks
-from lfd_daemon.daemon.workers import Detected, End, LatestSlot, LatestWorker, Perception
+from lfd_daemon.daemon.workers import Detected, End, LatestSlot, LatestWorker, LoopSlot, Perception
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import DEPTH_SOURCES, Frame, HandObservation, Intrinsics
-from lfd_daemon.pipeline.runfiles import LandmarkLog
+from lfd_daemon.session.runfiles import LANDMARK_FIELDS, SpooledLandmarks
 
 K = Intrinsics.from_fov(8, 6, 60.0)
 
@@ -41,7 +42,18 @@ class SlowDetector:
         return []
 
 
-def _drain(p: Perception, ages: list[float] | None = None) -> tuple[list[Detected], End]:
+class Started:
+    """A Perception whose results and End go to a queue, as they would go to the loop."""
+
+    def __init__(self, frames: Iterator[Frame], detector: SlowDetector) -> None:
+        self.results: queue.Queue[Detected | End] = queue.Queue()
+        self.p = Perception(frames, detector, self.results.put, self.results.put).start()
+
+    def __getattr__(self, name: str):
+        return getattr(self.p, name)
+
+
+def _drain(p: Started, ages: list[float] | None = None) -> tuple[list[Detected], End]:
     """Everything up to the End; `ages` gets each frame's age when it was taken here."""
     out = []
     while True:
@@ -71,7 +83,7 @@ def test_latest_slot_get_waits_for_a_put():
 
 def test_slow_detector_drops_frames_instead_of_lagging(figures):
     # a 100 fps camera and a 30 ms detector: most frames are dropped, none waits
-    p = Perception(_frames(100, 0.01), SlowDetector(0.03)).start()
+    p = Started(_frames(100, 0.01), SlowDetector(0.03))
     ages: list[float] = []
     got, end = _drain(p, ages)
     p.stop()
@@ -88,26 +100,44 @@ def test_slow_detector_drops_frames_instead_of_lagging(figures):
 
 
 def test_fast_detector_drops_nothing():
-    p = Perception(_frames(30, 0.01), SlowDetector(0.0)).start()
+    p = Started(_frames(30, 0.01), SlowDetector(0.0))
     got, end = _drain(p)
     p.stop()
     assert end.error is None and len(got) == 30 and p.dropped == 0
 
 
 def test_reader_error_reaches_the_consumer():
-    p = Perception(_frames(10, 0.0, fail_at=4), SlowDetector(0.0)).start()
+    p = Started(_frames(10, 0.0, fail_at=4), SlowDetector(0.0))
     got, end = _drain(p)
     p.stop()
     assert isinstance(end.error, OSError) and "unplugged" in str(end.error)
+    assert end.stage == "camera"
     assert len(got) <= 4
 
 
 def test_stop_returns_promptly_while_frames_keep_coming():
-    p = Perception(_frames(10_000, 0.005), SlowDetector(0.02)).start()
+    p = Started(_frames(10_000, 0.005), SlowDetector(0.02))
     time.sleep(0.2)
     t0 = time.monotonic()
-    p.stop()
+    assert p.stop()  # both threads ended
     assert time.monotonic() - t0 < 1.0
+
+
+def test_loop_slot_keeps_the_newest_then_the_end():
+    async def go() -> list:
+        s: LoopSlot[int] = LoopSlot()
+        for i in range(3):
+            s.put(i)
+        s.end(End())
+        s.end(End(OSError("later")))  # the first end stays
+        got = [await s.get(), await s.get()]
+        s2: LoopSlot[int] = LoopSlot()
+        asyncio.get_running_loop().call_later(0.01, s2.put, 7)  # a get waits for a put
+        return [*got, s.dropped, await s2.get()]
+
+    a, end, dropped, waited = asyncio.run(go())
+    assert a == 2 and isinstance(end, End) and end.error is None
+    assert dropped == 2 and waited == 7
 
 
 def test_session_dir_is_utc_stamped_and_unique(tmp_path):
@@ -148,25 +178,32 @@ def _observations(n: int) -> Iterator[HandObservation]:
 
 
 @pytest.mark.parametrize("n", [0, 1, 250])
-def test_spooled_landmarks_equal_the_in_memory_log(tmp_path, n):
-    mem, spool = LandmarkLog(), SpooledLandmarks(tmp_path / ".spool")
-    for o in _observations(n):
-        mem.add(o)
+def test_spooled_landmarks_hold_every_frame(tmp_path, n):
+    obs = list(_observations(n))
+    spool = SpooledLandmarks(tmp_path / ".spool")
+    for o in obs:
         spool.add(o)
-    mem.save(tmp_path / "a.npz")
     spool.save(tmp_path / "b.npz")
     assert not (tmp_path / ".spool").exists()
-    assert spool.source_counts() == mem.source_counts()
-    a, b = np.load(tmp_path / "a.npz"), np.load(tmp_path / "b.npz")
-    assert sorted(a.files) == sorted(b.files)
-    for key in a.files:
-        assert a[key].dtype == b[key].dtype and a[key].shape == b[key].shape, key
-        np.testing.assert_array_equal(a[key], b[key])
+    want = {"t": [o.t for o in obs], "px": [o.px for o in obs], "xyz": [o.xyz for o in obs],
+            "world": [o.world for o in obs], "detected": [o.detected for o in obs],
+            "score": [o.score if o.detected else np.nan for o in obs],
+            "handedness": [o.handedness for o in obs],
+            "depth_source": [o.depth_source for o in obs]}
+    b = np.load(tmp_path / "b.npz")
+    assert sorted(b.files) == sorted(LANDMARK_FIELDS)
+    for key, (dtype, shape) in LANDMARK_FIELDS.items():
+        assert b[key].dtype == dtype and b[key].shape == (n, *shape), key
+        np.testing.assert_array_equal(b[key], np.asarray(want[key], dtype).reshape(n, *shape))
+    assert spool.source_counts() == {s: sum(o.depth_source == s for o in obs)
+                                     for s in DEPTH_SOURCES}
 
 
 def test_latest_worker_never_blocks_the_caller_and_counts_drops():
     seen: list[int] = []
-    w: LatestWorker[int] = LatestWorker(lambda i: (time.sleep(0.02), seen.append(i)), "t")
+    errors: list[BaseException] = []
+    w: LatestWorker[int] = LatestWorker(lambda i: (time.sleep(0.02), seen.append(i)), "t",
+                                        errors.append)
     t0 = time.monotonic()
     for i in range(200):
         w.put(i)
@@ -174,11 +211,12 @@ def test_latest_worker_never_blocks_the_caller_and_counts_drops():
     w.close()
     assert put_s < 0.05  # 200 puts against a 20 ms consumer
     assert seen[-1] == 199 and len(seen) + w.dropped == 200 and w.dropped > 150
-    assert w.error is None
+    assert not errors
 
 
-def test_latest_worker_keeps_its_error():
-    w: LatestWorker[int] = LatestWorker(lambda i: 1 / i, "t")
+def test_latest_worker_hands_on_its_error():
+    errors: list[BaseException] = []
+    w: LatestWorker[int] = LatestWorker(lambda i: 1 / i, "t", errors.append)
     w.put(0)
     w.close()
-    assert isinstance(w.error, ZeroDivisionError)
+    assert len(errors) == 1 and isinstance(errors[0], ZeroDivisionError)

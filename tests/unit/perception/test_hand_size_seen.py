@@ -8,7 +8,7 @@ import pytest
 from lfd_daemon.config import Config
 from lfd_daemon.messages import Intrinsics
 from lfd_daemon.perception.observe import RawHand
-from lfd_daemon.pipeline.track import HandTrack
+from lfd_daemon.session.track import HandTrack
 
 K = Intrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
 

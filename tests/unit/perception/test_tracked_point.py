@@ -7,7 +7,7 @@ import pytest
 
 from lfd_daemon.config import config_from_dict
 from lfd_daemon.perception.landmarks import INDEX_TIP, THUMB_TIP, WRIST
-from lfd_daemon.pipeline.track import HandTrack
+from lfd_daemon.session.track import HandTrack
 
 
 @pytest.mark.parametrize("point", ["index_tip", "pinch", "palm", "wrist"])

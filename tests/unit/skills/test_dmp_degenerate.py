@@ -34,7 +34,7 @@ def test_one_or_two_samples_are_rejected_with_a_reason(n):
         demo_from_segment(seg, np.eye(4), PARAMS.n_samples)
     task = TaskModel()
     notices = task.absorb([seg], np.eye(4))
-    assert [x.kind for x in notices] == ["skill-rejected"]
+    assert [x.kind for x in notices] == ["skill_rejected"]
     assert "need at least 8" in notices[0].message
     assert task.skills["reach"].count == 0
     assert np.all(task.skills["reach"].weights == 0.0)  # nothing learned, and not NaN

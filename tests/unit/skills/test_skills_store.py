@@ -21,7 +21,7 @@ def _task(cycles: int = 2) -> TaskModel:
         segs += pick_and_place(pick=PICK + offset, place=PLACE - offset, cycle=c, t0=10.0 * c,
                                T_base_cam=T_BASE_CAM)
     task, notices = learn_task(segs, T_BASE_CAM)
-    assert [n.kind for n in notices] == ["skill-updated"] * (3 * cycles)
+    assert [n.kind for n in notices] == ["skill_updated"] * (3 * cycles)
     return task
 
 
@@ -186,8 +186,8 @@ def test_learn_task_takes_the_config_section():
     cfg = SkillsConfig(n_weights=20, n_samples=120, min_samples=20)
     segs = pick_and_place(fps=25.0, T_base_cam=T_BASE_CAM)  # position: 0.49 s, 13 samples
     task, notices = learn_task(segs, T_BASE_CAM, cfg)
-    assert (task.params.n_weights, task.params.n_samples, task.min_samples) == (20, 120, 20)
+    assert (task.params.n_weights, task.params.n_samples, task.params.min_samples) == (20, 120, 20)
     assert task.skills["reach"].weights.shape == (20, 3)
     assert len(task.demos[0].segments["reach"].t_s) == 120
-    assert [n.kind for n in notices] == ["skill-updated", "skill-updated", "skill-rejected"]
+    assert [n.kind for n in notices] == ["skill_updated", "skill_updated", "skill_rejected"]
     assert "position segment" in notices[2].message and "need at least 20" in notices[2].message

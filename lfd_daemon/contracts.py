@@ -1,0 +1,183 @@
+"""Typed contracts between the session and everything that reads it: the run summary, the
+daemon's health, the events it publishes. Frozen dataclasses, written as JSON by `to_json`
+and read back (checked) by `from_json`, so no reader digs in a dict by string keys.
+
+Pure: no I/O, no devices.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import types
+import typing
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class EventKind(enum.StrEnum):
+    """`<prefix>/events/<kind>`: the last key segment of each event the daemon publishes."""
+
+    VOICE = "voice"
+    SEGMENT = "segment"
+    SKILL = "skill"
+
+
+class EndedBy(enum.StrEnum):
+    END_OF_SOURCE = "end of source"
+    SIGNAL = "signal"
+    ERROR = "error"
+
+
+@dataclass(frozen=True)
+class LatencyStats:
+    p50_ms: float
+    p99_ms: float
+
+
+@dataclass(frozen=True)
+class SkillFigures:
+    demonstrations: int
+    reproduction_rmse_m: float | None
+
+
+@dataclass(frozen=True)
+class TipDepth:
+    min: float
+    max: float
+    median: float
+
+
+@dataclass(frozen=True)
+class Accuracy:
+    """The filtered tip against a synthetic recording's ground truth (None: no valid frame)."""
+
+    median_mm: float | None
+    p95_mm: float | None
+    valid_in_view: float
+
+
+@dataclass(frozen=True)
+class TeleopFigures:
+    targets_sent: int
+    frames_without_track: int
+    robot_states: int
+    robot_last_seq: int | None
+    robot_rejected: int | None
+
+
+@dataclass(frozen=True)
+class Learned:
+    """What the learning half of a run produced."""
+
+    voice_events: int
+    segments: dict[str, int]  # MTM label → count
+    skills: dict[str, SkillFigures]
+    notices: dict[str, int]  # NoticeKind → count, skill updates left out
+
+
+@dataclass(frozen=True)
+class Summary:
+    """`summary.json` of one run, `process` or `run`."""
+
+    session: str
+    source: str
+    mode: str
+    ended_by: EndedBy
+    frames: int
+    frames_read: int
+    detection_rate: float
+    valid_rate: float
+    depth_sources: dict[str, int]
+    tracked_point: str
+    tip_depth_m: TipDepth | None
+    voice_events: int
+    segments: dict[str, int]
+    skills: dict[str, SkillFigures]
+    notices: dict[str, int]
+    latency: dict[str, LatencyStats]
+    drops: int
+    rerun_frames_dropped: int
+    wall_s: float
+    teleop: TeleopFigures | None = None
+    accuracy: Accuracy | None = None
+
+
+@dataclass(frozen=True)
+class Health:
+    """`<prefix>/health/daemon`, put about once a second while the daemon runs."""
+
+    node: str
+    mode: str
+    session: str
+    uptime_s: float
+    frames: int
+    frames_dropped: int
+    voice_events: int
+    targets_sent: int
+    hands_p50_ms: float | None
+    frame_age_p50_ms: float | None
+    segments: int
+    skills: dict[str, int]
+    robot: TeleopFigures | None
+
+
+@dataclass(frozen=True)
+class SkillEvent:
+    """`events/skill`: a skill absorbed another demonstration."""
+
+    name: str
+    count: int
+
+
+def to_json(obj: Any) -> Any:
+    """A contract (nested dataclasses, enums, dicts, lists) as plain JSON values."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_json(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, enum.Enum):
+        return obj.value
+    if isinstance(obj, dict):
+        return {str(k): to_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_json(v) for v in obj]
+    return obj
+
+
+def from_json(cls: type[T], data: Any) -> T:
+    """`data` (parsed JSON) as a `cls`; ValueError naming the field when it does not fit."""
+    return _decode(cls, data, cls.__name__)
+
+
+def _decode(tp: Any, v: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if v is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _decode(inner, v, where)
+    if origin is dict:
+        kt, vt = typing.get_args(tp)
+        if not isinstance(v, dict):
+            raise ValueError(f"{where}: expected an object, got {type(v).__name__}")
+        return {_decode(kt, k, where): _decode(vt, x, f"{where}.{k}") for k, x in v.items()}
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(v, dict):
+            raise ValueError(f"{where}: expected an object, got {type(v).__name__}")
+        hints = typing.get_type_hints(tp)
+        names = {f.name for f in dataclasses.fields(tp)}
+        if unknown := set(v) - names:
+            raise ValueError(f"{where}: unknown keys {sorted(unknown)}")
+        return tp(**{k: _decode(hints[k], x, f"{where}.{k}") for k, x in v.items()})
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        try:
+            return tp(v)
+        except ValueError:
+            raise ValueError(f"{where}: {v!r} is not a {tp.__name__}") from None
+    if tp is float and isinstance(v, int | float) and not isinstance(v, bool):
+        return float(v)
+    if tp in (int, str, bool) and type(v) is tp:
+        return v
+    raise ValueError(f"{where}: expected {getattr(tp, '__name__', tp)}, got {v!r}")

@@ -1,0 +1,241 @@
+"""One run of the pipeline, the same for `process` and `run`: the synchronous core both drive.
+
+Per frame (`on_frame`): MediaPipe's hands (found by the shell, the expensive threaded part)
+→ depth, Kalman, tracked point → Rerun and the run files → the keyword events whose word
+has ended by this frame's time (as it would have been heard live) → segmenter and skills →
+a teleop target. Keyword events (`on_voice`) wait in the session until the frames catch up,
+so a file spotted faster than real time and a transcript read at once give the same run.
+`finish` flushes everything and returns the `Summary`.
+
+No threads, devices or sockets here: the shell hands in the logger and the publisher.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from lfd_daemon.config import Config
+from lfd_daemon.contracts import (
+    EndedBy,
+    EventKind,
+    Health,
+    SkillEvent,
+    Summary,
+    TeleopFigures,
+    TipDepth,
+    to_json,
+)
+from lfd_daemon.errors import InputError
+from lfd_daemon.files import atomic_write_json
+from lfd_daemon.messages import Frame, HandObservation, HandState, RobotState, Target, VoiceEvent
+from lfd_daemon.perception.observe import RawHand
+from lfd_daemon.segmentation.records import segment_record
+from lfd_daemon.session.accuracy import accuracy_against_truth
+from lfd_daemon.session.latency import Latencies
+from lfd_daemon.session.learn import TaskLearner
+from lfd_daemon.session.ports import Logger, Publisher
+from lfd_daemon.session.runfiles import (
+    SpooledLandmarks,
+    TrajectoryWriter,
+    VoiceLog,
+    voice_record,
+)
+from lfd_daemon.session.track import HandTrack
+from lfd_daemon.skills.store import task_to_dict
+from lfd_daemon.teleop import Gripper, TeleopMapper
+
+log = logging.getLogger(__name__)
+
+MODES = ("teleop", "learn", "both")
+FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray], None]
+
+
+class Session:
+    """Owns one run directory `out` (which exists) from the first frame to `finish`.
+
+    `log_frame` is where a frame's Rerun logging goes (default `logger.log_frame`, inline;
+    the daemon hands it to a worker thread that drops what it has no time for).
+    """
+
+    def __init__(
+        self, cfg: Config, out: Path, logger: Logger, *, source: str, mode: str = "learn",
+        hand_template: np.ndarray | None = None, truth_path: Path | None = None,
+        publisher: Publisher | None = None, log_frame: FrameLog | None = None,
+    ) -> None:
+        if mode not in MODES:
+            raise InputError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
+        self.cfg, self.out, self.logger = cfg, out, logger
+        self.source, self.mode = source, mode
+        self.teleop = mode in ("teleop", "both")
+        self.learn = mode in ("learn", "both")
+        self._truth_path = truth_path
+        self._publisher = publisher
+        self._log_frame = logger.log_frame if log_frame is None else log_frame
+        self.T = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
+        self.latency = Latencies()
+        self.track = HandTrack(cfg, hand_template)
+        self.mapper = TeleopMapper(self.T, np.asarray(cfg.robot.gripper_down_quat_wxyz, float))
+        self.gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
+        self.width = math.nan  # unchanged until the first keyword
+        self.seq = 0  # targets sent
+        self.lost_frames = 0  # teleop: frames without a track, so without a target
+        self.frames = self.detected = self.valid = 0
+        self.n_voice = 0
+        self.t_frame = 0.0  # run time of the newest frame
+        self._tip_depths: list[float] = []  # min/max/median need them all; 8 B a frame
+        self._pending: list[VoiceEvent] = []
+        self._n_segments = 0
+        self._skill_counts: dict[str, int] = {}
+        self._closed = False
+        self.t_start = time.monotonic()
+        self._traj = TrajectoryWriter(out / "trajectory.csv")
+        self._voice = VoiceLog(out / "voice.jsonl")
+        self._landmarks = SpooledLandmarks(out / ".landmarks.spool")
+        self.learner = TaskLearner(cfg, out, logger, self.T) if self.learn else None
+
+    # -- per frame and per event ----------------------------------------------------------
+
+    def on_frame(self, frame: Frame, hands: list[RawHand],
+                 hands_s: float) -> tuple[HandState, Target | None]:
+        """One detected frame; its state and, when teleoperating, the target to send (None:
+        no track, nothing to send: the robot's deadman holds)."""
+        t0 = time.monotonic()
+        obs, state = self.track.step(frame.index, frame.t, hands, frame.depth,
+                                     frame.intrinsics)
+        t1 = time.monotonic()
+        self._log_frame(frame, obs, state, self.track.point(obs.xyz))
+        self._traj.write(state)
+        self._landmarks.add(obs)
+        t2 = time.monotonic()
+        self._release(frame.t)
+        if self.learner is not None:
+            self.learner.on_state(state)
+            self._publish_learned()
+        t3 = time.monotonic()
+        target = None
+        if self.teleop:
+            target = self.mapper.target(state, self.seq + 1, time.monotonic(), self.width)
+            if target is None:
+                self.lost_frames += 1
+            else:
+                self.seq = target.seq
+        for stage, dt in (("hands", hands_s), ("track", t1 - t0), ("log", t2 - t1)):
+            self.latency.add(stage, dt)
+        if self.learn:
+            self.latency.add("learn", t3 - t2)
+        self.frames += 1
+        self.t_frame = frame.t
+        self.detected += obs.detected
+        self.valid += state.valid
+        if state.valid:
+            self._tip_depths.append(float(state.pos[2]))
+        return state, target
+
+    def on_voice(self, ev: VoiceEvent) -> None:
+        """A keyword event, in any order; it takes effect once a frame reaches its end."""
+        self._pending.append(ev)
+
+    def release_voice(self) -> None:
+        """Every waiting event now: the recording has ended and its audio was all spotted."""
+        self._release(math.inf)
+
+    def _release(self, t: float) -> None:
+        self._pending.sort(key=lambda e: e.t_end)
+        while self._pending and self._pending[0].t_end <= t:
+            self._heard(self._pending.pop(0))
+
+    def _heard(self, ev: VoiceEvent) -> None:
+        self.n_voice += 1
+        if self._publisher is not None:
+            self._publisher.event(EventKind.VOICE, voice_record(ev))  # before its segments
+        self._voice.write(ev)
+        self.logger.log_voice(ev)
+        if self.learner is not None:
+            self.learner.on_voice(ev)
+            self._publish_learned()
+        self.width = self.gripper.after(ev.word, self.width)
+
+    def _publish_learned(self) -> None:
+        """New segments and changed skills → events; the skills queryable's new snapshot."""
+        learner = self.learner
+        if learner is None or self._publisher is None:
+            return
+        for seg in learner.segments[self._n_segments:]:
+            self._publisher.event(EventKind.SEGMENT, segment_record(seg))
+        self._n_segments = len(learner.segments)
+        counts = {n: s.count for n, s in learner.task.skills.items() if s.count}
+        if counts == self._skill_counts:
+            return
+        skills = task_to_dict(learner.task)["skills"]
+        self._publisher.set_skills({n: d for n, d in skills.items() if d["count"]})
+        for name, count in counts.items():
+            if self._skill_counts.get(name) != count:
+                self._publisher.event(EventKind.SKILL, to_json(SkillEvent(name, count)))
+        self._skill_counts = counts
+
+    # -- figures --------------------------------------------------------------------------
+
+    def teleop_figures(self, robot: RobotState | None, robot_states: int) -> TeleopFigures:
+        return TeleopFigures(self.seq, self.lost_frames, robot_states,
+                             None if robot is None else robot.last_seq,
+                             None if robot is None else robot.rejected)
+
+    def health(self, frames_dropped: int, teleop: TeleopFigures | None) -> Health:
+        return Health(
+            node="daemon", mode=self.mode, session=str(self.out),
+            uptime_s=time.monotonic() - self.t_start, frames=self.frames,
+            frames_dropped=frames_dropped, voice_events=self.n_voice, targets_sent=self.seq,
+            hands_p50_ms=self.latency.p50_ms("hands"),
+            frame_age_p50_ms=self.latency.p50_ms("frame_age"),
+            segments=0 if self.learner is None else len(self.learner.segments),
+            skills=dict(self._skill_counts), robot=teleop)
+
+    # -- the end --------------------------------------------------------------------------
+
+    def finish(self, ended_by: EndedBy, *, frames_read: int, drops: int = 0,
+               rerun_frames_dropped: int = 0, teleop: TeleopFigures | None = None) -> Summary:
+        """Flush every file (each one also when another fails): the learner's last
+        segments and skills, trajectory, voice, landmarks; then summary.json."""
+        with contextlib.ExitStack() as closing:
+            closing.callback(self.close)
+            if self.learner is not None:
+                self.learner.finish()
+                self._publish_learned()  # what the end of the stream completed
+        learner = self.learner
+        n = max(self.frames, 1)
+        d = self._tip_depths
+        summary = Summary(
+            session=str(self.out), source=self.source, mode=self.mode, ended_by=ended_by,
+            frames=self.frames, frames_read=frames_read, detection_rate=self.detected / n,
+            valid_rate=self.valid / n, depth_sources=self._landmarks.source_counts(),
+            tracked_point=self.cfg.tracking.point,
+            tip_depth_m=TipDepth(min(d), max(d), float(np.median(d))) if d else None,
+            voice_events=self.n_voice,
+            segments={} if learner is None else learner.segment_counts(),
+            skills={} if learner is None else learner.skill_figures(),
+            notices={} if learner is None else learner.notice_counts(),
+            latency=self.latency.summary(), drops=drops,
+            rerun_frames_dropped=rerun_frames_dropped, wall_s=time.monotonic() - self.t_start,
+            teleop=teleop,
+            accuracy=accuracy_against_truth(self._truth_path, self.out / "trajectory.csv",
+                                            self.cfg.tracking.point))
+        atomic_write_json(self.out / "summary.json", to_json(summary))
+        return summary
+
+    def close(self) -> None:
+        """Close trajectory.csv and voice.jsonl and pack landmarks.npz, each even when another
+        fails, without learning more (a run that ends in an input error); idempotent."""
+        if self._closed:
+            return
+        self._closed = True
+        with contextlib.ExitStack() as closing:
+            closing.callback(self._landmarks.save, self.out / "landmarks.npz")
+            closing.callback(self._voice.close)
+            closing.callback(self._traj.close)

@@ -1,0 +1,35 @@
+"""What a session needs from its shell, as protocols: the Rerun logger and the Zenoh node are
+handed in, so the core stays pure (and a test can give it a recorder)."""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+
+from lfd_daemon.contracts import EventKind
+from lfd_daemon.messages import Frame, HandObservation, HandState, Segment, Target, VoiceEvent
+
+
+class Logger(Protocol):
+    """`logging_rerun.logger.RunLogger`."""
+
+    def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
+                  raw_tip: np.ndarray) -> None: ...
+
+    def log_voice(self, ev: VoiceEvent) -> None: ...
+
+    def log_segment(self, seg: Segment) -> None: ...
+
+    def log_rollout(self, name: str, t0: float, t: np.ndarray, pos: np.ndarray,
+                    demo_pos: np.ndarray | None) -> None: ...
+
+    def log_target(self, state: HandState, target: Target | None) -> None: ...
+
+
+class Publisher(Protocol):
+    """`daemon.node.DaemonNode`: events and the skills queryable."""
+
+    def event(self, kind: EventKind, record: dict[str, Any]) -> None: ...
+
+    def set_skills(self, skills: dict[str, Any]) -> None: ...

@@ -1,0 +1,126 @@
+"""The run files of DESIGN.md written as a session goes: trajectory.csv and voice.jsonl a line
+at a time, landmarks.npz spooled to disk and packed at the end.
+
+Landmarks: a daemon runs all day (about 170 MB of landmarks an hour at 30 fps), so each array's
+rows go to a raw file in the session directory as they come and, at the end, are streamed into
+one compressed `.npz` (keys, dtypes and shapes of `LANDMARK_FIELDS`); memory holds one frame.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import zipfile
+from collections import Counter
+from pathlib import Path
+from typing import IO, BinaryIO
+
+import numpy as np
+
+from lfd_daemon.contracts import to_json
+from lfd_daemon.files import atomic_write
+from lfd_daemon.messages import DEPTH_SOURCES, HandObservation, HandState, VoiceEvent
+
+TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,valid"
+RUN_FILES = ("trajectory.csv", "voice.jsonl", "segments.json", "skills.json", "landmarks.npz",
+             "summary.json")
+
+# key → (dtype, per-row shape) of landmarks.npz
+LANDMARK_FIELDS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
+    "t": (np.dtype(np.float64), ()),
+    "px": (np.dtype(np.float64), (21, 2)),
+    "xyz": (np.dtype(np.float64), (21, 3)),
+    "world": (np.dtype(np.float64), (21, 3)),
+    "detected": (np.dtype(bool), ()),
+    "score": (np.dtype(np.float64), ()),
+    "handedness": (np.dtype(np.int8), ()),
+    "depth_source": (np.dtype("U16"), ()),
+}
+_COPY_CHUNK = 1 << 20
+
+
+class TrajectoryWriter:
+    """One row per colour frame, flushed as it goes so a live session loses nothing."""
+
+    def __init__(self, path: Path) -> None:
+        self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
+        self._f.write(TRAJECTORY_HEADER + "\n")
+
+    def write(self, s: HandState) -> None:
+        if s.valid:
+            row = (float(s.t), *map(float, s.pos), *map(float, s.vel))  # repr: full precision
+            self._f.write(",".join(map(repr, row)) + ",1\n")
+        else:
+            self._f.write(f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n")
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def voice_record(ev: VoiceEvent) -> dict:
+    """A voice.jsonl line (and the `events/voice` payload): the event without `spoken`."""
+    rec = to_json(ev)
+    del rec["spoken"]
+    return rec
+
+
+class VoiceLog:
+    """voice.jsonl, a line per keyword event as it reaches the session."""
+
+    def __init__(self, path: Path) -> None:
+        self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
+
+    def write(self, ev: VoiceEvent) -> None:
+        self._f.write(json.dumps(voice_record(ev)) + "\n")
+
+    def close(self) -> None:
+        self._f.close()
+
+
+class SpooledLandmarks:
+    """`add` per frame (rows go to disk), `save` once."""
+
+    def __init__(self, spool_dir: Path) -> None:
+        self.dir = spool_dir
+        spool_dir.mkdir()
+        self.n = 0
+        self._counts: Counter[str] = Counter()
+        self._files: dict[str, BinaryIO] = {k: open(spool_dir / k, "wb")  # noqa: SIM115
+                                            for k in LANDMARK_FIELDS}
+
+    def add(self, o: HandObservation) -> None:
+        row = {"t": o.t, "px": o.px, "xyz": o.xyz, "world": o.world, "detected": o.detected,
+               "score": o.score if o.detected else np.nan, "handedness": o.handedness,
+               "depth_source": o.depth_source}
+        for key, (dtype, shape) in LANDMARK_FIELDS.items():
+            a = np.asarray(row[key], dtype=dtype)
+            if a.shape != shape:
+                raise ValueError(f"landmarks {key}: shape {a.shape}, expected {shape}")
+            self._files[key].write(a.tobytes())
+        self.n += 1
+        self._counts[o.depth_source] += 1
+
+    def source_counts(self) -> dict[str, int]:
+        return {s: self._counts[s] for s in DEPTH_SOURCES}
+
+    def save(self, path: Path) -> None:
+        """Write the `.npz` atomically and remove the spool."""
+        for f in self._files.values():
+            f.close()
+        atomic_write(path, self._write_npz)
+        shutil.rmtree(self.dir)
+
+    def _write_npz(self, out: IO[bytes]) -> None:
+        with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for key, (dtype, shape) in LANDMARK_FIELDS.items():
+                header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
+                          "shape": (self.n, *shape)}
+                with zf.open(f"{key}.npy", "w", force_zip64=True) as entry, \
+                        open(self.dir / key, "rb") as src:
+                    np.lib.format.write_array_header_1_0(entry, header)
+                    shutil.copyfileobj(src, entry, _COPY_CHUNK)
+
+
+def read_trajectory(path: Path) -> np.ndarray:
+    """trajectory.csv → (N, 8) array (t, x, y, z, vx, vy, vz, valid)."""
+    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)

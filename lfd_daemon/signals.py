@@ -1,0 +1,66 @@
+"""SIGTERM/SIGINT for the long-running commands (`run`, `sim`, `demo`): one behaviour.
+
+The first signal asks to stop: the command finishes what it has (files flushed, exit 0).
+The second means something is stuck: one stderr line and `os._exit(130)` at once. Every file
+that matters is line-buffered or written atomically, so what is on disk stays consistent.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import os
+import signal
+import threading
+from collections.abc import Callable
+from types import FrameType
+
+log = logging.getLogger(__name__)
+
+SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+
+class StopSignals:
+    """A context manager; `stop` is set by the first signal, which also calls `on_stop`.
+
+    Given a running event loop, the handlers are the loop's (`loop.add_signal_handler`, so
+    they run as loop callbacks); else Python's (`signal.signal`). The previous handlers come
+    back on exit either way.
+    """
+
+    def __init__(self, on_stop: Callable[[], None] | None = None,
+                 loop: asyncio.AbstractEventLoop | None = None) -> None:
+        self.stop = threading.Event()
+        self._on_stop = on_stop
+        self._loop = loop
+        self._old: dict[int, object] = {}
+
+    def is_set(self) -> bool:
+        return self.stop.is_set()
+
+    def _handle(self, signum: int) -> None:
+        if self.stop.is_set():
+            os.write(2, b"lfd-daemon: error: second signal, aborting\n")
+            os._exit(130)
+        log.warning("signal %d: stopping, flushing the session files", signum)
+        self.stop.set()
+        if self._on_stop is not None:
+            self._on_stop()
+
+    def _python_handler(self, signum: int, frame: FrameType | None) -> None:  # noqa: ARG002
+        self._handle(signum)
+
+    def __enter__(self) -> StopSignals:
+        for sig in SIGNALS:
+            self._old[sig] = signal.getsignal(sig)
+            if self._loop is None:
+                signal.signal(sig, self._python_handler)
+            else:
+                self._loop.add_signal_handler(sig, self._handle, sig)
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        for sig, old in self._old.items():
+            if self._loop is not None:
+                self._loop.remove_signal_handler(sig)
+            signal.signal(sig, old)  # type: ignore[arg-type]
