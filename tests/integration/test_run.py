@@ -230,7 +230,7 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
     assert tele["targets_sent"] == int(valid.sum()) > 80
     assert tele["robot_rejected"] == 0
     seqs = np.array([s.last_seq for s in states])
-    assert seqs.max() == tele["targets_sent"]  # the last target reached the sim
+    assert seqs.max() == tele["targets_sent"] + 1  # the last target, then the hold at the end
     assert np.all(np.diff(seqs) >= 0)
     # target k is the k-th valid row, mapped into W
     T = np.asarray(T_TELEOP)
@@ -238,8 +238,9 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
     lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
     assert np.all((mapped >= lo) & (mapped <= hi))
     # after the first second (the arm travels from home to the hand), EE follows the path
+    # (up to the hold, which is no point of the path)
     err_m = np.array([np.linalg.norm(s.ee_position - mapped[s.last_seq - 1])
-                      for s in states if s.last_seq > 15])
+                      for s in states if 15 < s.last_seq <= tele["targets_sent"]])
     figures.record("run_teleop_ee_error_median", float(np.median(err_m)) * 1e3, "mm", "< 20")
     figures.record("run_teleop_ee_error_p95", float(np.percentile(err_m, 95)) * 1e3, "mm",
                    "< 60")
