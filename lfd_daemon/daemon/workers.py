@@ -186,6 +186,7 @@ class Perception:
                     self._deliver(Detected(frame, hands, t_recv, time.monotonic() - t0))
         except BaseException as e:
             end = End(e, "hands")
+            self._stop.set()  # the reader stops at its next frame
         self._reader.join()
         if end.error is None and self._error is not None:
             end = End(self._error, "camera")

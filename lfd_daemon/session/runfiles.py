@@ -122,5 +122,9 @@ class SpooledLandmarks:
 
 
 def read_trajectory(path: Path) -> np.ndarray:
-    """trajectory.csv → (N, 8) array (t, x, y, z, vx, vy, vz, valid)."""
-    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    """trajectory.csv → (N, 8) array (t, x, y, z, vx, vy, vz, valid); (0, 8) for no frame."""
+    with open(path) as f:
+        lines = f.read().splitlines()[1:]
+    if not lines:
+        return np.empty((0, 8))
+    return np.loadtxt(lines, delimiter=",", ndmin=2)
