@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from lfd_daemon.config import load_config
-    from lfd_daemon.skills import TaskModel
+    from lfd_daemon.skills import load_task
 
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     traj = _read_trajectory(run_dir / "trajectory.csv")
     segments = _read_segments(run_dir / "segments.json")
     skills_path = run_dir / "skills.json"
-    task = TaskModel.load(skills_path) if skills_path.is_file() else None
+    task = load_task(skills_path) if skills_path.is_file() else None
     T = task.T_base_cam if task is not None else np.array(load_config().calibration.T_base_camera)
 
     written = [

@@ -44,7 +44,7 @@ MAX_DURATION_S = 60.0  # a 1 kHz rollout of this holds 60,000 samples; a motion 
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from lfd_daemon.skills import DMP_SKILLS, TaskModel
+    from lfd_daemon.skills import DMP_SKILLS, load_task
 
     start = parse_xyz("start", args.start)
     goal = parse_xyz("goal", args.goal)
@@ -64,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if not out.parent.is_dir() or out.is_dir():
         raise InputError(f"--out {out}: not a file in an existing directory")
-    task = TaskModel.load(args.skills)
+    task = load_task(args.skills)
     ro = task.skills[args.skill].rollout(start, goal, duration, None, goal_velocity)
     buf = io.BytesIO()
     np.savetxt(buf, np.column_stack([ro.t_s, ro.pos, ro.vel]), delimiter=",",

@@ -26,7 +26,7 @@ from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.logger import open_recording
 from lfd_daemon.messages import RobotState, Target, TargetKind
-from lfd_daemon.skills import TaskModel
+from lfd_daemon.skills import load_task
 
 log = logging.getLogger(__name__)
 ROBOT_HEADER = ["t", "target_x", "target_y", "target_z", "ee_x", "ee_y", "ee_z",
@@ -144,7 +144,7 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         if np.any(p < lo) or np.any(p > hi):
             raise InputError(f"{name} {p.tolist()} is outside the robot's workspace "
                              f"{lo.tolist()} .. {hi.tolist()} (robot.workspace_min_m/max_m)")
-    task = TaskModel.load(skills)
+    task = load_task(skills)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:

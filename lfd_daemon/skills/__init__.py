@@ -14,6 +14,7 @@ from lfd_daemon.skills._learn import DmpParams, Statistics, demo_statistics, rid
 from lfd_daemon.skills._resample import Demo, SegmentRejected, demo_from_segment
 from lfd_daemon.skills._transform import VARIANTS, Variant
 from lfd_daemon.skills.skill import DemoRecord, Rollout, Skill
+from lfd_daemon.skills.store import load_task, save_task
 from lfd_daemon.skills.task import DMP_SKILLS, Demonstration, TaskModel, learn_task
 
 __all__ = [
@@ -34,5 +35,7 @@ __all__ = [
     "demo_from_segment",
     "demo_statistics",
     "learn_task",
+    "load_task",
     "ridge_weights",
+    "save_task",
 ]

@@ -1,4 +1,5 @@
 """The task model: the ordered skills of a demonstration, absorbing segments as they come.
+(Saved and loaded by `skills.store`, which imports this module, never the other way.)
 
 reach, move and position are DMPs (move with a goal velocity); grasp and release are gripper
 events, counted. Each demonstration (one cycle of the segmenter) keeps its resampled segments,
@@ -7,7 +8,6 @@ so a later step can reject or replay it.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -104,17 +104,6 @@ class TaskModel:
                 demos = {d.index: d.segments[name] for d in self.demos if name in d.segments}
                 out[name] = skill.reproduction_rmse(demos)
         return out
-
-    def save(self, path: str | os.PathLike[str]) -> None:
-        from lfd_daemon.skills.store import save_task
-
-        save_task(self, path)
-
-    @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> TaskModel:
-        from lfd_daemon.skills.store import load_task
-
-        return load_task(path)
 
 
 def learn_task(

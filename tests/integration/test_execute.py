@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from lfd_daemon.cli import main
-from lfd_daemon.skills import learn_task
+from lfd_daemon.skills import learn_task, save_task
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
 from dmp_synth import pick_and_place  # noqa: E402
@@ -27,7 +27,7 @@ def skills(tmp_path_factory) -> Path:
                           np.array([0.5, 0.2, 0.02]))
     task, _ = learn_task(segs, np.eye(4))
     path = tmp_path_factory.mktemp("skills") / "skills.json"
-    task.save(path)
+    save_task(task, path)
     return path
 
 

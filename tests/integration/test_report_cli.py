@@ -16,7 +16,7 @@ from lfd_daemon.files import atomic_write_json
 from lfd_daemon.messages import HandState, Segment
 from lfd_daemon.segmentation.records import segment_record
 from lfd_daemon.session.runfiles import TrajectoryWriter
-from lfd_daemon.skills import learn_task
+from lfd_daemon.skills import learn_task, save_task
 
 T_BASE_CAM = np.array(
     [[0.0, 0.0, 1.0, -0.3], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.6], [0.0, 0.0, 0.0, 1.0]]
@@ -66,7 +66,7 @@ def run_dir(tmp_path_factory) -> Path:
     atomic_write_json(out / "segments.json", [segment_record(s) for s in segs])
     task, notices = learn_task(segs, T_BASE_CAM)
     assert [n.kind for n in notices] == ["skill_updated"] * 3
-    task.save(out / "skills.json")
+    save_task(task, out / "skills.json")
     return out
 
 

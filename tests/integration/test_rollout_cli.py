@@ -13,7 +13,7 @@ import pytest
 
 from lfd_daemon.cli import main
 from lfd_daemon.messages import Segment
-from lfd_daemon.skills import learn_task
+from lfd_daemon.skills import learn_task, load_task, save_task
 
 T_BASE_CAM = np.array(
     [[0.0, 0.0, 1.0, -0.3], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.6], [0.0, 0.0, 0.0, 1.0]]
@@ -52,7 +52,7 @@ def skills(tmp_path_factory) -> Path:
     task, notices = learn_task(segs, T_BASE_CAM)
     assert [n.kind for n in notices] == ["skill_updated"] * 3
     path = tmp_path_factory.mktemp("run") / "skills.json"
-    task.save(path)
+    save_task(task, path)
     return path
 
 
@@ -181,11 +181,10 @@ def test_damaged_statistics_and_missing_demos(skills, tmp_path, capsys):
 
 
 def test_skill_that_learned_nothing(skills, tmp_path, capsys):
-    from lfd_daemon.skills import TaskModel
 
-    task = TaskModel.load(skills)
+    task = load_task(skills)
     task.reset("move")
     path = tmp_path / "skills.json"
-    task.save(path)
+    save_task(task, path)
     _one_line_error(capsys, _args(path, tmp_path / "o.csv", **{"--skill": "move"}),
                     "has not absorbed any demonstration")

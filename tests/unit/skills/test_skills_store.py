@@ -10,7 +10,7 @@ import pytest
 from dmp_synth import PICK, PLACE, T_BASE_CAM, pick_and_place
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.skills import Skill, TaskModel, learn_task
+from lfd_daemon.skills import Skill, TaskModel, learn_task, load_task, save_task
 from lfd_daemon.skills.store import VERSION
 
 
@@ -29,8 +29,8 @@ def test_round_trip_is_exact(tmp_path):
     task = _task()
     task.reset("release")
     path = tmp_path / "skills.json"
-    task.save(path)
-    back = TaskModel.load(path)
+    save_task(task, path)
+    back = load_task(path)
 
     data = json.loads(path.read_text())
     assert data["version"] == VERSION and data["frame"] == "base"
@@ -61,10 +61,10 @@ def test_demonstrations_are_stored_resampled_and_replayable(tmp_path):
     task = _task(cycles=3)
     path = tmp_path / "run" / "skills.json"
     path.parent.mkdir()
-    task.save(path)
+    save_task(task, path)
     files = sorted(p.name for p in (path.parent / "demos").iterdir())
     assert files == ["000.npz", "001.npz", "002.npz"]
-    back = TaskModel.load(path)
+    back = load_task(path)
     assert [d.index for d in back.demos] == [0, 1, 2]
     for d, e in zip(task.demos, back.demos, strict=True):
         assert d.cycle == e.cycle and sorted(e.segments) == ["move", "position", "reach"]
@@ -92,7 +92,7 @@ def test_demonstrations_are_stored_resampled_and_replayable(tmp_path):
 def test_write_is_atomic(tmp_path, monkeypatch):
     task = _task(cycles=1)
     path = tmp_path / "skills.json"
-    task.save(path)
+    save_task(task, path)
     before = path.read_bytes()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demos", "skills.json"]
 
@@ -103,24 +103,24 @@ def test_write_is_atomic(tmp_path, monkeypatch):
 
     monkeypatch.setattr(store, "task_to_dict", boom)
     with pytest.raises(RuntimeError):
-        _task(cycles=2).save(path)
+        save_task(_task(cycles=2), path)
     assert path.read_bytes() == before  # the old file, whole
     assert sorted(p.name for p in tmp_path.iterdir()) == ["demos", "skills.json"]
     assert not [p for p in (tmp_path / "demos").iterdir() if p.name.startswith(".")]
-    assert TaskModel.load(path).skills["move"].count == 1
+    assert load_task(path).skills["move"].count == 1
 
 
 def test_nan_never_reaches_the_file(tmp_path):
     task = _task(cycles=1)
     task.skills["move"].records[0].start[0] = np.nan  # a bug elsewhere, not silently saved
     with pytest.raises(ValueError):
-        task.save(tmp_path / "skills.json")
+        save_task(task, tmp_path / "skills.json")
     assert not (tmp_path / "skills.json").exists()
 
 
 def _corrupt(tmp_path, edit):
     path = tmp_path / "skills.json"
-    _task(cycles=1).save(path)
+    save_task(_task(cycles=1), path)
     data = json.loads(path.read_text())
     edit(data)
     path.write_text(json.dumps(data))
@@ -153,7 +153,7 @@ def _set(keys, value):
 def test_malformed_files_are_input_errors(tmp_path, edit, fragment):
     path = _corrupt(tmp_path, edit)
     with pytest.raises(InputError, match="skills.json") as e:
-        TaskModel.load(path)
+        load_task(path)
     assert fragment in str(e.value)
     assert "\n" not in str(e.value)
 
@@ -163,21 +163,21 @@ def test_unreadable_files_are_input_errors(tmp_path, content):
     path = tmp_path / "skills.json"
     path.write_bytes(content)
     with pytest.raises(InputError, match="skills"):
-        TaskModel.load(path)
+        load_task(path)
 
 
 def test_missing_or_corrupt_demonstration_file(tmp_path):
     path = tmp_path / "skills.json"
-    _task(cycles=1).save(path)
+    save_task(_task(cycles=1), path)
     demo = tmp_path / "demos" / "000.npz"
     demo.write_bytes(b"PK\x03\x04 truncated")
     with pytest.raises(InputError, match="000.npz"):
-        TaskModel.load(path)
+        load_task(path)
     demo.unlink()
     with pytest.raises(InputError, match="000.npz"):
-        TaskModel.load(path)
+        load_task(path)
     with pytest.raises(InputError, match="not found"):
-        TaskModel.load(tmp_path / "nope.json")
+        load_task(tmp_path / "nope.json")
 
 
 def test_learn_task_takes_the_config_section():
