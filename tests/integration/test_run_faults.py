@@ -285,3 +285,44 @@ def test_a_second_signal_exits_at_once_with_valid_files(tmp_path, figures):
     assert traj.shape[1] == 8 and traj.shape[0] > 60
     skills = json.loads((out / "skills.json").read_text())
     assert skills["skills"]["reach"]["count"] == 1
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        return next(int(line.split()[1]) for line in f if line.startswith("VmRSS:")) / 1024
+
+
+@pytest.mark.soak
+def test_ten_minutes_in_real_time_keep_memory_flat(daemon, capsys, monkeypatch, figures):
+    """The demo recording looped for 10 min at its 15 fps, real MediaPipe; RSS after the
+    first minute against the end."""
+    from lfd_daemon.config import load_config
+    from lfd_daemon.perception.hands import HandDetector
+    from lfd_daemon.sources import open_source
+
+    monkeypatch.setattr(live, "HandDetector", HandDetector)
+    with open_source(str(REPO_ROOT / "recordings" / "synth_demo"),
+                     load_config(None).camera) as src:
+        recorded = list(src)
+    period = recorded[1].t - recorded[0].t
+    rss: dict[str, float] = {}
+
+    class Looped(FrameSource):
+        kind = "images"
+
+        def frames(self) -> Iterator[Frame]:
+            t0 = time.monotonic()
+            for i in range(int(600 / period)):
+                f = recorded[i % len(recorded)]
+                t = i * period
+                time.sleep(max(t0 + t - time.monotonic(), 0.0))
+                if "start" not in rss and t >= 60:
+                    rss["start"] = _rss_mb()
+                yield Frame(i, t, f.color, f.color_order, f.depth, f.intrinsics)
+            rss["end"] = _rss_mb()
+
+    rc, err, out = daemon(Looped(), capsys, "--voice", "none")
+    assert rc == 0, err
+    growth = rss["end"] - rss["start"]
+    figures.record("run_soak_rss_growth", growth, "MB", "<= 20")
+    assert growth <= 20.0
