@@ -51,7 +51,7 @@ R = TypeVar("R")
 HEALTH_PERIOD_S = 1.0
 SIM_WAIT_S = 5.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
-STEP_TIMEOUT_S = {"stop capture": 3.0, "close rerun worker": 3.0, "finish session": 30.0,
+STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
                   "send hold": 1.0, "close zenoh": 3.0, "flush rerun": 10.0}
 
 
@@ -123,6 +123,7 @@ class LiveRun:
         self.failure: StageError | None = None
         self.summary: Summary | None = None
         self._accepting = True  # frames and words still reach the session
+        self.perception: Perception | None = None  # once the capture threads run
 
     async def main(self, on_started: Callable[[Path], None] | None) -> Summary | None:
         loop = asyncio.get_running_loop()
@@ -184,30 +185,31 @@ class LiveRun:
         node = self.node = DaemonNode(cfg.zenoh, self.keys, teleop=self.teleop)
         self._push(stack, "close zenoh", node.close)
         if self.teleop:
-            self._push(stack, "send hold", self._hold)
             waiting = in_thread(lambda: node.wait_for_sim(SIM_WAIT_S), "wait for sim")
             woken = asyncio.ensure_future(self._wake.wait())
             await asyncio.wait([waiting, woken], return_when=asyncio.FIRST_COMPLETED)
             woken.cancel()
         logger = self.logger = RunLogger(rec, cfg.rerun)
-        self.log_worker: LatestWorker[tuple] = LatestWorker(
-            lambda item: logger.log_frame(*item), "rerun-frames",
-            to_loop(loop, lambda e: self._fail("rerun", e)))
         self.session = Session(cfg, out, logger, source=opts.source, mode=opts.mode,
                                hand_template=template, truth_path=src.truth_path,
                                publisher=node,
                                log_frame=lambda *item: self.log_worker.put(item))
         logger.log_static(self.session.T)
+        if self.teleop:
+            self._push(stack, "send hold", self._hold)
         self._push(stack, "finish session", self._finish)
+        self.log_worker: LatestWorker[tuple] = LatestWorker(
+            lambda item: logger.log_frame(*item), "rerun-frames",
+            to_loop(loop, lambda e: self._fail("rerun", e)))
         self._push(stack, "close rerun worker", self.log_worker.close)
         self.slot: LoopSlot[Detected] = LoopSlot()
         self._voice_done = asyncio.Event()
+        self._push(stack, "stop capture", lambda: self._stop_capture(vs.close))
         self.vthread = vs.start_thread(to_loop(loop, self._voice),
                                        to_loop(loop, lambda e: self._fail("voice", e)),
                                        to_loop(loop, self._voice_done.set))
         self.perception = Perception(iter(src), detector, to_loop(loop, self._deliver),
                                      to_loop(loop, self.slot.end)).start()
-        self._push(stack, "stop capture", lambda: self._stop_capture(vs.close))
         log.info("session %s: %s, voice %s, mode %s", out, opts.source, vs.description,
                  opts.mode)
         return not await self._stopped()
@@ -297,7 +299,7 @@ class LiveRun:
     # -- shutdown steps (each in a thread of its own) --------------------------------------
 
     def _drops(self) -> int:
-        return self.perception.dropped + self.slot.dropped
+        return 0 if self.perception is None else self.perception.dropped + self.slot.dropped
 
     def _teleop_figures(self) -> TeleopFigures | None:
         link = self.node.link
@@ -308,18 +310,20 @@ class LiveRun:
 
     def _stop_capture(self, close_voice: Callable[[], None]) -> None:
         self._accepting = False
-        self.perception.stop()
+        if self.perception is not None:
+            self.perception.stop(2.5)
         close_voice()
-        self.vthread.join(STEP_TIMEOUT_S["stop capture"])
+        self.vthread.join(1.0)
         if self.vthread.is_alive():
             log.warning("voice: the spotting thread did not stop")
 
     def _finish(self) -> None:
         self.summary = self.session.finish(
-            self.ended_by, frames_read=self.perception.frames_read, drops=self._drops(),
+            self.ended_by, drops=self._drops(),
+            frames_read=0 if self.perception is None else self.perception.frames_read,
             rerun_frames_dropped=self.log_worker.dropped, teleop=self._teleop_figures())
 
     def _hold(self) -> None:
         link = self.node.link
-        if link is not None and hasattr(self, "session"):
+        if link is not None:
             link.send(self.session.mapper.hold(self.session.seq + 1, time.monotonic()))

@@ -162,8 +162,8 @@ def test_a_stage_raising_after_n_frames_ends_the_session_with_exit_1(daemon, cap
 
 def test_sigterm_before_the_first_frame_is_exit_0_with_consistent_files(daemon, capsys):
     timer = threading.Timer(0.8, os.kill, (os.getpid(), signal.SIGTERM))
-    timer.start()  # startup takes about 0.1 s here; the first frame comes at 3 s
-    rc, err, out = daemon(SynthSource(first_delay_s=3.0), capsys, "--voice", "none")
+    timer.start()  # startup takes about 0.1 s here; the first frame comes at 2 s
+    rc, err, out = daemon(SynthSource(first_delay_s=2.0), capsys, "--voice", "none")
     timer.join()
     assert rc == 0, err
     summary = _check_files(out, EndedBy.SIGNAL)
@@ -252,7 +252,8 @@ def test_shutdown_time_p95_over_ten_sessions(daemon, capsys, figures):
 
 
 def test_a_second_signal_exits_at_once_with_valid_files(tmp_path, figures):
-    """A real `run` process on the demo recording; two SIGTERMs once skills.json exists."""
+    """A real `run` process on the demo recording: SIGTERM once skills.json exists, and a
+    second one while the first is being handled."""
     ep = free_tcp_endpoint()
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n')
@@ -260,7 +261,15 @@ def test_a_second_signal_exits_at_once_with_valid_files(tmp_path, figures):
     proc = subprocess.Popen(
         [sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg), "--source",
          str(REPO_ROOT / "recordings" / "synth_demo"), "--mode", "learn"],
-        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    first_seen = threading.Event()
+
+    def watch_stderr() -> None:  # drained throughout: a full pipe would stall the child
+        for line in proc.stderr:
+            if "stopping, flushing" in line:
+                first_seen.set()
+
+    threading.Thread(target=watch_stderr, daemon=True).start()
     try:
         line = proc.stdout.readline()
         assert line.startswith(SESSION_PREFIX), line
@@ -269,9 +278,9 @@ def test_a_second_signal_exits_at_once_with_valid_files(tmp_path, figures):
         while not (out / "skills.json").exists() and time.monotonic() < deadline:
             time.sleep(0.02)  # "release" at 5.3 s saves the skills
         assert (out / "skills.json").exists()
-        t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
-        time.sleep(0.02)
+        assert first_seen.wait(5.0)  # the first one is being handled: flushing has begun
+        t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         rc = proc.wait(5.0)
         dt = time.monotonic() - t0
