@@ -1,6 +1,3 @@
-"""The live daemon behind `lfd-daemon run`: worker threads, the Zenoh node, the session files.
-
-A thin shell around the pure stages: a camera reader and MediaPipe run in threads joined by a
-size-1 latest-wins slot, keyword spotting in a thread of its own, and one loop that tracks,
-learns, teleoperates and streams the run files of one session.
-"""
+"""The asyncio shell of `lfd-daemon run` around the session core (`lfd_daemon.session`):
+`live` (startup stack, task group, ordered shutdown), `workers` (the capture and Rerun
+threads and their hand-off to the loop), `node` (Zenoh), `sinks` (Rerun streams)."""
