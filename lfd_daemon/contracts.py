@@ -125,6 +125,39 @@ class Health:
 
 
 @dataclass(frozen=True)
+class ExecuteSummary:
+    """`summary.json` of `execute`: the learned task reproduced at a new pick and place."""
+
+    skills: str
+    pick: list[float]
+    place: list[float]
+    fast: bool
+    duration_s: float
+    gripper_close_position: list[float] | None
+    gripper_open_position: list[float] | None
+    close_error_m: float | None  # None: the gripper never closed
+    open_error_m: float | None
+    object_final_position: list[float]
+    object_error_m: float
+    tracking_error_rms_m: float
+
+
+@dataclass(frozen=True)
+class RecordSummary:
+    """What `record` captured."""
+
+    path: str
+    frames: int
+    fps: float
+    has_depth: bool
+    duration_s: float
+    wall_s: float
+    audio_s: float | None
+    audio_offset_s: float
+    dropped_audio_blocks: int
+
+
+@dataclass(frozen=True)
 class SkillEvent:
     """`events/skill`: a skill absorbed another demonstration."""
 
@@ -158,6 +191,11 @@ def _decode(tp: Any, v: Any, where: str) -> Any:
             return None
         (inner,) = [a for a in args if a is not type(None)]
         return _decode(inner, v, where)
+    if origin is list:
+        (it,) = typing.get_args(tp)
+        if not isinstance(v, list):
+            raise ValueError(f"{where}: expected a list, got {type(v).__name__}")
+        return [_decode(it, x, f"{where}[{i}]") for i, x in enumerate(v)]
     if origin is dict:
         kt, vt = typing.get_args(tp)
         if not isinstance(v, dict):

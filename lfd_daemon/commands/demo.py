@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_daemon.config import REPO_ROOT, Config
-from lfd_daemon.contracts import EndedBy, Summary
+from lfd_daemon.contracts import EndedBy, ExecuteSummary, Summary
 
 log = logging.getLogger(__name__)
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
-          place: np.ndarray) -> tuple[Summary | None, Path, dict | None]:
+          place: np.ndarray) -> tuple[Summary | None, Path, ExecuteSummary | None]:
     """Sim process + daemon over Zenoh on a fresh loopback port, then `execute` on that sim."""
     from lfd_daemon.daemon.live import RunOptions, run_live
     from lfd_daemon.execution.run import execute
@@ -96,7 +96,7 @@ def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
     return learned, run_dir, s
 
 
-def _robot_rows(learned: Summary, s: dict | None, pick: np.ndarray,
+def _robot_rows(learned: Summary, s: ExecuteSummary | None, pick: np.ndarray,
                 place: np.ndarray) -> list[tuple[str, str]]:
     rows = []
     tele = learned.teleop
@@ -108,11 +108,11 @@ def _robot_rows(learned: Summary, s: dict | None, pick: np.ndarray,
                                                else "no task learned")))
     else:
         rows += [("execute at", f"pick {list(pick)}, place {list(place)} (m, base frame)"),
-                 ("gripper closed", _off(s["close_error_m"], "pick")),
-                 ("gripper opened", _off(s["open_error_m"], "place")),
-                 ("object placed", _off(s["object_error_m"], "place")),
-                 ("arm tracking", f"RMS {s['tracking_error_rms_m'] * 1e3:.1f} mm over "
-                  f"{s['duration_s']:.1f} s")]
+                 ("gripper closed", _off(s.close_error_m, "pick")),
+                 ("gripper opened", _off(s.open_error_m, "place")),
+                 ("object placed", _off(s.object_error_m, "place")),
+                 ("arm tracking", f"RMS {s.tracking_error_rms_m * 1e3:.1f} mm over "
+                  f"{s.duration_s:.1f} s")]
     return rows
 
 

@@ -32,7 +32,11 @@ def run(args: argparse.Namespace) -> int:
     pick, place = np.array(parse_xyz("pick", args.pick)), np.array(parse_xyz("place", args.place))
     s = execute(cfg, args.skills, pick, place, args.out, fast=args.fast, robot=args.robot,
                 config_path=args.config)
-    print(f"gripper closed {s['close_error_m'] * 1e3:.1f} mm from the pick point, opened "
-          f"{s['open_error_m'] * 1e3:.1f} mm from the place point; object "
-          f"{s['object_error_m'] * 1e3:.1f} mm from the place point → {args.out}")
+    print(f"gripper closed {_mm(s.close_error_m)} from the pick point, opened "
+          f"{_mm(s.open_error_m)} from the place point; object "
+          f"{_mm(s.object_error_m)} from the place point → {args.out}")
     return 0
+
+
+def _mm(v: float | None) -> str:
+    return "never" if v is None else f"{v * 1e3:.1f} mm"

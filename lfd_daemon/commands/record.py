@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"lfd-daemon record: {args.source} → {args.out}"
                   + (" (Ctrl-C stops)" if live else ""), flush=True)
             s = record(cfg, src, args.out, mic=mic, duration_s=args.duration, stop=stop.stop)
-    audio = "" if s["audio_s"] is None else f", audio {s['audio_s']:.1f} s"
-    print(f"{s['frames']} frames ({s['duration_s']:.1f} s at {s['fps']:g} fps"
-          f"{', with depth' if s['has_depth'] else ''}{audio}) → {s['path']}")
+    audio = "" if s.audio_s is None else f", audio {s.audio_s:.1f} s"
+    print(f"{s.frames} frames ({s.duration_s:.1f} s at {s.fps:g} fps"
+          f"{', with depth' if s.has_depth else ''}{audio}) → {s.path}")
     return 0

@@ -20,6 +20,7 @@ import numpy as np
 import rerun as rr
 
 from lfd_daemon.config import Config
+from lfd_daemon.contracts import ExecuteSummary, to_json
 from lfd_daemon.errors import DeviceError, InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, plan_task
 from lfd_daemon.files import atomic_write_json
@@ -137,7 +138,8 @@ def _targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float,
 
 
 def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out: Path, *,
-            fast: bool = False, robot: str | None = None, config_path: str | None = None) -> dict:
+            fast: bool = False, robot: str | None = None,
+            config_path: str | None = None) -> ExecuteSummary:
     """`config_path` is handed to a sim this starts, so both run on the same settings."""
     lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
     for name, p in (("--pick", pick), ("--place", place)):
@@ -180,17 +182,17 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         w.writerow(ROBOT_HEADER)
         for r in rows:
             w.writerow([repr(float(v)) for v in r[:8]] + [r[8]])
-    summary = {
-        "skills": str(skills), "pick": pick.tolist(), "place": place.tolist(),
-        "fast": fast, "duration_s": rows[-1][0],
-        "gripper_close_position": None if close_at is None else close_at.tolist(),
-        "gripper_open_position": None if open_at is None else open_at.tolist(),
-        "close_error_m": None if close_at is None else float(np.linalg.norm(close_at - pick)),
-        "open_error_m": None if open_at is None else float(np.linalg.norm(open_at - place)),
-        "object_final_position": obj.tolist(),
-        "object_error_m": float(np.linalg.norm(obj - place)),
-        "tracking_error_rms_m": float(np.sqrt(np.mean(
+    summary = ExecuteSummary(
+        skills=str(skills), pick=pick.tolist(), place=place.tolist(), fast=fast,
+        duration_s=rows[-1][0],
+        gripper_close_position=None if close_at is None else close_at.tolist(),
+        gripper_open_position=None if open_at is None else open_at.tolist(),
+        close_error_m=None if close_at is None else float(np.linalg.norm(close_at - pick)),
+        open_error_m=None if open_at is None else float(np.linalg.norm(open_at - place)),
+        object_final_position=obj.tolist(),
+        object_error_m=float(np.linalg.norm(obj - place)),
+        tracking_error_rms_m=float(np.sqrt(np.mean(
             [np.sum((np.array(r[1:4]) - np.array(r[4:7])) ** 2) for r in rows]))),
-    }
-    atomic_write_json(out / "summary.json", summary)
+    )
+    atomic_write_json(out / "summary.json", to_json(summary))
     return summary

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_daemon.config import Config
+from lfd_daemon.contracts import RecordSummary
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.sources.base import FrameSource
@@ -61,7 +62,7 @@ class WavRecorder:
 
 
 def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
-           duration_s: float | None, stop: threading.Event) -> dict:
+           duration_s: float | None, stop: threading.Event) -> RecordSummary:
     """Capture `src` into `out` (a directory, or `X.db3`) until it ends, `duration_s` of
     recording time or `stop`. `mic` is a started microphone (None: no audio)."""
     db3 = out.suffix.lower() == ".db3"
@@ -121,11 +122,11 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
         os.replace(work, out)
     else:
         atomic_write_json(out.with_suffix(".meta.json"), sidecar_meta(offset, GENERATOR))
-    return {"path": str(out), "frames": n, "fps": fps, "has_depth": src.has_depth,
-            "duration_s": n / fps, "wall_s": time.monotonic() - t_wall,
-            "audio_s": None if audio is None else audio.samples / FS_HZ,
-            "audio_offset_s": offset,
-            "dropped_audio_blocks": 0 if mic is None else mic.dropped}
+    return RecordSummary(path=str(out), frames=n, fps=fps, has_depth=src.has_depth,
+                         duration_s=n / fps, wall_s=time.monotonic() - t_wall,
+                         audio_s=None if audio is None else audio.samples / FS_HZ,
+                         audio_offset_s=offset,
+                         dropped_audio_blocks=0 if mic is None else mic.dropped)
 
 
 def _audio_offset(src: FrameSource, audio: WavRecorder | None, first: list[float]) -> float:

@@ -127,7 +127,7 @@ def test_live_camera_and_microphone_share_the_recordings_clock(tmp_path, figures
                    "ms", "<= 20")
     assert abs(meta["audio_offset_s"] - expected) <= 0.02
     got, audio, _, off = _read(out)
-    assert off == meta["audio_offset_s"] and s["frames"] == len(got) >= 28
+    assert off == meta["audio_offset_s"] and s.frames == len(got) >= 28
     ts = np.array([g[0] for g in got])
     assert ts[0] == 0.0 and np.all(np.diff(ts) > 0) and ts[-1] <= 2.0
     rec = _samples(audio)

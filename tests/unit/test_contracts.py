@@ -13,8 +13,10 @@ from lfd_daemon.contracts import (
     Accuracy,
     EndedBy,
     EventKind,
+    ExecuteSummary,
     Health,
     LatencyStats,
+    RecordSummary,
     SkillEvent,
     SkillFigures,
     Summary,
@@ -43,7 +45,13 @@ HEALTH = Health(node="daemon", mode="learn", session="/runs/x", uptime_s=1.5, fr
                 frame_age_p50_ms=35.0, segments=2, skills={"reach": 1}, robot=None)
 
 
-@pytest.mark.parametrize("obj", [SUMMARY, HEALTH, SkillEvent("move", 2), TELEOP,
+EXECUTE = ExecuteSummary("skills.json", [0.5, -0.1, 0.02], [0.45, 0.15, 0.02], False, 9.5,
+                         [0.5, -0.1, 0.03], None, 0.004, None, [0.45, 0.15, 0.02], 0.001,
+                         0.003)
+RECORD = RecordSummary("rec.db3", 30, 15.0, True, 2.0, 2.1, None, 0.0, 0)
+
+
+@pytest.mark.parametrize("obj", [SUMMARY, HEALTH, EXECUTE, RECORD, SkillEvent("move", 2), TELEOP,
                                  Notice(NoticeKind.TRACK_GAP, 4.8, "gap"),
                                  VoiceEvent("grasp", 2.4, 2.5, 2.4, 0.9, "vosk", "grab")])
 def test_round_trip_through_json(obj):
