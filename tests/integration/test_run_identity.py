@@ -2,44 +2,99 @@
 frame, both write the same trajectory.csv, segments.json and skills.json, byte for byte.
 
 A paced run drops a frame when MediaPipe takes longer than a frame period, which a loaded
-machine (the shared CI box) does now and then: up to three runs are made, and the first one
-without a drop is compared (the drops of each are recorded)."""
+machine (the shared CI box) does now and then: up to two runs are made, and the first one
+without a drop is compared (the drops of each are recorded). The second test replays
+`process`'s own MediaPipe results into `run` (no detection cost, so no drop on a busy
+machine either): the same comparison of the two shells around the one session core."""
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
+
+from lfd_daemon import offline
 from lfd_daemon.cli import main
 from lfd_daemon.config import REPO_ROOT
+from lfd_daemon.daemon import live
+from lfd_daemon.perception.hands import HandDetector
 from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 SESSION_PREFIX = "lfd-daemon run: session "
-ATTEMPTS = 3
+ATTEMPTS = 2
 
 
-def test_process_and_run_write_the_same_files(tmp_path, monkeypatch, capsys, figures):
+def _config(tmp_path, monkeypatch):
     ep = free_tcp_endpoint()
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n')
     monkeypatch.setenv("LFD_RUNS_DIR", str(tmp_path / "runs"))
-    offline = tmp_path / "process"
+    return cfg
+
+
+def _run(cfg, capsys) -> tuple[str, dict]:
+    assert main(["run", "--config", str(cfg), "--source", str(DEMO), "--mode", "learn"]) == 0
+    out = capsys.readouterr().out
+    live_dir = next(line[len(SESSION_PREFIX):].strip() for line in out.splitlines()
+                    if line.startswith(SESSION_PREFIX))
+    return live_dir, json.loads((cfg.parent / "runs" / live_dir / "summary.json").read_text())
+
+
+def _same_files(a, b) -> None:
+    for name in ("trajectory.csv", "segments.json", "skills.json"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_process_and_run_write_the_same_files(tmp_path, monkeypatch, capsys, figures):
+    cfg = _config(tmp_path, monkeypatch)
+    offline_dir = tmp_path / "process"
     assert main(["process", "--config", str(cfg), "--source", str(DEMO),
-                 "--out", str(offline)]) == 0
+                 "--out", str(offline_dir)]) == 0
     drops = []
     for _ in range(ATTEMPTS):
-        assert main(["run", "--config", str(cfg), "--source", str(DEMO), "--mode", "learn"]) == 0
-        out = capsys.readouterr().out
-        live = next(line[len(SESSION_PREFIX):].strip() for line in out.splitlines()
-                    if line.startswith(SESSION_PREFIX))
-        summary = json.loads((tmp_path / "runs" / live / "summary.json").read_text())
+        live_dir, summary = _run(cfg, capsys)
         drops.append(summary["drops"])
         if summary["drops"] == 0:
             break
     figures.record("run_identity_attempts", len(drops), "runs", f"<= {ATTEMPTS}")
     figures.record("run_identity_drops", drops[-1], "frames", "0")
     assert drops[-1] == 0 and summary["frames"] == summary["frames_read"] == 97
-    for name in ("trajectory.csv", "segments.json", "skills.json"):
-        a = (offline / name).read_bytes()
-        b = (tmp_path / "runs" / live / name).read_bytes()
-        assert a == b, name
+    _same_files(offline_dir, tmp_path / "runs" / live_dir)
+
+
+def test_run_on_process_s_own_hands_writes_the_same_files(tmp_path, monkeypatch, capsys,
+                                                          figures):
+    cfg = _config(tmp_path, monkeypatch)
+    seen: list[list] = []
+
+    class Recording(HandDetector):
+        def detect(self, rgb: np.ndarray) -> list:
+            hands = super().detect(rgb)
+            seen.append(hands)
+            return hands
+
+    class Replay:
+        def __init__(self, *_: object, **__: object) -> None:
+            self.i = 0
+
+        def detect(self, rgb: np.ndarray) -> list:
+            self.i += 1
+            return seen[self.i - 1]
+
+        def __enter__(self) -> Replay:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            pass
+
+    monkeypatch.setattr(offline, "HandDetector", Recording)
+    offline_dir = tmp_path / "process"
+    assert main(["process", "--config", str(cfg), "--source", str(DEMO),
+                 "--out", str(offline_dir)]) == 0
+    assert len(seen) == 97 and sum(map(len, seen)) > 80
+    monkeypatch.setattr(live, "HandDetector", Replay)
+    live_dir, summary = _run(cfg, capsys)
+    figures.record("run_replay_identity_drops", summary["drops"], "frames", "0")
+    assert summary["drops"] == 0 and summary["frames"] == summary["frames_read"] == 97
+    _same_files(offline_dir, tmp_path / "runs" / live_dir)
