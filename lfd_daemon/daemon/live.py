@@ -242,6 +242,8 @@ class LiveRun:
                     t.cancel()
         except* StageError as eg:
             self._fail("", eg.exceptions[0])
+        except* Exception as eg:  # a bug in the shell itself: the same one error path
+            self._fail("daemon", eg.exceptions[0])
 
     async def _watch(self) -> None:
         raise await self._failed
