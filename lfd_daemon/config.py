@@ -68,6 +68,20 @@ class KalmanConfig:
 
 
 @dataclass(frozen=True)
+class OrientationConfig:
+    """The hand frame's filter on SO(3) (filtering/rotation.py); angles in C's axes."""
+
+    ang_accel_std: float = 8.0  # rad/s², white angular acceleration (a 60° turn in 1 s peaks at 6)
+    roll_std_rad: float = 0.05  # measurement std about the viewing axis (from the pixels)
+    tilt_std_rad: float = 0.12  # about the image's axes (from the depth readings)
+    gate_chi2: float = 16.27  # χ²(3) at p = 0.001
+    max_coast_s: float = 0.3  # predict-only this long without a frame, then lose the track
+    init_angvel_std: float = 3.0  # rad/s, angular-velocity std of a new track (at rest)
+    reinit_frames: int = 5  # a frame gated out this many times in a row restarts there
+    reinit_s: float = 0.25  # ... or gated out for this long
+
+
+@dataclass(frozen=True)
 class SegmentationConfig:
     smooth_accel_std: float = 1.5  # m/s², RTS smoother's white-acceleration noise
     smooth_meas_std_m: float = 0.005  # std the smoother gives each filtered position (hand jitter)
@@ -151,8 +165,9 @@ class RobotConfig:
 
 
 @dataclass(frozen=True)
-class SkillsConfig:
-    """DMP learning (DESIGN.md, Skills): weights per skill, statistics in a canonical frame."""
+class DmpConfig:
+    """DMP learning (DESIGN.md, Skills): weights per skill, statistics in a canonical frame.
+    The fields of `skills.DmpParams` (which adds the basis' fixed constants)."""
 
     n_weights: int = 50  # Gaussians per dimension, evenly spaced in time
     n_samples: int = 200  # every segment is resampled onto this many samples
@@ -162,6 +177,16 @@ class SkillsConfig:
     dt_s: float = 0.001  # rollout step
     min_duration_s: float = 0.25  # shorter segments are rejected
     min_samples: int = 8  # segments with fewer samples are rejected
+
+
+@dataclass(frozen=True)
+class SkillsConfig(DmpConfig):
+    """`[skills]`: the DMP constants and the task library's quality gate
+    (lfd_daemon/library/quality.py)."""
+
+    gate_max_shape: float = 0.25  # canonical-frame RMS distance from the mean shape (spans)
+    gate_max_duration_ratio: float = 1.5  # duration / mean must lie in [1/this, this]
+    gate_min_valid: float = 0.8  # share of the segment's frames with a valid track
 
 
 @dataclass(frozen=True)
@@ -231,6 +256,7 @@ class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
+    orientation: OrientationConfig = field(default_factory=OrientationConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     rerun: RerunConfig = field(default_factory=RerunConfig)

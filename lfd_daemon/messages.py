@@ -175,6 +175,10 @@ class NoticeKind(StrEnum):
     WINDOW_TRUNCATED = "window_truncated"
     SKILL_UPDATED = "skill_updated"
     SKILL_REJECTED = "skill_rejected"
+    LIBRARY_SKIPPED = "library_skipped"
+    LIBRARY_ABSORBED = "library_absorbed"
+    LIBRARY_HELD = "library_held"
+    LIBRARY_UNDONE = "library_undone"
 
 
 @dataclass(frozen=True)

@@ -112,7 +112,9 @@ def load_task(path: str | os.PathLike[str]) -> TaskModel:
         raise InputError(f"skills file {path} is malformed: {type(e).__name__}: {e}") from None
 
 
-def _params(d: dict[str, Any], limits: dict[str, Any]) -> DmpParams:
+def params_from_dict(d: dict[str, Any], limits: dict[str, Any]) -> DmpParams:
+    """`DmpParams` from a skills file's "dmp" and "segment_limits" objects, every constant
+    checked."""
     if set(limits) != set(SEGMENT_LIMITS) or set(d) & set(SEGMENT_LIMITS):
         raise ValueError(f"segment_limits: expected exactly {', '.join(SEGMENT_LIMITS)}")
     params = DmpParams(**d, **limits)
@@ -137,7 +139,7 @@ def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 
 def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
-    params = _params(data["dmp"], data["segment_limits"])
+    params = params_from_dict(data["dmp"], data["segment_limits"])
     T = _finite(data["T_base_camera"], (4, 4), "T_base_camera")
     task = TaskModel(params, T)
     nw = params.n_weights
