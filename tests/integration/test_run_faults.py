@@ -44,11 +44,13 @@ class SynthSource(FrameSource):
     def __init__(self, n: int = 10_000, fps: float = 30.0, fail_at: int | None = None,
                  first_delay_s: float = 0.0) -> None:
         self.n, self.fps, self.fail_at, self.first_delay_s = n, fps, fail_at, first_delay_s
+        self.raised_at: float | None = None
 
     def frames(self) -> Iterator[Frame]:
         time.sleep(self.first_delay_s)
         for i in range(self.n):
             if i == self.fail_at:
+                self.raised_at = time.monotonic()
                 raise OSError("camera unplugged")
             time.sleep(1.0 / self.fps)
             yield Frame(i, i / self.fps, np.full((48, 64, 3), 90, np.uint8), "rgb", None, K)
@@ -132,23 +134,13 @@ def _error_lines(err: list[str]) -> list[str]:
 def test_a_stage_raising_after_n_frames_ends_the_session_with_exit_1(daemon, capsys, stage,
                                                                      figures):
     n = 12
-    t_fail = []
     src = SynthSource(fail_at=n if stage == "camera" else None)
     if stage == "hands":
         NoHands.fail_at = n
-    else:  # the time the source raises: just before frame n would have been read
-        orig = src.frames
-
-        def frames() -> Iterator[Frame]:
-            for f in orig():
-                yield f
-                if f.index == n - 1:
-                    t_fail.append(time.monotonic() + 1.0 / src.fps)
-
-        src.frames = frames  # type: ignore[method-assign]
     rc, err, out = daemon(src, capsys, "--voice", "none")
     t_end = time.monotonic()
-    t0 = NoHands.raised_at if stage == "hands" else t_fail[0]
+    t0 = NoHands.raised_at if stage == "hands" else src.raised_at
+    assert t0 is not None
     assert rc == 1
     lines = _error_lines(err)
     assert len(lines) == 1 and f"stage {stage} failed" in lines[0], err

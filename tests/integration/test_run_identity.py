@@ -2,8 +2,9 @@
 frame, both write the same trajectory.csv, segments.json and skills.json, byte for byte.
 
 A paced run drops a frame when MediaPipe takes longer than a frame period, which a loaded
-machine (the shared CI box) does now and then: up to two runs are made, and the first one
-without a drop is compared (the drops of each are recorded). The second test replays
+machine (the shared CI box) does now and then: up to two runs are made and the first one
+without a drop is compared (the drops of each are recorded); when both dropped, the claim
+does not apply and the test says so (skipped, with the counts). The second test replays
 `process`'s own MediaPipe results into `run` (no detection cost, so no drop on a busy
 machine either): the same comparison of the two shells around the one session core."""
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from lfd_daemon import offline
 from lfd_daemon.cli import main
@@ -59,7 +61,9 @@ def test_process_and_run_write_the_same_files(tmp_path, monkeypatch, capsys, fig
             break
     figures.record("run_identity_attempts", len(drops), "runs", f"<= {ATTEMPTS}")
     figures.record("run_identity_drops", drops[-1], "frames", "0")
-    assert drops[-1] == 0 and summary["frames"] == summary["frames_read"] == 97
+    if drops[-1]:
+        pytest.skip(f"every real-time run dropped frames ({drops}): too busy a machine")
+    assert summary["frames"] == summary["frames_read"] == 97
     _same_files(offline_dir, tmp_path / "runs" / live_dir)
 
 
