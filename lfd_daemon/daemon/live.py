@@ -147,9 +147,11 @@ class LiveRun:
 
     async def _step(self, name: str, fn: Callable[[], Any]) -> None:
         timeout_s = STEP_TIMEOUT_S[name]
+        t0 = time.monotonic()
         try:
             async with asyncio.timeout(timeout_s):
                 await in_thread(fn, f"shutdown: {name}")
+            log.debug("shutdown: %s took %.3f s", name, time.monotonic() - t0)
         except TimeoutError:
             log.warning("shutdown: %s did not finish within %g s; going on", name, timeout_s)
         except Exception as e:  # the next steps still run
