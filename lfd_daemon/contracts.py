@@ -69,16 +69,6 @@ class TeleopFigures:
 
 
 @dataclass(frozen=True)
-class Learned:
-    """What the learning half of a run produced."""
-
-    voice_events: int
-    segments: dict[str, int]  # MTM label → count
-    skills: dict[str, SkillFigures]
-    notices: dict[str, int]  # NoticeKind → count, skill updates left out
-
-
-@dataclass(frozen=True)
 class Summary:
     """`summary.json` of one run, `process` or `run`."""
 
