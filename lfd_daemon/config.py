@@ -222,8 +222,9 @@ class RobotConfig:
 
 
 @dataclass(frozen=True)
-class SkillsConfig:
-    """DMP learning (DESIGN.md, Skills): weights per skill, statistics in a canonical frame."""
+class DmpConfig:
+    """DMP learning (DESIGN.md, Skills): weights per skill, statistics in a canonical frame.
+    The fields of `skills.DmpParams` (which adds the basis' fixed constants)."""
 
     n_weights: int = within(50, 2, 1000)  # Gaussians per dimension, evenly spaced in time
     n_samples: int = within(200, 2, 10000)  # every segment is resampled onto this many samples
@@ -233,7 +234,13 @@ class SkillsConfig:
     dt_s: float = within(0.001, 1e-4, 0.1)  # rollout step
     min_duration_s: float = above(0.25, 0, 60)  # shorter segments are rejected
     min_samples: int = within(8, 2, 10000)  # segments with fewer samples are rejected
-    # the task library's quality gate (lfd_daemon/library/quality.py)
+
+
+@dataclass(frozen=True)
+class SkillsConfig(DmpConfig):
+    """`[skills]`: the DMP constants and the task library's quality gate
+    (lfd_daemon/library/quality.py)."""
+
     # canonical-frame RMS distance from the mean shape (spans)
     gate_max_shape: float = above(0.25, 0, 10)
     gate_max_duration_ratio: float = within(1.5, 1, 100)  # duration / mean in [1/this, this]

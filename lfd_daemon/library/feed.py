@@ -18,7 +18,7 @@ from lfd_daemon.library.library import (
     cycle_of_segments,
     frames_of_states,
 )
-from lfd_daemon.messages import HandState, Notice, Segment
+from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment
 
 
 class LibraryFeed:
@@ -51,14 +51,14 @@ class LibraryFeed:
         while self._states and self._states[0].t < self._t_release:
             self._states.popleft()
         if not states:
-            return [Notice("library-skipped", seg.t_end, "cycle without hand states")]
+            return [Notice(NoticeKind.LIBRARY_SKIPPED, seg.t_end, "cycle without hand states")]
         source = None if self.source_spec is None else Source(
             self.source_spec, lo, seg.t_end, states[0].index, states[-1].index)
         cycle, notices = cycle_of_segments(self.session, segments,
                                            frames_of_states(states, self.T), self.T,
                                            self.lib.task(), source)
         if not cycle.segments:
-            return [*notices, Notice("library-skipped", seg.t_end,
+            return [*notices, Notice(NoticeKind.LIBRARY_SKIPPED, seg.t_end,
                                      f"cycle {cycle.cycle}: nothing to learn from")]
         entry = self.lib.add_cycle(cycle)
         self.lib.save()
@@ -68,10 +68,12 @@ class LibraryFeed:
         """The spoken "undo": drop the demonstration added last, and save."""
         entry = self.lib.undo()
         self.lib.save()
-        return Notice("library-undone", t, f"{self.lib.name}: removed demonstration {entry.id}")
+        return Notice(NoticeKind.LIBRARY_UNDONE, t,
+                      f"{self.lib.name}: removed demonstration {entry.id}")
 
 
 def _notice(e: Entry, t: float, name: str) -> Notice:
     if e.status == "held":
-        return Notice("library-held", t, f"{name}: demonstration {e.id} held back: {e.reason}")
-    return Notice("library-absorbed", t, f"{name}: absorbed demonstration {e.id}")
+        return Notice(NoticeKind.LIBRARY_HELD, t,
+                      f"{name}: demonstration {e.id} held back: {e.reason}")
+    return Notice(NoticeKind.LIBRARY_ABSORBED, t, f"{name}: absorbed demonstration {e.id}")

@@ -38,7 +38,7 @@ import numpy as np
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write, atomic_write_text
 from lfd_daemon.library.quality import GateBounds, Quality, score, verdict
-from lfd_daemon.messages import HandState, Notice, Segment
+from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment
 from lfd_daemon.skills import (
     DMP_SKILLS,
     Demo,
@@ -139,9 +139,10 @@ def cycle_of_segments(session: str, segments: Sequence[Segment], frames: Frames,
             continue
         try:
             demos[seg.label] = demo_from_segment(seg, T_base_cam, task.params.n_samples,
-                                                 task.min_duration_s, task.min_samples)
+                                                 task.params.min_duration_s,
+                                                 task.params.min_samples)
         except SegmentRejected as e:
-            notices.append(Notice("skill-rejected", seg.t_end, str(e)))
+            notices.append(Notice(NoticeKind.SKILL_REJECTED, seg.t_end, str(e)))
     return Cycle(session, cycles.pop(), demos, spans, frames, source), notices
 
 
@@ -175,8 +176,6 @@ class TaskLibrary:
     params: DmpParams
     T_base_cam: np.ndarray
     bounds: GateBounds
-    min_duration_s: float = 0.25
-    min_samples: int = 8
     entries: list[Entry] = field(default_factory=list)
     next_id: int = 0
     writable: bool = False
@@ -205,7 +204,7 @@ class TaskLibrary:
         try:
             if created:
                 lib = cls(path, name, create.params, np.asarray(create.T_base_cam, dtype=float),
-                          bounds or GateBounds(), create.min_duration_s, create.min_samples)
+                          bounds or GateBounds())
                 lib._made = made
             else:
                 lib = _load(path, name)
@@ -315,7 +314,7 @@ class TaskLibrary:
 
     def task(self) -> TaskModel:
         """The skills of the learned entries: statistics summed in entry order."""
-        task = TaskModel(self.params, self.T_base_cam, self.min_duration_s, self.min_samples)
+        task = TaskModel(self.params, self.T_base_cam)
         learned = [e for e in self.entries if e.learned]
         for name, skill in task.skills.items():
             A = np.zeros((self.params.n_weights, self.params.n_weights))
@@ -482,13 +481,11 @@ def _array(z: Mapping[str, np.ndarray], key: str, shape: tuple[int | None, ...],
 
 
 def _from_dict(doc: dict[str, Any], lib: dict[str, Any], path: Path, name: str) -> TaskLibrary:
-    params = params_from_dict(doc["dmp"])
+    params = params_from_dict(doc["dmp"], doc["segment_limits"])
     T = np.array(doc["T_base_camera"], dtype=float)
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise ValueError("T_base_camera is not a finite 4x4 matrix")
-    limits = doc["segment_limits"]
     out = TaskLibrary(path, name, params, T, GateBounds(**lib["gate"]),
-                      float(limits["min_duration_s"]), int(limits["min_samples"]),
                       next_id=int(lib["next_id"]))
     nw = params.n_weights
     for d in lib["entries"]:

@@ -16,8 +16,8 @@ import numpy as np
 
 from lfd_daemon.errors import InputError
 from lfd_daemon.library.library import Cycle, Frames, Source, frames_in_base
-from lfd_daemon.pipeline.runfiles import TRAJECTORY_HEADER
-from lfd_daemon.skills import TaskModel
+from lfd_daemon.session.runfiles import TRAJECTORY_HEADER
+from lfd_daemon.skills import TaskModel, load_task
 
 
 def read_run(run_dir: Path) -> tuple[TaskModel, list[Cycle]]:
@@ -26,7 +26,7 @@ def read_run(run_dir: Path) -> tuple[TaskModel, list[Cycle]]:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise InputError(f"run directory not found: {run_dir}")
-    task = TaskModel.load(run_dir / "skills.json")
+    task = load_task(run_dir / "skills.json")
     segments = _json(run_dir / "segments.json")
     if not isinstance(segments, list) or not all(_row_ok(s) for s in segments):
         raise InputError(f"{run_dir / 'segments.json'}: expected rows with label, cycle and "

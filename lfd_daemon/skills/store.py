@@ -23,6 +23,7 @@ from lfd_daemon.skills.skill import DemoRecord
 from lfd_daemon.skills.task import GRIPPER_SKILLS, Demonstration, TaskModel
 
 VERSION = 1
+SEGMENT_LIMITS = ("min_duration_s", "min_samples")  # DmpParams fields stored apart
 CANONICAL_FRAME = (
     "per demonstration: origin at its start, x along start->goal, y = normalise(up x x), "
     "z = x × y, up = base z (base x when start->goal is within 10 deg of z), scaled by "
@@ -61,9 +62,9 @@ def task_to_dict(task: TaskModel) -> dict[str, Any]:
         "frame": "base",
         "T_base_camera": _arr(task.T_base_cam),
         "canonical_frame": CANONICAL_FRAME,
-        "dmp": dataclasses.asdict(task.params),
-        "segment_limits": {"min_duration_s": task.min_duration_s,
-                           "min_samples": task.min_samples},
+        "dmp": {k: v for k, v in dataclasses.asdict(task.params).items()
+                if k not in SEGMENT_LIMITS},
+        "segment_limits": {k: getattr(task.params, k) for k in SEGMENT_LIMITS},
         "order": list(task.order),
         "skills": skills,
         "demonstrations": [{"index": d.index, "cycle": d.cycle, "file": _demo_name(d.index),
@@ -122,16 +123,20 @@ MAX_COUNT = 100_000  # demonstrations absorbed by one skill
 MAX_FORCE = 1e6  # |target forcing term| per sample in the canonical frame, bounds |b|
 
 
-def params_from_dict(d: dict[str, Any]) -> DmpParams:
-    """`DmpParams` from a skills file's "dmp" object, every constant checked."""
-    params = DmpParams(**d)
+def params_from_dict(d: dict[str, Any], limits: dict[str, Any]) -> DmpParams:
+    """`DmpParams` from a skills file's "dmp" and "segment_limits" objects, every constant
+    checked."""
+    if set(limits) != set(SEGMENT_LIMITS) or set(d) & set(SEGMENT_LIMITS):
+        raise ValueError(f"segment_limits: expected exactly {', '.join(SEGMENT_LIMITS)}")
+    params = DmpParams(**d, **limits)
     for f in dataclasses.fields(params):
         v = getattr(params, f.name)
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise ValueError(f"dmp.{f.name} = {v!r} is not a finite number")
         if f.type in (int, "int") and not isinstance(v, int):
             raise ValueError(f"dmp.{f.name} = {v!r} is not an integer")
-        err = field_range_error(SkillsConfig, f.name, v, f"dmp.{f.name}")
+        key = f"segment_limits.{f.name}" if f.name in SEGMENT_LIMITS else f"dmp.{f.name}"
+        err = field_range_error(SkillsConfig, f.name, v, key)
         if err is not None:  # the same ranges as the [skills] settings they came from
             raise err
     if not (0.0 < params.final_phase < 1.0 and 0.0 < params.overlap < 1.0):
@@ -184,15 +189,9 @@ def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 
 def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
-    params = params_from_dict(data["dmp"])
+    params = params_from_dict(data["dmp"], data["segment_limits"])
     T = check_transform(data["T_base_camera"], "T_base_camera")
-    limits = data["segment_limits"]
-    min_duration_s, min_samples = float(limits["min_duration_s"]), int(limits["min_samples"])
-    for key, value in (("min_duration_s", min_duration_s), ("min_samples", min_samples)):
-        err = field_range_error(SkillsConfig, key, value, f"segment_limits.{key}")
-        if err is not None:
-            raise err
-    task = TaskModel(params, T, min_duration_s, min_samples)
+    task = TaskModel(params, T)
     nw = params.n_weights
     for name, entry in data["skills"].items():
         if name in GRIPPER_SKILLS:

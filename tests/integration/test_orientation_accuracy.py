@@ -23,7 +23,7 @@ from lfd_daemon.cli import main
 from lfd_daemon.config import OrientationConfig
 from lfd_daemon.filtering.rotation import HandOrientation
 from lfd_daemon.perception.orientation import hand_frames, is_right_hand
-from lfd_daemon.pipeline.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import read_trajectory
 from lfd_daemon.synth.truth import load_truth
 
 CASES = (  # (photo, seed, distance m)

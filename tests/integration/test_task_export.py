@@ -18,7 +18,7 @@ from lfd_daemon.cli import main
 from lfd_daemon.config import load_config
 from lfd_daemon.library import TaskLibrary
 from lfd_daemon.messages import HandState
-from lfd_daemon.skills import TaskModel
+from lfd_daemon.skills import load_task
 from lfd_daemon.teleop import TeleopMapper
 
 SEEDS = (21, 22)
@@ -60,7 +60,7 @@ def test_lerobot_layout_parquet_and_video(exported, library_runs):
     assert stats[1]["stats"]["action"]["count"] == [lengths[1]]
     assert np.array(stats[0]["stats"][VIDEO]["mean"]).shape == (3, 1, 1)
 
-    T = TaskModel.load(library_runs[SEEDS[0]] / "skills.json").T_base_cam
+    T = load_task(library_runs[SEEDS[0]] / "skills.json").T_base_cam
     mapper = TeleopMapper(T, np.array(load_config().robot.gripper_down_quat_wxyz))
     traj = np.loadtxt(library_runs[SEEDS[0]] / "trajectory.csv", delimiter=",", skiprows=1)
     for i, n in enumerate(lengths):

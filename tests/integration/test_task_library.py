@@ -18,7 +18,7 @@ from unit.library.fits import held_out_rmse, worst_relative_error
 from lfd_daemon.cli import main
 from lfd_daemon.library import TaskLibrary
 from lfd_daemon.library.runs import read_run
-from lfd_daemon.skills import DMP_SKILLS, Demo, Skill, TaskModel
+from lfd_daemon.skills import DMP_SKILLS, Demo, Skill, load_task
 from lfd_daemon.skills._resample import resample_hermite
 
 TAUGHT, HELD_OUT = (21, 22, 23), 25
@@ -35,7 +35,7 @@ def snapshot(root: Path) -> dict[str, str]:
 
 
 def run_segments(run: Path) -> dict[str, Demo]:
-    return TaskModel.load(run / "skills.json").demos[0].segments
+    return load_task(run / "skills.json").demos[0].segments
 
 
 def test_three_sessions_equal_one_batch_fit_and_help_a_fourth(library_runs, tmp_path,

@@ -16,7 +16,7 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.library import Cycle, Frames, TaskLibrary
 from lfd_daemon.library.quality import GateBounds, Quality, failures, score
 from lfd_daemon.messages import Segment
-from lfd_daemon.skills import DMP_SKILLS, DmpParams, TaskModel, demo_from_segment
+from lfd_daemon.skills import DMP_SKILLS, DmpParams, TaskModel, demo_from_segment, load_task
 
 PARAMS = DmpParams()
 LEGS = {"reach": ([0.3, 0.0, 0.35], [0.45, -0.15, 0.05], 1.2),
@@ -88,7 +88,7 @@ def test_sessions_one_after_another_equal_one_batch_fit(tmp_path, figures):
     figures.record("library A+B vs batch, weights rel", rel, "", "<= 1e-9")
     assert rel <= 1e-9
     # its skills.json is an ordinary skills file too
-    again = TaskModel.load(tmp_path / "pick" / "skills.json")
+    again = load_task(tmp_path / "pick" / "skills.json")
     assert np.array_equal(again.skills["move"].weights, task.skills["move"].weights)
 
 
@@ -260,7 +260,7 @@ def test_the_session_core_hands_over_segments_and_states(tmp_path):
             assert np.allclose(c.frames.pos[0], T[:3, :3] @ [0.1, 0.2, 0.5] + p)
             assert np.isnan(c.frames.pos[3]).all() and not c.frames.valid[3]
             _, rejected = cycle_of_segments("live", segs[5:], c.frames, T, lib.task())
-            assert [n.kind for n in rejected] == ["skill-rejected"]
+            assert [n.kind for n in rejected] == ["skill_rejected"]
             assert lib.add_cycle(c).status == "absorbed"
             reference.absorb(segs[:5], T)
         for label, sk in lib.task().skills.items():
@@ -300,10 +300,10 @@ def test_a_stream_of_states_and_segments_feeds_the_library(tmp_path):
         assert src.spec == "rec.db3" and entry.cycle.frames.t[0] >= t0 - 1e-9
         assert entry.cycle.frames.t[-1] >= t - 1e-9 > entry.cycle.frames.t[-2]
         assert src.last_frame - src.first_frame + 1 == len(entry.cycle.frames.t)
-    assert kinds == ["library-absorbed", "library-absorbed", "library-held"]
+    assert kinds == ["library_absorbed", "library_absorbed", "library_held"]
     assert "move:" in lib.entries[2].reason
     assert [e.id for e in TaskLibrary.read(tmp_path, "pick").entries] == [0, 1, 2]  # saved
-    assert feed.undo(t).kind == "library-undone"
+    assert feed.undo(t).kind == "library_undone"
     assert [e.id for e in TaskLibrary.read(tmp_path, "pick").entries] == [0, 1]
     lib.close()
 
