@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     from lfd_daemon.config import load_config
     from lfd_daemon.files import atomic_write_json
-    from lfd_daemon.pipeline.runfiles import read_trajectory
+    from lfd_daemon.session.runfiles import read_trajectory
     from lfd_daemon.skills import DmpParams
     from lfd_daemon.skills.motion import TrackRules, from_dict, learn_motion, to_dict, track_demo
 

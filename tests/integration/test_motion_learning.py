@@ -15,7 +15,7 @@ import pytest
 
 from lfd_daemon.cli import main
 from lfd_daemon.config import load_config
-from lfd_daemon.pipeline.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import read_trajectory
 from lfd_daemon.skills import DmpParams
 from lfd_daemon.skills.motion import TrackRules, from_dict, learn_motion, track_demo
 from lfd_daemon.skills.shape import chord_overshoot, shape_error

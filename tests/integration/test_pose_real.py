@@ -14,7 +14,7 @@ from lfd_daemon.perception.body import HAND_POINTS
 from lfd_daemon.perception.hands import HandDetector
 from lfd_daemon.perception.landmarks import WRIST
 from lfd_daemon.perception.pose import PoseDetector, open_detector
-from lfd_daemon.pipeline.track import HandTrack
+from lfd_daemon.session.track import HandTrack
 from lfd_daemon.sources.video import VideoFileSource
 
 # clip: (Pose's rate of the right hand at least, Hands' rate as measured before Pose)

@@ -87,7 +87,7 @@ def daemon(tmp_path, monkeypatch):
     cfg = tmp_path / "cfg.toml"
     cfg.write_text(f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n')
     monkeypatch.setenv("LFD_RUNS_DIR", str(tmp_path / "runs"))
-    monkeypatch.setattr(live, "HandDetector", NoHands)
+    monkeypatch.setattr(live, "open_detector", NoHands)
     NoHands.fail_at = NoHands.raised_at = None
 
     def run(source: FrameSource, capsys, *argv: str) -> tuple[int, list[str], Path | None]:
@@ -301,7 +301,7 @@ def test_ten_minutes_in_real_time_keep_memory_flat(daemon, capsys, monkeypatch, 
     from lfd_daemon.perception.hands import HandDetector
     from lfd_daemon.sources import open_source
 
-    monkeypatch.setattr(live, "HandDetector", HandDetector)
+    monkeypatch.setattr(live, "open_detector", HandDetector)
     with open_source(str(REPO_ROOT / "recordings" / "synth_demo"),
                      load_config(None).camera) as src:
         recorded = list(src)

@@ -92,12 +92,12 @@ def test_run_on_process_s_own_hands_writes_the_same_files(tmp_path, monkeypatch,
         def __exit__(self, *exc: object) -> None:
             pass
 
-    monkeypatch.setattr(offline, "HandDetector", Recording)
+    monkeypatch.setattr(offline, "open_detector", Recording)
     offline_dir = tmp_path / "process"
     assert main(["process", "--config", str(cfg), "--source", str(DEMO),
                  "--out", str(offline_dir)]) == 0
     assert len(seen) == 97 and sum(map(len, seen)) > 80
-    monkeypatch.setattr(live, "HandDetector", Replay)
+    monkeypatch.setattr(live, "open_detector", Replay)
     live_dir, summary = _run(cfg, capsys)
     figures.record("run_replay_identity_drops", summary["drops"], "frames", "0")
     assert summary["drops"] == 0 and summary["frames"] == summary["frames_read"] == 97
