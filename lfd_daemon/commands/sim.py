@@ -8,9 +8,11 @@ with exit status 0; a second signal aborts.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import signal
 import sys
+from pathlib import Path
 from types import FrameType
 
 
@@ -23,11 +25,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--listen", metavar="ENDPOINT", help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447"
     )
     p.add_argument("--fast", action="store_true", help="run unpaced, as fast as possible")
+    p.add_argument("--rerun", metavar="FILE", type=Path,
+                   help="record the robot (links, joints, torques, reference) to this .rrd")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from lfd_daemon.config import load_config
+    from lfd_daemon.errors import InputError
+    from lfd_daemon.logging_rerun.logger import open_recording
+    from lfd_daemon.logging_rerun.robot import RobotLog
     from lfd_daemon.robot.sim import PandaSim
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
@@ -43,11 +50,17 @@ def run(args: argparse.Namespace) -> int:
         zc = dataclasses.replace(zc, robot=args.robot)
     keys = Keys(zc.prefix, zc.robot)
     zcfg = session_config(zc, "sim", listen=None if args.listen is None else [args.listen])
-    with _StopFlag() as stop:
+    if args.rerun is not None and not args.rerun.parent.is_dir():
+        raise InputError(f"--rerun {args.rerun}: no such directory {args.rerun.parent}")
+    with _StopFlag() as stop, contextlib.ExitStack() as stack:
         sim = PandaSim(cfg.robot)
+        view = None
+        if args.rerun is not None:
+            view = stack.enter_context(RobotLog(open_recording(args.rerun, kind="sim")))
         with open_session(zcfg) as session:
             node = SimNode(
-                sim, session, keys, state_hz=zc.state_hz, health_hz=zc.health_hz, fast=args.fast
+                sim, session, keys, state_hz=zc.state_hz, health_hz=zc.health_hz,
+                fast=args.fast, view=view,
             )
             endpoints = " ".join(listen_endpoints(zcfg))
             print(f"lfd-daemon sim: ready on {endpoints} robot={keys.robot}", flush=True)

@@ -17,7 +17,7 @@ from typing import Any
 import rerun as rr
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.logging_rerun.blueprint import default_blueprint
+from lfd_daemon.logging_rerun.blueprint import blueprint_for
 from lfd_daemon.logging_rerun.logger import open_recording
 
 log = logging.getLogger(__name__)
@@ -64,14 +64,15 @@ class Tee:
         return call
 
 
-def open_sinks(save_path: Path, spec: SinkSpec) -> Any:
-    """The recording to log to: a RecordingStream, or a `Tee` of the file and a viewer."""
+def open_sinks(save_path: Path, spec: SinkSpec, kind: str = "both") -> Any:
+    """The recording to log to: a RecordingStream, or a `Tee` of the file and a viewer; both
+    with the layout of the run's `kind` (its mode)."""
     rid = str(uuid.uuid4())
-    rec = open_recording(save_path, recording_id=rid)
+    rec = open_recording(save_path, kind=kind, recording_id=rid)
     if spec.kind == "save":
         return rec
     live = rr.RecordingStream("lfd-daemon", recording_id=rid)
-    bp = default_blueprint()
+    bp = blueprint_for(kind)
     if spec.kind == "spawn":
         live.spawn(default_blueprint=bp)
     elif spec.kind == "connect":

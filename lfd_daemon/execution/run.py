@@ -17,15 +17,16 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-import rerun as rr
 
 from lfd_daemon.config import Config
 from lfd_daemon.errors import DeviceError, InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, plan_task
 from lfd_daemon.files import atomic_write_json
-from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.logging_rerun.robot import RobotLog, log_camera, sim_sample, state_sample
+from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLog, skill_statuses
 from lfd_daemon.messages import RobotState, Target, TargetKind
+from lfd_daemon.robot.sim import OBJECT_HALF_SIZE_M
 from lfd_daemon.skills import TaskModel
 
 log = logging.getLogger(__name__)
@@ -35,7 +36,10 @@ SETTLE_S = 0.5  # hold at the end so the released object comes to rest
 
 
 class _Robot(Protocol):
-    """What `execute` needs of a robot: reset the scene, take a target, report a state."""
+    """What `execute` needs of a robot: reset the scene, take a target, report a state; each
+    feeds `view` (the Rerun robot log) with what it knows of the robot and the object."""
+
+    view: RobotLog | None
 
     def reset(self, object_pos: np.ndarray) -> np.ndarray: ...
     def send(self, target: Target, t_plan: float) -> RobotState: ...
@@ -49,6 +53,7 @@ class _InProcess:
 
         self.sim = PandaSim(cfg.robot)
         self.t0 = 0.0
+        self.view: RobotLog | None = None
 
     def reset(self, object_pos: np.ndarray) -> np.ndarray:
         self.sim.reset(object_pos=object_pos)
@@ -58,9 +63,10 @@ class _InProcess:
     def send(self, target: Target, t_plan: float) -> RobotState:
         sim = self.sim
         sim.submit(dataclasses.replace(target, t_sent=sim.t), sim.t)
-        n = int(round((self.t0 + t_plan - sim.t) / sim.dt))
-        if n > 0:
-            sim.step(n)
+        for _ in range(int(round((self.t0 + t_plan - sim.t) / sim.dt))):
+            sim.step(1)
+            if self.view is not None:  # every 1 kHz step, the true object pose included
+                self.view.add(sim_sample(sim, sim.t - self.t0, target.position))
         return sim.state()
 
     def object_position(self) -> np.ndarray:
@@ -94,11 +100,16 @@ class _OverZenoh:
                 raise DeviceError(f"the started sim on {endpoint} did not come up")
         self.link = RobotLink(self.session, self.keys)
         self.t0 = 0.0
+        self.view: RobotLog | None = None
+        self._object = np.zeros(7)  # the state carries no object pose: inferred (see send)
+        self._carry: np.ndarray | None = None
 
     def reset(self, object_pos: np.ndarray) -> np.ndarray:
         reply = self.link.command("reset", {"object": [float(v) for v in object_pos]})
         self.link.wait_for(lambda s: s.last_seq == 0 or s.t < 1.0, 5.0)
         self.t0 = time.monotonic()
+        self._object = np.r_[reply["object"], 1.0, 0.0, 0.0, 0.0]
+        self._carry = None
         return np.asarray(reply["ee_position"], dtype=float)
 
     def send(self, target: Target, t_plan: float) -> RobotState:
@@ -109,7 +120,23 @@ class _OverZenoh:
         state, _ = self.link.latest()
         if state is None:
             raise DeviceError(f"no state on {self.keys.state}")
+        if self.view is not None:
+            obj = self._carried(target, state)
+            self.view.add(state_sample(state, t_plan, target.position, obj))
         return state
+
+    def _carried(self, target: Target, s: RobotState) -> np.ndarray:
+        """The object for the view only: where the reset put it, then carried rigidly by the
+        fingers while they are commanded shut and stopped on it, then left where let go."""
+        closed_on_it = (target.gripper_width < 2 * OBJECT_HALF_SIZE_M
+                        and s.gripper_width <= 2 * OBJECT_HALF_SIZE_M + 0.002)
+        if closed_on_it and self._carry is None:
+            self._carry = self._object[:3] - s.ee_position
+        elif not closed_on_it:
+            self._carry = None
+        if self._carry is not None:
+            self._object[:3] = s.ee_position + self._carry
+        return self._object.copy()
 
     def object_position(self) -> np.ndarray:
         return np.asarray(self.link.command("hold", {})["object"], dtype=float)
@@ -151,9 +178,12 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
     bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
-    rec = open_recording(out / "run.rrd")
+    rec = open_recording(out / "run.rrd", kind="execute")
+    log_camera(rec, task.T_base_cam, cfg.camera)
+    status = StatusLog(rec, SessionStatus("execute", skills=skill_statuses(task)))
     rows: list[list] = []
     try:
+        bot.view = view = RobotLog(rec).start()
         start = bot.reset(pick)
         plan = plan_task(task, start, pick, place, PlanConfig())
         close_at = open_at = None
@@ -164,16 +194,15 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
                 close_at = s.ee_position.copy()
             if phase == "release" and open_at is None:
                 open_at = s.ee_position.copy()
-            rec.set_time("time", duration=t)
-            rec.log(f"{paths.ROBOT}/target", rr.Points3D([target.position], radii=0.006,
-                                                          colors=(255, 140, 0)))
-            rec.log(f"{paths.ROBOT}/ee", rr.Points3D([s.ee_position], radii=0.006,
-                                                      colors=(0, 160, 255)))
-            rec.log(f"{paths.ROBOT}/tracking_error",
-                    rr.Scalars(float(np.linalg.norm(target.position - s.ee_position))))
+            err = float(np.linalg.norm(target.position - s.ee_position))
+            status.set(t, phase=phase, drops=s.dropped + view.dropped,
+                       robot=RobotStatus(armed=True, following=True,
+                                         gripper_width_m=s.gripper_width, tracking_error_m=err))
         obj = bot.object_position()
     finally:
         bot.close()
+        if bot.view is not None:
+            bot.view.close()
         rec.flush()
     with open(out / "robot.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")

@@ -1,4 +1,16 @@
-"""The default viewer layout: camera with overlay, 3-D hand and robot, speed, voice log."""
+"""One viewer layout per kind of run, sent with the file (`open_recording(kind=...)`), so each
+opens on what that run has and no panel is empty:
+
+- `process`, `learn`: camera with skeleton overlay, 3-D hand and camera in the world with the
+  learned skills, hand speed with segment markers, status and voice log;
+- `teleop`, `both`: the same with the robot in the 3-D view and its tracking error;
+- `execute`, `sim`: the robot and object large, joint torques, tracking error and gripper,
+  status (the phase) — no camera, no voice.
+
+0.23.1 has no eye control for 3-D views: the viewer frames a view on the bounding box of what
+it shows, so the 3-D views leave out the depth cloud (it reaches to the back wall and is in
+the camera panel anyway); what remains is the workspace, the robot and the hand's path.
+"""
 
 from __future__ import annotations
 
@@ -6,18 +18,51 @@ import rerun.blueprint as rrb
 
 from lfd_daemon.logging_rerun import paths
 
+KINDS = ("process", "learn", "teleop", "both", "execute", "sim")
+_NO_DEPTH = f"- {paths.DEPTH}"
 
-def default_blueprint() -> rrb.Blueprint:
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Spatial2DView(name="camera", origin=paths.IMAGE),
-            rrb.Spatial3DView(name="world", origin=paths.WORLD),
-            rrb.Vertical(
-                rrb.TimeSeriesView(name="hand speed", origin="/",
-                                   contents=[f"{paths.HAND_SPEED}", f"{paths.SEGMENTS}/**"]),
-                rrb.TextLogView(name="voice", origin="voice"),
-            ),
-            column_shares=[2, 2, 1],
-        ),
-        collapse_panels=True,
-    )
+
+def _status() -> rrb.TextDocumentView:
+    return rrb.TextDocumentView(name="status", origin=paths.STATUS)
+
+
+def _world(name: str, *, robot: bool) -> rrb.Spatial3DView:
+    contents = [f"+ {paths.WORLD}/**", _NO_DEPTH]
+    if not robot:
+        contents += [f"- {paths.ROBOT}/**", f"- {paths.SCENE}/**"]
+    return rrb.Spatial3DView(name=name, origin=paths.WORLD, contents=contents,
+                             line_grid=rrb.archetypes.LineGrid3D(visible=True, spacing=0.1))
+
+
+def _hand_panels(robot: bool) -> list[rrb.Container | rrb.View]:
+    speed = rrb.TimeSeriesView(name="hand speed (m/s) and segments", origin="/",
+                               contents=[paths.HAND_SPEED, paths.HAND_LOST,
+                                         f"{paths.SEGMENTS}/**"])
+    right: list[rrb.View] = [_status(), rrb.TextLogView(name="voice", origin="voice")]
+    if robot:
+        right.insert(1, rrb.TimeSeriesView(name="tracking error (m)", origin="/",
+                                           contents=[paths.TRACKING_ERROR]))
+    return [
+        rrb.Vertical(rrb.Spatial2DView(name="camera", origin=paths.IMAGE), speed,
+                     row_shares=[3, 2]),
+        _world("world: hand, camera, robot" if robot else "world: hand, camera, skills",
+               robot=robot),
+        rrb.Vertical(*right),
+    ]
+
+
+def blueprint_for(kind: str) -> rrb.Blueprint:
+    """The layout of a run of `kind` (one of `KINDS`)."""
+    if kind in ("process", "learn", "teleop", "both"):
+        root = rrb.Horizontal(*_hand_panels(kind in ("teleop", "both")),
+                              column_shares=[2, 3, 1.3])
+    elif kind in ("execute", "sim"):
+        plots = rrb.Vertical(
+            rrb.TimeSeriesView(name="joint torques (Nm)", origin=f"{paths.ROBOT}/tau"),
+            rrb.TimeSeriesView(name="tracking error and gripper width (m)", origin="/",
+                               contents=[paths.TRACKING_ERROR, paths.GRIPPER]),
+            _status(), row_shares=[2, 2, 1.5])
+        root = rrb.Horizontal(_world("robot", robot=True), plots, column_shares=[3, 2])
+    else:
+        raise ValueError(f"unknown kind of run {kind!r}; expected one of {', '.join(KINDS)}")
+    return rrb.Blueprint(root, collapse_panels=True)

@@ -7,6 +7,7 @@ small.
 from __future__ import annotations
 
 import bisect
+import collections
 import uuid
 from pathlib import Path
 
@@ -17,21 +18,29 @@ import rerun as rr
 
 from lfd_daemon.config import RerunConfig
 from lfd_daemon.logging_rerun import paths
-from lfd_daemon.logging_rerun.blueprint import default_blueprint
+from lfd_daemon.logging_rerun.blueprint import blueprint_for
+from lfd_daemon.logging_rerun.status import SessionStatus, StatusLog
 from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics, Segment, VoiceEvent
-from lfd_daemon.perception.landmarks import CONNECTIONS, NAMES
+from lfd_daemon.perception.landmarks import CONNECTIONS, INDEX_TIP, NAMES
 
 _SEGMENT_COLORS = {
     "reach": (66, 135, 245), "grasp": (245, 66, 66), "move": (66, 245, 111),
     "position": (245, 200, 66), "release": (190, 66, 245),
 }  # fmt: skip
+# the skeleton without its 21 names (they hide a small hand; hover shows them), the tracked
+# point (default index tip) larger; radii < 0 are UI points
+_KEYPOINTS = np.arange(21)
+_RADII_2D = np.where(_KEYPOINTS == INDEX_TIP, -5.0, -2.0)
+_LOST_COLOR = (230, 40, 40)
+_FPS_FRAMES = 30  # the status panel's frame rate is over the last this many frames
 
 
-def open_recording(save_path: Path | None, *, app_id: str = "lfd-daemon",
+def open_recording(save_path: Path | None, *, kind: str = "process", app_id: str = "lfd-daemon",
                    recording_id: str | None = None) -> rr.RecordingStream:
+    """A recording saved to `save_path` with the layout of its kind of run (blueprint.py)."""
     rec = rr.RecordingStream(app_id, recording_id=recording_id or str(uuid.uuid4()))
     if save_path is not None:
-        rec.save(str(save_path), default_blueprint=default_blueprint())
+        rec.save(str(save_path), default_blueprint=blueprint_for(kind))
     return rec
 
 
@@ -47,9 +56,14 @@ def _hand_skeleton() -> pa.Array:
 
 
 class RunLogger:
-    def __init__(self, rec: rr.RecordingStream, cfg: RerunConfig) -> None:
+    """`status` holds the status panel: what this logger sees (frame rate, keywords, segments)
+    it sets itself; the session sets the rest (`status.set(t, robot=..., skills=...)`)."""
+
+    def __init__(self, rec: rr.RecordingStream, cfg: RerunConfig, kind: str = "process") -> None:
         self.rec = rec
         self.cfg = cfg
+        self.status = StatusLog(rec, SessionStatus(kind))
+        self._fps_t: collections.deque[float] = collections.deque(maxlen=_FPS_FRAMES)
         self._t_depth = -np.inf
         self._t_image = -np.inf
         self._pinhole: Intrinsics | None = None
@@ -62,6 +76,9 @@ class RunLogger:
         rec.log(paths.CAMERA, rr.Transform3D(translation=T_base_cam[:3, 3],
                                              mat3x3=T_base_cam[:3, :3]), static=True)
         rec.log(paths.CAMERA, rr.AnnotationContext.from_fields(context=_hand_skeleton()),
+                static=True)
+        rec.log(paths.HAND_LOST, rr.SeriesPoints(colors=[_LOST_COLOR], names=["hand lost"],
+                                                 markers=["cross"], marker_sizes=[5.0]),
                 static=True)
 
     def _time(self, index: int, t: float) -> None:
@@ -82,6 +99,9 @@ class RunLogger:
                   raw_tip: np.ndarray) -> None:
         rec = self.rec
         self._time(frame.index, frame.t)
+        ft = self._fps_t
+        ft.append(frame.t)
+        self.status.set(frame.t, fps=(len(ft) - 1) / (ft[-1] - ft[0]) if ft[-1] > ft[0] else None)
         k = frame.intrinsics
         if self._pinhole != k:
             rec.log(paths.IMAGE, rr.Pinhole(focal_length=[k.fx, k.fy],
@@ -103,12 +123,15 @@ class RunLogger:
             mm = np.rint(frame.depth * 1000.0).astype(np.uint16)
             rec.log(paths.DEPTH, rr.DepthImage(mm, meter=1000.0))
         if obs.detected:
-            kp = np.arange(21)
-            rec.log(paths.LANDMARKS2D, rr.Points2D(obs.px, class_ids=0, keypoint_ids=kp))
-            rec.log(paths.LANDMARKS3D, rr.Points3D(obs.xyz, class_ids=0, keypoint_ids=kp))
+            kp = _KEYPOINTS
+            rec.log(paths.LANDMARKS2D, rr.Points2D(obs.px, class_ids=0, keypoint_ids=kp,
+                                                   radii=_RADII_2D, show_labels=False))
+            rec.log(paths.LANDMARKS3D, rr.Points3D(obs.xyz, class_ids=0, keypoint_ids=kp,
+                                                   show_labels=False))
         else:
             rec.log(paths.LANDMARKS2D, rr.Clear(recursive=False))
             rec.log(paths.LANDMARKS3D, rr.Clear(recursive=False))
+            rec.log(paths.HAND_LOST, rr.Scalars(0.0))  # a red cross on the speed plot
         if np.all(np.isfinite(raw_tip)):
             rec.log(paths.TIP_RAW, rr.Points3D(raw_tip[None], radii=0.005, colors=(0, 160, 255)))
         if state.valid:
@@ -123,10 +146,12 @@ class RunLogger:
         self.rec.log(paths.VOICE_WORDS, rr.TextLog(
             f"{ev.word} ('{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
             level=rr.TextLogLevel.INFO))
+        self.status.set(ev.t, last_keyword=ev.word, keyword_source=ev.engine, keyword_t=ev.t)
 
     def log_segment(self, seg: Segment) -> None:
         color = _SEGMENT_COLORS[seg.label]
         path = f"{paths.SEGMENTS}/{seg.label}"
+        self.status.set(seg.t_start if seg.discrete else seg.t_end, last_segment=seg.label)
         self.at(seg.t_start)
         # a marker at zero speed where the segment starts, for the speed plot
         self.rec.log(path, rr.Scalars(0.0),

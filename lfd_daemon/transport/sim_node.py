@@ -17,7 +17,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import zenoh
@@ -27,6 +27,9 @@ from lfd_daemon.messages import RobotState, Target
 from lfd_daemon.transport.codec import decode_target, encode_state
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.pacing import Pacer
+
+if TYPE_CHECKING:  # rerun is imported only by a sim that records
+    from lfd_daemon.logging_rerun.robot import RobotLog
 
 INBOX_MAX = 1024  # targets waiting for the loop; beyond it the oldest are dropped and counted
 FAST_BATCH = 10  # steps between inbox drains when free-running
@@ -55,9 +58,11 @@ class SimNode:
 
     def __init__(
         self, sim: Simulation, session: zenoh.Session, keys: Keys, *, state_hz: float,
-        health_hz: float, fast: bool = False,
+        health_hz: float, fast: bool = False, view: RobotLog | None = None,
     ) -> None:
+        """`view`: the Rerun robot log fed every step (`sim --rerun`; needs a `PandaSim`)."""
         self.sim = sim
+        self.view = view
         self.keys = keys
         self.fast = fast
         self._session = session
@@ -106,7 +111,12 @@ class SimNode:
                     continue
                 # a state every state_every steps of sim time, catching up or not
                 n = min(n, max(1, self._state_every - since_state))
-            sim.step(n)
+            if self.view is None:
+                sim.step(n)
+            else:  # one sample per 1 kHz step; the view's thread batches and sends them
+                for _ in range(n):
+                    sim.step(1)
+                    self.view.add_sim(sim)
             pacer.ran(n)
             since_state += n
             if since_state >= self._state_every:

@@ -14,6 +14,8 @@ import pytest
 from lfd_daemon.cli import main
 from lfd_daemon.skills import learn_task
 
+from .test_viewer import check_execute_rrd
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
 from dmp_synth import pick_and_place  # noqa: E402
 
@@ -62,6 +64,7 @@ def test_execute_over_zenoh_with_a_started_sim(skills, tmp_path, figures):
     s = _execute(skills, out)
     assert not s["fast"]
     _check(out, s, figures, "zenoh")
+    check_execute_rrd(out / "run.rrd", s["duration_s"], in_process=False)  # the robot drawn
 
 
 def test_execute_fast_in_process(skills, tmp_path, figures):

@@ -1,0 +1,199 @@
+"""The Rerun viewer as the operator's window (issue 13): the robot drawn from the MuJoCo
+model and moved from the sim state, a layout per kind of run, the status panel, read back
+from real run files with Rerun's own readers."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import rerun as rr
+
+from lfd_daemon.cli import main
+from lfd_daemon.logging_rerun.blueprint import KINDS, blueprint_for
+from lfd_daemon.logging_rerun.robot import geometry, log_geometry
+from lfd_daemon.logging_rerun.status import (
+    RobotStatus,
+    SessionStatus,
+    SkillStatus,
+    StatusLog,
+    status_markdown,
+)
+from lfd_daemon.robot.model import load_model
+from lfd_daemon.skills import learn_task
+from lfd_daemon.transport.sim_process import free_tcp_endpoint
+
+from .rrd_read import assert_robot, blueprint_views, columns, static_values, values
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
+from dmp_synth import pick_and_place  # noqa: E402
+
+PICK, PLACE = np.array([0.5, -0.1, 0.02]), np.array([0.45, 0.15, 0.02])
+TCP_IN_HAND_M = np.array([0.0, 0.0, 0.1034])  # panda.xml's tcp site
+EXECUTE_VIEWS = {("3D", "robot"), ("TimeSeries", "joint torques (Nm)"),
+                 ("TimeSeries", "tracking error and gripper width (m)"),
+                 ("TextDocument", "status")}
+
+
+def _quat_rotate(q_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    x, y, z, w = q_xyzw
+    u = np.array([x, y, z])
+    return v + 2.0 * np.cross(u, np.cross(u, v) + w * v)
+
+
+def test_every_visual_geom_is_drawn_under_its_body():
+    m = load_model()
+    g = geometry(m)
+    bodies = ["link0", "link1", "link2", "link3", "link4", "link5", "link6", "link7", "hand",
+              "left_finger", "right_finger"]
+    assert set(g) == ({f"world/robot/links/{b}" for b in bodies}
+                      | {"world/scene/table", "world/scene/object"})
+    visual = sum(int(m.geom_group[i]) in (0, 1) for i in range(m.ngeom))
+    drawn = 0
+    for arch in g.values():
+        for a in arch:
+            for comp in ("half_sizes", "radii"):
+                batch = getattr(a, comp, None)
+                if batch is not None and type(a).__name__ in ("Boxes3D", "Capsules3D"):
+                    drawn += len(batch.as_arrow_array())
+                    break
+    assert drawn == visual  # every visual geom once; the payload (group 2) is not drawn
+
+
+def test_cylinders_and_meshes_become_triangle_meshes(tmp_path):
+    m = mujoco.MjModel.from_xml_string("""<mujoco><asset>
+      <mesh name="tet" vertex="0 0 0  0.1 0 0  0 0.1 0  0 0 0.1"/></asset>
+      <worldbody><body name="link0"><geom type="cylinder" size="0.05 0.1" pos="0 0 0.3"/>
+      <geom type="mesh" mesh="tet"/><geom type="ellipsoid" size="0.1 0.2 0.3"/></body>
+      </worldbody></mujoco>""")
+    g = geometry(m)["world/robot/links/link0"]
+    kinds = sorted(type(a).__name__ for a in g)
+    assert kinds == ["Ellipsoids3D", "Mesh3D", "Mesh3D"]
+    cyl = next(a for a in g if type(a).__name__ == "Mesh3D"
+               and len(a.vertex_positions.as_arrow_array()) > 4)
+    v = np.array(cyl.vertex_positions.as_arrow_array().to_pylist())
+    np.testing.assert_allclose([v[:, 2].min(), v[:, 2].max()], [0.2, 0.4], atol=1e-6)
+    np.testing.assert_allclose(np.hypot(v[:-2, 0], v[:-2, 1]), 0.05, atol=1e-6)
+    path = tmp_path / "m.rrd"
+    rec = rr.RecordingStream("t")
+    rec.save(str(path))
+    logged = log_geometry(rec, m)
+    rec.flush()
+    del rec
+    assert "world/robot/links/link0/mesh3d" in logged
+    assert static_values(path, "/world/robot/links/link0/mesh3d", "Position3D")
+
+
+def test_status_markdown_says_what_the_session_does():
+    s = SessionStatus("both", segment_open="move", last_segment="reach", last_keyword="grasp",
+                      keyword_source="transcript", keyword_t=3.25,
+                      skills=(SkillStatus("reach", 2, "ok"), SkillStatus("move", 1)),
+                      robot=RobotStatus(armed=True, holding=False, following=True,
+                                        deadman=False, gripper_width_m=0.041),
+                      fps=29.6, latency_p95_ms=41.2, drops=3)
+    md = status_markdown(s)
+    for part in ("## both", "**segment open:** move", "**last segment:** reach",
+                 "grasp (transcript) at 3.25 s", "| reach | 2 | ok |", "| move | 1 | — |",
+                 "armed **yes**", "holding no", "following **yes**", "deadman no",
+                 "gripper 41 mm", "30 fps", "latency p95 41 ms", "drops 3"):
+        assert part in md, part
+    assert "robot" not in status_markdown(SessionStatus("process"))
+
+
+def test_status_is_logged_on_change_and_rates_at_most_once_a_second(tmp_path):
+    path = tmp_path / "s.rrd"
+    rec = rr.RecordingStream("t")
+    rec.save(str(path))
+    log = StatusLog(rec, SessionStatus("learn"))
+    logged = [log.set(i / 30, fps=29.0 + (i % 3)) for i in range(90)]  # 3 s of fps jitter
+    assert sum(logged) == 3 and logged[0]
+    assert log.set(3.01, last_keyword="grasp", keyword_source="vosk")  # at once
+    assert not log.set(3.02, last_keyword="grasp")  # unchanged
+    rec.flush()
+    del rec
+    t, text = values(path, "/status", "Text")
+    assert len(t) == 4 and "grasp (vosk)" in text[-1]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_has_a_layout(kind):
+    assert blueprint_for(kind) is not None
+    with pytest.raises(ValueError, match="unknown kind"):
+        blueprint_for("teleoperation")
+
+
+@pytest.fixture(scope="module")
+def skills(tmp_path_factory) -> Path:
+    segs = pick_and_place(np.array([0.3, 0.0, 0.35]), np.array([0.45, -0.15, 0.02]),
+                          np.array([0.5, 0.2, 0.02]))
+    task, _ = learn_task(segs, np.eye(4))
+    path = tmp_path_factory.mktemp("skills") / "skills.json"
+    task.save(path)
+    return path
+
+
+def check_execute_rrd(rrd: Path, duration_s: float, *, in_process: bool) -> None:
+    """What an execute run's file must show (shared with test_execute's Zenoh run)."""
+    assert_robot(rrd, duration_s)
+    t_hand, hand = values(rrd, "/world/robot/links/hand", "Translation3D")
+    _, quat = values(rrd, "/world/robot/links/hand", "RotationQuat")
+    t_ee, ee = values(rrd, "/world/robot/ee", "Position3D")
+    np.testing.assert_array_equal(t_hand, t_ee)
+    tcp = np.array([np.array(p) + _quat_rotate(np.array(q), TCP_IN_HAND_M)
+                    for p, q in zip(hand, quat, strict=True)])
+    # the drawn hand is where the robot reported its TCP: forward kinematics of the state;
+    # in process the EE is the TCP at the control instant, one 1 ms step before the pose
+    lag_m = 2e-3 if in_process else 1e-4
+    assert np.abs(tcp - np.array(ee)).max() < lag_m
+    assert np.linalg.norm(tcp[-1] - tcp[0]) > 0.05  # and it moved
+    _, obj = values(rrd, "/world/scene/object", "Translation3D")
+    assert np.linalg.norm(np.array(obj[0]) - PICK) < 0.01
+    assert np.linalg.norm(np.array(obj[-1]) - PLACE) < (0.02 if in_process else 0.03)
+    t_status, text = values(rrd, "/status", "Text")
+    assert text[0].startswith("## execute")
+    assert all(f"**phase:** {p}" in "".join(text) for p in ("reach", "move", "release"))
+    assert "| reach |" in text[0]  # the skills with their demonstration counts
+    views = {(c, n) for c, n, _ in blueprint_views(rrd)}
+    assert views == EXECUTE_VIEWS  # the execute layout: no camera, voice or hand panels
+    cols = columns(rrd)
+    assert "/world/camera/image" in cols  # the camera's frustum in the same world
+    assert not any(p.startswith("/world/camera/hand") for p in cols)
+
+
+def test_execute_fast_file_shows_the_robot(skills, tmp_path, figures):
+    out = tmp_path / "run"
+    assert main(["execute", str(skills), "--pick", ",".join(map(str, PICK)), "--place",
+                 ",".join(map(str, PLACE)), "--out", str(out), "--fast"]) == 0
+    rrd = out / "run.rrd"
+    t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
+    rate = (t.size - 1) / (t[-1] - t[0])
+    figures.record("execute --fast joint samples", rate, "Hz", ">= 999")
+    assert rate >= 999  # every 1 kHz step
+    check_execute_rrd(rrd, t[-1], in_process=True)
+
+
+def test_sim_rerun_records_the_robot_at_1khz(tmp_path, figures):
+    rrd = tmp_path / "sim.rrd"
+    endpoint = free_tcp_endpoint()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    with subprocess.Popen([sys.executable, "-m", "lfd_daemon", "sim", "--listen", endpoint,
+                           "--robot", "viewer", "--rerun", str(rrd)], stdout=subprocess.PIPE,
+                          text=True, env=env) as p:
+        assert p.stdout is not None
+        assert "ready" in p.stdout.readline()
+        try:
+            p.wait(2.0)
+        except subprocess.TimeoutExpired:
+            p.send_signal(signal.SIGTERM)
+        assert p.wait(20) == 0
+    t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
+    figures.record("sim --rerun joint samples", t.size / (t[-1] - t[0]), "Hz", ">= 999")
+    np.testing.assert_allclose(np.diff(t), 1e-3, atol=1e-9)  # every step, none missing
+    assert_robot(rrd, t[-1])
+    assert {c for c, _, _ in blueprint_views(rrd)} == {"3D", "TimeSeries", "TextDocument"}
