@@ -91,9 +91,12 @@ class CalibrationConfig:
 
 @dataclass(frozen=True)
 class RerunConfig:
-    depth_hz: float = 5.0
-    image_hz: float = 15.0
-    jpeg_quality: int = 75
+    """Image rates and quality in the run file: a 10-minute 30 fps 640×480 session stays
+    under 300 MB with these (test_viewer_cost); the live hand and robot are not decimated."""
+
+    depth_hz: float = 0.5
+    image_hz: float = 5.0
+    jpeg_quality: int = 70
 
 
 @dataclass(frozen=True)

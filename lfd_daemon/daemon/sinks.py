@@ -8,6 +8,7 @@ no authentication: opt-in, with a warning.
 from __future__ import annotations
 
 import logging
+import sys
 import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -66,7 +67,13 @@ class Tee:
 
 def open_sinks(save_path: Path, spec: SinkSpec, kind: str = "both") -> Any:
     """The recording to log to: a RecordingStream, or a `Tee` of the file and a viewer; both
-    with the layout of the run's `kind` (its mode)."""
+    with the layout of the run's `kind` (its mode).
+
+    Also shortens the GIL switch interval to 0.5 ms, as `sim` does: the logging threads
+    (frames, robot batches) hold the GIL in Python-side Arrow conversion, and at the default
+    5 ms the main loop waited for them up to 2.4 ms per frame p95 (the viewer benchmark).
+    """
+    sys.setswitchinterval(0.0005)
     rid = str(uuid.uuid4())
     rec = open_recording(save_path, kind=kind, recording_id=rid)
     if spec.kind == "save":

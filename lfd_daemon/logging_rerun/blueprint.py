@@ -4,12 +4,13 @@ opens on what that run has and no panel is empty:
 - `process`, `learn`: camera with skeleton overlay, 3-D hand and camera in the world with the
   learned skills, hand speed with segment markers, status and voice log;
 - `teleop`, `both`: the same with the robot in the 3-D view and its tracking error;
-- `execute`, `sim`: the robot and object large, joint torques, tracking error and gripper,
-  status (the phase) — no camera, no voice.
+- `execute`, `sim`: the robot and object large, joint torques, tracking error, gripper width
+  (apart: millimetres beside centimetres), status (the phase) — no camera, no voice.
 
 0.23.1 has no eye control for 3-D views: the viewer frames a view on the bounding box of what
-it shows, so the 3-D views leave out the depth cloud (it reaches to the back wall and is in
-the camera panel anyway); what remains is the workspace, the robot and the hand's path.
+it shows, so the 3-D views leave out the image-space entities (the depth cloud reaches to the
+back wall, the image sits on its plane; both are in the camera panel anyway): what remains is
+the robot and table, the camera with its frustum and the hand's path.
 """
 
 from __future__ import annotations
@@ -19,7 +20,11 @@ import rerun.blueprint as rrb
 from lfd_daemon.logging_rerun import paths
 
 KINDS = ("process", "learn", "teleop", "both", "execute", "sim")
-_NO_DEPTH = f"- {paths.DEPTH}"
+# the image-space entities (colour, depth cloud, 2-D landmarks) stay in the camera panel; the
+# pinhole itself is kept for the camera's frustum
+EXECUTE_SPLIT = (3, 2)  # execute, sim: the 3-D view | the plots and status
+EXECUTE_ROWS = (2.0, 1.5, 1.2, 1.5)  # torques, tracking error, gripper width, status
+_NO_IMAGE = (f"- {paths.IMAGE}/**", f"+ {paths.IMAGE}")
 
 
 def _status() -> rrb.TextDocumentView:
@@ -27,7 +32,7 @@ def _status() -> rrb.TextDocumentView:
 
 
 def _world(name: str, *, robot: bool) -> rrb.Spatial3DView:
-    contents = [f"+ {paths.WORLD}/**", _NO_DEPTH]
+    contents = [f"+ {paths.WORLD}/**", *_NO_IMAGE]
     if not robot:
         contents += [f"- {paths.ROBOT}/**", f"- {paths.SCENE}/**"]
     return rrb.Spatial3DView(name=name, origin=paths.WORLD, contents=contents,
@@ -59,10 +64,12 @@ def blueprint_for(kind: str) -> rrb.Blueprint:
     elif kind in ("execute", "sim"):
         plots = rrb.Vertical(
             rrb.TimeSeriesView(name="joint torques (Nm)", origin=f"{paths.ROBOT}/tau"),
-            rrb.TimeSeriesView(name="tracking error and gripper width (m)", origin="/",
-                               contents=[paths.TRACKING_ERROR, paths.GRIPPER]),
-            _status(), row_shares=[2, 2, 1.5])
-        root = rrb.Horizontal(_world("robot", robot=True), plots, column_shares=[3, 2])
+            rrb.TimeSeriesView(name="tracking error (m)", origin="/",
+                               contents=[paths.TRACKING_ERROR]),
+            rrb.TimeSeriesView(name="gripper width (m)", origin="/", contents=[paths.GRIPPER]),
+            _status(), row_shares=list(EXECUTE_ROWS))
+        root = rrb.Horizontal(_world("robot", robot=True), plots,
+                              column_shares=list(EXECUTE_SPLIT))
     else:
         raise ValueError(f"unknown kind of run {kind!r}; expected one of {', '.join(KINDS)}")
     return rrb.Blueprint(root, collapse_panels=True)

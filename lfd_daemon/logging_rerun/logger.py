@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import bisect
 import collections
+import os
 import uuid
 from pathlib import Path
 
@@ -32,12 +33,19 @@ _SEGMENT_COLORS = {
 _KEYPOINTS = np.arange(21)
 _RADII_2D = np.where(_KEYPOINTS == INDEX_TIP, -5.0, -2.0)
 _LOST_COLOR = (230, 40, 40)
+FLUSH_TICK_S = 0.25  # the SDK batcher's period (RERUN_FLUSH_TICK_SECS): the live viewer's lag
 _FPS_FRAMES = 30  # the status panel's frame rate is over the last this many frames
 
 
 def open_recording(save_path: Path | None, *, kind: str = "process", app_id: str = "lfd-daemon",
                    recording_id: str | None = None) -> rr.RecordingStream:
-    """A recording saved to `save_path` with the layout of its kind of run (blueprint.py)."""
+    """A recording saved to `save_path` with the layout of its kind of run (blueprint.py).
+
+    The SDK's batcher is set (unless the environment says otherwise) to gather 0.25 s of rows
+    per chunk instead of 0.05 s: each chunk carries its schema, and at 30 fps the default
+    made the schemas most of a session's file (test_viewer_cost).
+    """
+    os.environ.setdefault("RERUN_FLUSH_TICK_SECS", str(FLUSH_TICK_S))
     rec = rr.RecordingStream(app_id, recording_id=recording_id or str(uuid.uuid4()))
     if save_path is not None:
         rec.save(str(save_path), default_blueprint=blueprint_for(kind))

@@ -28,8 +28,11 @@ if TYPE_CHECKING:
     from lfd_daemon.robot.sim import PandaSim
 
 VISUAL_GROUPS = (0, 1)  # MuJoCo's default-visible geom groups that carry the scene (2: payload)
-TRAIL_S = 2.0  # how much of the target's past its trail shows
-TRAIL_STEP_S = 0.05  # one trail point per this much time (the trail is most of the bytes)
+TRAIL_S = 1.5  # how much of the target's past its trail shows
+SESSION_JOINT_HZ = 50.0  # live sessions: 14 joint series at the 250 Hz state rate would be a
+# third of a 10-minute file (test_viewer_cost); the plots do not need more
+TRAIL_STEP_S = 0.1  # one trail point per this much time
+JOINT_FLUSH_S = 2.0  # joint series are sent this much at a time (plots only: lag is fine)
 _G = mujoco.mjtGeom
 TARGET_COLOR = (255, 140, 0)
 EE_COLOR = (0, 160, 255)
@@ -160,10 +163,15 @@ def moving_bodies(m: mujoco.MjModel) -> list[int]:
 
 
 class RobotLog:
-    """Robot samples → Rerun, batched on a background thread (see module docstring)."""
+    """Robot samples → Rerun, batched on a background thread (see module docstring). Every
+    `send_columns` is one chunk with its own schema in the file, so batches are `flush_s`
+    long: the viewer sees the arm at most that late."""
 
-    def __init__(self, rec: rr.RecordingStream, *, pose_hz: float = 40.0, flush_s: float = 0.1,
+    def __init__(self, rec: rr.RecordingStream, *, pose_hz: float = 40.0,
+                 joint_hz: float | None = None, flush_s: float = 0.5,
                  max_pending: int = 20_000) -> None:
+        """`joint_hz`: joint angles and torques at most this often (None: every sample; a
+        session passes `SESSION_JOINT_HZ`)."""
         self.rec = rec
         self.m = load_model()
         self.d = mujoco.MjData(self.m)
@@ -171,6 +179,9 @@ class RobotLog:
         self.bodies = moving_bodies(self.m)
         self.body_paths = [body_path(self.m, b) for b in self.bodies]
         self.pose_period_s = 1.0 / pose_hz
+        self.joint_period_s = 0.0 if joint_hz is None else 1.0 / joint_hz
+        self._t_joint = -np.inf
+        self._joints: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.flush_s = flush_s
         self.max_pending = max_pending
         self.dropped = 0
@@ -207,7 +218,7 @@ class RobotLog:
         if self._thread is not None:
             self._thread.join()
             self._thread = None
-        self._send()
+        self._send(final=True)
 
     def __enter__(self) -> RobotLog:
         return self.start()
@@ -219,25 +230,24 @@ class RobotLog:
         while not self._stop.wait(self.flush_s):
             self._send()
 
-    def _send(self) -> None:
+    def _send(self, final: bool = False) -> None:
         with self._lock:
             batch, self._pending = self._pending, []
         if batch:
             self._send_batch(batch)
+        j = self._joints
+        if j and (final or j[-1][0] - j[0][0] >= JOINT_FLUSH_S):
+            self._send_joints()
 
     def _send_batch(self, batch: list[RobotSample]) -> None:
         rec = self.rec
         t = np.array([s.t for s in batch])
-        q = np.array([s.q for s in batch], dtype=np.float64)
-        tau = np.array([s.tau for s in batch], dtype=np.float64)
         ee = np.array([s.ee for s in batch], dtype=np.float64)
         tgt = np.array([s.target for s in batch], dtype=np.float64)
         width = np.array([s.gripper_width_m for s in batch])
+        for i in self._joint_rows(t):
+            self._joints.append((batch[i].t, batch[i].q, batch[i].tau))
         times = [rr.TimeColumn("time", duration=t)]
-        for j, name in enumerate(ARM_JOINTS):
-            rec.send_columns(f"{paths.ROBOT}/q/{name}", times, rr.Scalars.columns(scalars=q[:, j]))
-            rec.send_columns(f"{paths.ROBOT}/tau/{name}", times,
-                             rr.Scalars.columns(scalars=tau[:, j]))
         rec.send_columns(paths.GRIPPER, times, rr.Scalars.columns(scalars=width))
         has = np.all(np.isfinite(tgt), axis=1)
         if has.any():
@@ -245,6 +255,30 @@ class RobotLog:
             rec.send_columns(paths.TRACKING_ERROR, [rr.TimeColumn("time", duration=t[has])],
                              rr.Scalars.columns(scalars=err))
         self._send_poses(batch, t)
+
+    def _send_joints(self) -> None:
+        """Joint angles and torques, in batches of `JOINT_FLUSH_S`: 14 series are 14 chunks
+        a batch, and each chunk costs its schema in the file."""
+        t = np.array([j[0] for j in self._joints])
+        q = np.array([j[1] for j in self._joints], dtype=np.float64)
+        tau = np.array([j[2] for j in self._joints], dtype=np.float64)
+        self._joints = []
+        times = [rr.TimeColumn("time", duration=t)]
+        for j, name in enumerate(ARM_JOINTS):
+            self.rec.send_columns(f"{paths.ROBOT}/q/{name}", times,
+                                  rr.Scalars.columns(scalars=q[:, j]))
+            self.rec.send_columns(f"{paths.ROBOT}/tau/{name}", times,
+                                  rr.Scalars.columns(scalars=tau[:, j]))
+
+    def _joint_rows(self, t: np.ndarray) -> np.ndarray:
+        if self.joint_period_s == 0.0:
+            return np.arange(t.size)
+        rows = []
+        for i, ti in enumerate(t):
+            if ti >= self._t_joint + self.joint_period_s - 1e-9:
+                self._t_joint = ti
+                rows.append(i)
+        return np.array(rows, dtype=int)
 
     def _send_poses(self, batch: list[RobotSample], t: np.ndarray) -> None:
         """Forward kinematics at `pose_hz`: every body's pose, the EE, the target and trail."""

@@ -37,7 +37,7 @@ from dmp_synth import pick_and_place  # noqa: E402
 PICK, PLACE = np.array([0.5, -0.1, 0.02]), np.array([0.45, 0.15, 0.02])
 TCP_IN_HAND_M = np.array([0.0, 0.0, 0.1034])  # panda.xml's tcp site
 EXECUTE_VIEWS = {("3D", "robot"), ("TimeSeries", "joint torques (Nm)"),
-                 ("TimeSeries", "tracking error and gripper width (m)"),
+                 ("TimeSeries", "tracking error (m)"), ("TimeSeries", "gripper width (m)"),
                  ("TextDocument", "status")}
 
 
