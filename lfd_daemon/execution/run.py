@@ -28,6 +28,7 @@ from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLo
 from lfd_daemon.messages import RobotState, Target, TargetKind
 from lfd_daemon.robot.sim import OBJECT_HALF_SIZE_M
 from lfd_daemon.skills import TaskModel
+from lfd_daemon.skills.rerun_log import log_skills
 
 log = logging.getLogger(__name__)
 ROBOT_HEADER = ["t", "target_x", "target_y", "target_z", "ee_x", "ee_y", "ee_z",
@@ -180,6 +181,7 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
     bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
     rec = open_recording(out / "run.rrd", kind="execute")
     log_camera(rec, task.T_base_cam, cfg.camera)
+    log_skills(rec, task)  # where the demonstrations were, beside the new execution
     status = StatusLog(rec, SessionStatus("execute", skills=skill_statuses(task)))
     rows: list[list] = []
     try:

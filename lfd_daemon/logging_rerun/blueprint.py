@@ -1,8 +1,9 @@
 """One viewer layout per kind of run, sent with the file (`open_recording(kind=...)`), so each
 opens on what that run has and no panel is empty:
 
-- `process`, `learn`: camera with skeleton overlay, 3-D hand and camera in the world with the
-  learned skills, hand speed with segment markers, status and voice log;
+- `process`, `learn`: camera with skeleton overlay, 3-D hand and camera in the world, the
+  skills (demonstrations with their rollouts), hand speed with segment markers, status and
+  voice log;
 - `teleop`, `both`: the same with the robot in the 3-D view and its tracking error;
 - `execute`, `sim`: the robot and object large, joint torques, tracking error, gripper width
   (apart: millimetres beside centimetres), status (the phase) — no camera, no voice.
@@ -50,8 +51,12 @@ def _hand_panels(robot: bool) -> list[rrb.Container | rrb.View]:
     return [
         rrb.Vertical(rrb.Spatial2DView(name="camera", origin=paths.IMAGE), speed,
                      row_shares=[3, 2]),
-        _world("world: hand, camera, robot" if robot else "world: hand, camera, skills",
-               robot=robot),
+        rrb.Vertical(
+            _world("world: hand, camera, robot" if robot else "world: hand and camera",
+                   robot=robot),
+            rrb.Spatial3DView(name="skills: demonstrations and rollouts (W)",
+                              origin=paths.WORLD, contents=[f"+ {paths.WORLD}/{paths.SKILLS}/**"]),
+            row_shares=[3, 2]),
         rrb.Vertical(*right),
     ]
 

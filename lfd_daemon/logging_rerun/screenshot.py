@@ -5,7 +5,7 @@ SwiftShader) opens the viewer and is driven over the DevTools protocol: the view
 its WebAssembly in real time, which `--screenshot --virtual-time-budget` does not wait for, so
 this polls screenshots until the loading screen has been gone for a few polls.
 
-    python -m lfd_daemon.logging_rerun.screenshot RUN.rrd OUT.png [--size 1600x900]
+    python -m lfd_daemon.logging_rerun.screenshot RUN.rrd OUT.png [--size 1600x900] [--width W]
 """
 
 from __future__ import annotations
@@ -172,9 +172,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("rrd", type=Path)
     p.add_argument("out", type=Path)
     p.add_argument("--size", default="1600x900", help="viewport WIDTHxHEIGHT (px)")
+    p.add_argument("--width", type=int, help="scale the PNG down to this width (px)")
     a = p.parse_args(argv)
     w, h = (int(v) for v in a.size.split("x"))
-    print(screenshot(a.rrd, a.out, (w, h)))
+    out = screenshot(a.rrd, a.out, (w, h))
+    if a.width:
+        img = cv2.imread(str(out))
+        small = cv2.resize(img, (a.width, round(img.shape[0] * a.width / img.shape[1])),
+                           interpolation=cv2.INTER_AREA)
+        cv2.imwrite(str(out), small, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    print(out)
     return 0
 
 

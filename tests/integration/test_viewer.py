@@ -161,6 +161,9 @@ def check_execute_rrd(rrd: Path, duration_s: float, *, in_process: bool) -> None
     assert "| reach |" in text[0]  # the skills with their demonstration counts
     views = {(c, n) for c, n, _ in blueprint_views(rrd)}
     assert views == EXECUTE_VIEWS  # the execute layout: no camera, voice or hand panels
+    for name in ("reach", "move", "position"):  # the skills view: demos beside rollouts
+        for part in ("demos", "rollouts"):
+            assert static_values(rrd, f"/world/skills/{name}/{part}", "LineStrip3D"), name
     cols = columns(rrd)
     assert "/world/camera/image" in cols  # the camera's frustum in the same world
     assert not any(p.startswith("/world/camera/hand") for p in cols)
