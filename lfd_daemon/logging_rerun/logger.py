@@ -170,3 +170,11 @@ class RunLogger:
         self.rec.log(f"{paths.HAND}/{path}", rr.LineStrips3D([seg.pos], colors=color))
         self.rec.log(path, rr.TextLog(
             f"{seg.label} {seg.t_start:.3f}–{seg.t_end:.3f} s (cycle {seg.cycle})"))
+        # its span: a thick bar in its colour along the speed plot's zero line, one series
+        # per cycle so that cycles are not joined
+        span = f"{path}/span{seg.cycle}"
+        self.rec.log(span, rr.SeriesLines(colors=[color], widths=[6.0], names=[seg.label]),
+                     static=True)
+        for t in (seg.t_start, seg.t_end):
+            self.at(t)
+            self.rec.log(span, rr.Scalars(0.0))

@@ -34,8 +34,8 @@ SESSION_JOINT_HZ = 50.0  # live sessions: 14 joint series at the 250 Hz state ra
 TRAIL_STEP_S = 0.1  # one trail point per this much time
 JOINT_FLUSH_S = 2.0  # joint series are sent this much at a time (plots only: lag is fine)
 _G = mujoco.mjtGeom
-TARGET_COLOR = (255, 140, 0)
-EE_COLOR = (0, 160, 255)
+TARGET_COLOR = (230, 60, 200)  # target and trail: apart from the skills' orange rollouts
+EE_COLOR = (40, 200, 120)
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,8 @@ SwiftShader) opens the viewer and is driven over the DevTools protocol: the view
 its WebAssembly in real time, which `--screenshot --virtual-time-budget` does not wait for, so
 this polls screenshots until the loading screen has been gone for a few polls.
 
-    python -m lfd_daemon.logging_rerun.screenshot RUN.rrd OUT.png [--size 1600x900] [--width W]
+    python -m lfd_daemon.logging_rerun.screenshot RUN.rrd OUT.png [--size WxH] [--width W]
+        [--wait S]
 """
 
 from __future__ import annotations
@@ -108,7 +109,8 @@ def _loading(img: np.ndarray) -> bool:
     return flat.mean() < 0.02
 
 
-async def _capture(ws_url: str, url: str, out: Path, size: tuple[int, int]) -> None:
+async def _capture(ws_url: str, url: str, out: Path, size: tuple[int, int],
+                   wait_s: float) -> None:
     import websockets
 
     async with websockets.connect(ws_url, max_size=64 * 2**20) as ws:
@@ -136,6 +138,10 @@ async def _capture(ws_url: str, url: str, out: Path, size: tuple[int, int]) -> N
             ready = ready + 1 if not _loading(cv2.imdecode(np.frombuffer(png, np.uint8),
                                                            cv2.IMREAD_COLOR)) else 0
             if ready >= READY_SHOTS:
+                if wait_s > 0:  # let the playback run on
+                    await asyncio.sleep(wait_s)
+                    png = base64.b64decode(
+                        (await call("Page.captureScreenshot", format="png"))["data"])
                 out.write_bytes(png)
                 return
             if time.monotonic() > t_end:
@@ -144,8 +150,10 @@ async def _capture(ws_url: str, url: str, out: Path, size: tuple[int, int]) -> N
                                    f"(last screenshot: {out})")
 
 
-def screenshot(rrd: Path, out: Path, size: tuple[int, int] = (1600, 900)) -> Path:
-    """A PNG of `rrd` opened in Rerun's web viewer with the file's own blueprint."""
+def screenshot(rrd: Path, out: Path, size: tuple[int, int] = (1600, 900),
+               wait_s: float = 0.0) -> Path:
+    """A PNG of `rrd` opened in Rerun's web viewer with the file's own blueprint, `wait_s`
+    into its playback after the viewer is up."""
     chromium = find_chromium()
     if chromium is None:
         raise FileNotFoundError("no Chromium found (scripts/setup.sh installs it)")
@@ -159,7 +167,7 @@ def screenshot(rrd: Path, out: Path, size: tuple[int, int] = (1600, 900)) -> Pat
         try:
             targets = json.loads(_wait_http(f"http://127.0.0.1:{port}/json/list", browser))
             page = next(t for t in targets if t.get("type") == "page")
-            asyncio.run(_capture(page["webSocketDebuggerUrl"], url, out, size))
+            asyncio.run(_capture(page["webSocketDebuggerUrl"], url, out, size, wait_s))
         finally:
             browser.terminate()
             browser.wait(10)
@@ -173,9 +181,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("out", type=Path)
     p.add_argument("--size", default="1600x900", help="viewport WIDTHxHEIGHT (px)")
     p.add_argument("--width", type=int, help="scale the PNG down to this width (px)")
+    p.add_argument("--wait", type=float, default=0.0, metavar="S",
+                   help="seconds of playback before the shot")
     a = p.parse_args(argv)
     w, h = (int(v) for v in a.size.split("x"))
-    out = screenshot(a.rrd, a.out, (w, h))
+    out = screenshot(a.rrd, a.out, (w, h), a.wait)
     if a.width:
         img = cv2.imread(str(out))
         small = cv2.resize(img, (a.width, round(img.shape[0] * a.width / img.shape[1])),

@@ -200,3 +200,50 @@ def test_sim_rerun_records_the_robot_at_1khz(tmp_path, figures):
     np.testing.assert_allclose(np.diff(t), 1e-3, atol=1e-9)  # every step, none missing
     assert_robot(rrd, t[-1])
     assert {c for c, _, _ in blueprint_views(rrd)} == {"3D", "TimeSeries", "TextDocument"}
+
+
+HAND_VIEWS = {("2D", "camera"), ("TimeSeries", "hand speed (m/s) and segments"),
+              ("3D", "skills: demonstrations and rollouts (W)"), ("TextDocument", "status"),
+              ("TextLog", "voice")}
+
+
+def test_process_file_has_its_layout_status_and_no_labels(rgbd_runs):
+    rrd = rgbd_runs["hrt1_task_1"] / "run.rrd"
+    views = {(c, n) for c, n, _ in blueprint_views(rrd)}
+    assert views == HAND_VIEWS | {("3D", "world: hand and camera")}
+    _, text = values(rrd, "/status", "Text")
+    assert text and text[0].startswith("## process")
+    assert any("fps" in s for s in text) and any("**last keyword:** grasp" in s for s in text)
+    assert any("**last segment:** release" in s for s in text)
+    for entity in ("/world/camera/image/landmarks2d", "/world/camera/hand/landmarks3d"):
+        _, shown = values(rrd, entity, "ShowLabels")
+        assert shown and not any(shown), entity  # names only on hover
+    t, _ = values(rrd, "/segments/reach/span0", "Scalar")
+    assert t.size == 2 and t[1] > t[0]  # the reach segment's span on the speed plot
+    assert not any(p.startswith("/world/robot") for p in columns(rrd))
+
+
+def test_a_teleop_session_file_has_the_robot_layout(tmp_path):
+    """The `both` layout as the live session opens its file (`open_sinks`), with the robot
+    view fed as a session feeds it; the live wiring itself comes with the session core."""
+    from lfd_daemon.config import load_config
+    from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
+    from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, RobotSample
+
+    rrd = tmp_path / "run.rrd"
+    switch = sys.getswitchinterval()
+    rec = open_sinks(rrd, SinkSpec("save"), kind="both")
+    sys.setswitchinterval(switch)
+    with RobotLog(rec, joint_hz=SESSION_JOINT_HZ) as view:
+        q = np.array(load_config(None).robot.home_q)
+        for i in range(500):  # 2 s of 250 Hz states
+            view.add(RobotSample(i / 250, q + 0.001 * i, 0.08, np.zeros(7),
+                                 np.array([0.3, 0.0, 0.5]), np.array([0.31, 0.0, 0.5])))
+    rec.flush()
+    views = {(c, n) for c, n, _ in blueprint_views(rrd)}
+    assert views == HAND_VIEWS | {("3D", "world: hand, camera, robot"),
+                                  ("TimeSeries", "tracking error (m)")}
+    times = assert_robot(rrd, 2.0 - 1 / 250)
+    t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
+    assert abs((t.size - 1) / (t[-1] - t[0]) - SESSION_JOINT_HZ) < 1.0
+    assert len(times) == 12
