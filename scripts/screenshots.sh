@@ -9,6 +9,7 @@ runs="$(mktemp -d)"
 trap 'rm -rf "$runs"' EXIT
 .venv/bin/lfd-daemon demo --fast --out "$runs" >/dev/null
 shot() { .venv/bin/python -m lfd_daemon.logging_rerun.screenshot "$1" "$2" --width 1200 --wait "$3"; }
-# a few seconds into each playback: the process run past its grasp, the arm carrying the box
-shot "$runs/process/run.rrd" "$out/viewer-process.png" 8
+# into each playback (software rendering plays slowly): the process run past its grasp, the
+# arm reaching for the box
+shot "$runs/process/run.rrd" "$out/viewer-process.png" 40
 shot "$runs/execute/run.rrd" "$out/viewer-execute.png" 6

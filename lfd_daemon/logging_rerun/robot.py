@@ -191,6 +191,7 @@ class RobotLog:
         self._t_pose = -np.inf
         self._trail: list[tuple[float, np.ndarray]] = []
         self._thread: threading.Thread | None = None
+        self.error: BaseException | None = None
 
     def start(self) -> RobotLog:
         """Log the geometry and styles (static) and start the sending thread."""
@@ -213,11 +214,13 @@ class RobotLog:
         self.add(sim_sample(sim, sim.t, sim.x_ref.copy()))
 
     def close(self) -> None:
-        """Send what is queued and stop the thread."""
+        """Send what is queued and stop the thread; raise what stopped it, if anything."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join()
             self._thread = None
+        if self.error is not None:
+            raise self.error
         self._send(final=True)
 
     def __enter__(self) -> RobotLog:
@@ -227,8 +230,11 @@ class RobotLog:
         self.close()
 
     def _run(self) -> None:
-        while not self._stop.wait(self.flush_s):
-            self._send()
+        try:
+            while not self._stop.wait(self.flush_s):
+                self._send()
+        except BaseException as e:  # raised again by close(), on the caller's thread
+            self.error = e
 
     def _send(self, final: bool = False) -> None:
         with self._lock:

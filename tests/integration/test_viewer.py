@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import mujoco
@@ -247,3 +248,18 @@ def test_a_teleop_session_file_has_the_robot_layout(tmp_path):
     t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
     assert abs((t.size - 1) / (t[-1] - t[0]) - SESSION_JOINT_HZ) < 1.0
     assert len(times) == 12
+
+
+def test_a_failure_in_the_robot_logging_thread_reaches_the_caller(tmp_path):
+    from lfd_daemon.logging_rerun.robot import RobotLog, RobotSample
+
+    rec = rr.RecordingStream("t")
+    rec.save(str(tmp_path / "r.rrd"))
+    view = RobotLog(rec, flush_s=0.01).start()
+    view.add(RobotSample(0.0, np.zeros(3), 0.08, np.zeros(7), np.zeros(3), np.zeros(3)))
+    t_end = time.monotonic() + 5.0
+    while view.error is None and time.monotonic() < t_end:  # the thread's next batch
+        time.sleep(0.02)
+    assert isinstance(view.error, ValueError)  # 3 joint angles for a 7-joint arm
+    with pytest.raises(ValueError):
+        view.close()
