@@ -33,7 +33,8 @@ import cv2
 import numpy as np
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
-LOADING_MAX_S = 120.0  # software rendering on 2 shared cores is slow to start
+LOADING_MAX_S = 180.0  # software rendering on 2 shared cores is slow to start
+ATTEMPTS = 2  # a viewer still on its loading screen then is started afresh
 SETTLE_S = 3.0  # between polled screenshots
 READY_SHOTS = 3  # past the loading screen this many polls in a row: the file is in and the
 # viewer is playing it from the start (0.23.1's blueprint cannot pause it)
@@ -157,6 +158,15 @@ def screenshot(rrd: Path, out: Path, size: tuple[int, int] = (1600, 900),
     chromium = find_chromium()
     if chromium is None:
         raise FileNotFoundError("no Chromium found (scripts/setup.sh installs it)")
+    for _ in range(ATTEMPTS - 1):
+        with contextlib.suppress(TimeoutError):
+            _shoot(chromium, rrd, out, size, wait_s)
+            return out
+    _shoot(chromium, rrd, out, size, wait_s)
+    return out
+
+
+def _shoot(chromium: str, rrd: Path, out: Path, size: tuple[int, int], wait_s: float) -> None:
     port = _free_port()
     with _serve(rrd) as url, tempfile.TemporaryDirectory() as profile, subprocess.Popen(
             [chromium, "--headless=new", "--no-sandbox", "--use-angle=swiftshader",
@@ -171,7 +181,6 @@ def screenshot(rrd: Path, out: Path, size: tuple[int, int] = (1600, 900),
         finally:
             browser.terminate()
             browser.wait(10)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:

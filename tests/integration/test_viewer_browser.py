@@ -1,6 +1,6 @@
 """Rerun's own web viewer in headless Chromium (software WebGL) on the demo's execution file:
-the 3-D panel shows the robot and no panel is blank. Marked `browser` (about a minute and a
-half: the demo, then the viewer's start in software); skipped without Chromium."""
+the 3-D panel shows the robot and no panel is blank. Marked `browser` (two minutes on a
+quiet machine: the demo, then the viewer's start in software); skipped without Chromium."""
 
 from __future__ import annotations
 
