@@ -44,6 +44,14 @@ def find_chromium() -> str | None:
     return next((p for n in CHROMIUM_NAMES if (p := shutil.which(n))), None)
 
 
+def rerun_binary() -> str:
+    """The viewer binary itself: the `rerun` console script is a Python wrapper that starts
+    it as a child, and terminating the wrapper would leave the server running."""
+    import rerun_cli
+
+    return str(Path(rerun_cli.__file__).with_name("rerun"))
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -77,9 +85,8 @@ def _serve(rrd: Path) -> Iterator[str]:
     handler = type("Handler", (_FileHandler,), {"rrd": rrd})
     files = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     threading.Thread(target=files.serve_forever, daemon=True).start()
-    rerun = str(Path(sys.executable).with_name("rerun"))
-    with subprocess.Popen([rerun, "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc),
-                           "--web-viewer-port", str(web)],
+    with subprocess.Popen([rerun_binary(), "--serve-web", "--bind", "127.0.0.1",
+                           "--port", str(grpc), "--web-viewer-port", str(web)],
                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) as p:
         try:
             _wait_http(f"http://127.0.0.1:{web}/", p)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +12,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import rerun as rr
 
-RERUN = str(Path(sys.executable).with_name("rerun"))
+from lfd_daemon.logging_rerun.screenshot import rerun_binary
+
+RERUN = rerun_binary()
 _DATA = re.compile(r" - /(world|status|hand|voice|segments)")
 _CLASSES = "3D|2D|TimeSeries|TextDocument|TextLog|Dataframe|BarChart|Tensor|Graph|Map"
 _ROW = re.compile(rf"┆ \[({_CLASSES})\]\s+┆ \[([^\]]*)\]\s+┆ \[([^\]]*)\]")
