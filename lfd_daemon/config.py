@@ -141,9 +141,12 @@ class CalibrationConfig:
 
 @dataclass(frozen=True)
 class RerunConfig:
-    depth_hz: float = above(5.0, 0, 100)
-    image_hz: float = above(15.0, 0, 1000)
-    jpeg_quality: int = within(75, 1, 100)
+    """Image rates and quality in the run file: a 10-minute 30 fps 640×480 session stays
+    under 300 MB with these (test_viewer_cost); the live hand and robot are not decimated."""
+
+    depth_hz: float = above(0.5, 0, 100)
+    image_hz: float = above(5.0, 0, 1000)
+    jpeg_quality: int = within(70, 1, 100)
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ import logging
 import re
 import signal
 import subprocess
+import sys
 import uuid
 import weakref
 from collections.abc import Callable
@@ -26,7 +27,7 @@ from typing import Any
 import rerun as rr
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.logging_rerun.blueprint import default_blueprint
+from lfd_daemon.logging_rerun.blueprint import blueprint_for
 from lfd_daemon.logging_rerun.logger import open_recording
 
 log = logging.getLogger(__name__)
@@ -85,14 +86,21 @@ class Tee:
         return call
 
 
-def open_sinks(save_path: Path, spec: SinkSpec) -> Any:
-    """The recording to log to: a RecordingStream, or a `Tee` of the file and a viewer."""
+def open_sinks(save_path: Path, spec: SinkSpec, kind: str = "both") -> Any:
+    """The recording to log to: a RecordingStream, or a `Tee` of the file and a viewer; both
+    with the layout of the run's `kind` (its mode).
+
+    Also shortens the GIL switch interval to 0.5 ms, as `sim` does: the logging threads
+    (frames, robot batches) hold the GIL in Python-side Arrow conversion, and at the default
+    5 ms the main loop waited for them up to 2.4 ms per frame p95 (the viewer benchmark).
+    """
+    sys.setswitchinterval(0.0005)
     rid = str(uuid.uuid4())
-    rec = open_recording(save_path, recording_id=rid)
+    rec = open_recording(save_path, kind=kind, recording_id=rid)
     if spec.kind == "save":
         return rec
     live = rr.RecordingStream("lfd-daemon", recording_id=rid)
-    bp = default_blueprint()
+    bp = blueprint_for(kind)
     if spec.kind == "spawn":
         live.spawn(default_blueprint=bp)
     elif spec.kind == "connect":
