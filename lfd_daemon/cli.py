@@ -29,6 +29,7 @@ COMMANDS = (
     "demo",
     "record",
     "calibrate",
+    "voice",
 )
 
 PROG = "lfd-daemon"

@@ -180,7 +180,7 @@ class SynthConfig:
     snr_db: float = 20.0  # speech over room noise
 
 
-VoiceEngine = Literal["auto", "vosk", "pocketsphinx", "transcript"]
+VoiceEngine = Literal["auto", "vosk", "pocketsphinx", "enrolled", "transcript"]
 
 
 def _default_keywords() -> dict[str, dict[str, tuple[str, ...]]]:
@@ -206,6 +206,7 @@ class VoiceConfig:
     vosk_model: str = ""  # model directory; $LFD_VOSK_MODEL
     vosk_fillers: dict[str, tuple[str, ...]] = field(default_factory=_default_fillers)
     vosk_partial_hold_s: float = 0.1  # a keyword partial stable this long ends the utterance
+    enrollment: str = ""  # `voice enroll` file for engine "enrolled"
     # per form or form(n), its n-th pronunciation; 0 = off (calibrated, voice/calibrate.py)
     pocketsphinx_thresholds: dict[str, float] = field(default_factory=lambda: {
         "grasp": 1e-15, "grasp(2)": 1e-10, "grasp(3)": 1e-10, "grasp(4)": 0.0, "grasp(5)": 1e-5,

@@ -7,11 +7,15 @@ speech (by energy), and spliced at a known sample offset.
 
 from __future__ import annotations
 
+import hashlib
 import io
+import os
 import shutil
 import subprocess
 import wave
 from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
 
 import numpy as np
 from scipy.signal import resample_poly
@@ -20,13 +24,14 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.voice.dsp import FS_HZ, speech_bounds
 
 
-def synthesize(text: str, voice: str = "en-us", speed: int = 175) -> np.ndarray:
-    """`text` spoken by espeak-ng `voice` at `speed` words per minute: 16 kHz mono int16."""
-    exe = shutil.which("espeak-ng")
-    if exe is None:
-        raise InputError("espeak-ng is not installed (apt install espeak-ng)")
+def synthesize(text: str, voice: str = "en-us", speed: int = 175, pitch: int = 50
+               ) -> np.ndarray:
+    """`text` spoken by espeak-ng `voice` at `speed` words per minute and `pitch` (0-99,
+    espeak-ng's default 50): 16 kHz mono int16."""
+    exe = _espeak()
+    pitch_args = [] if pitch == 50 else ["-p", str(int(pitch))]
     proc = subprocess.run(
-        [exe, "-v", voice, "-s", str(int(speed)), "--stdout", text],
+        [exe, "-v", voice, "-s", str(int(speed)), *pitch_args, "--stdout", text],
         capture_output=True,
         check=False,
     )
@@ -38,6 +43,42 @@ def synthesize(text: str, voice: str = "en-us", speed: int = 175) -> np.ndarray:
     g = np.gcd(FS_HZ, fs)
     y = resample_poly(x, FS_HZ // g, fs // g)
     return np.clip(np.round(y), -32768, 32767).astype(np.int16)
+
+
+def _espeak() -> str:
+    exe = shutil.which("espeak-ng")
+    if exe is None:
+        raise InputError("espeak-ng is not installed (apt install espeak-ng)")
+    return exe
+
+
+@cache
+def _version() -> bytes:
+    return subprocess.run([_espeak(), "--version"], capture_output=True, check=False).stdout
+
+
+def cache_dir() -> Path:
+    """Where synthesized speech is kept between runs ($XDG_CACHE_HOME/lfd-daemon/espeak-ng)."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "lfd-daemon" / "espeak-ng"
+
+
+def cached_synthesize(text: str, voice: str, speed: int, pitch: int = 50) -> np.ndarray:
+    """`synthesize`, kept on disk keyed by the arguments and the espeak-ng version: speech
+    grids are made once per machine, not per test run."""
+    key = hashlib.sha256(repr((text, voice, int(speed), int(pitch), _version())).encode())
+    path = cache_dir() / f"{key.hexdigest()[:32]}.npy"
+    try:
+        return np.load(path)
+    except (OSError, ValueError):
+        pass
+    pcm = synthesize(text, voice, speed, pitch)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        np.save(f, pcm)
+    os.replace(tmp, path)
+    return pcm
 
 
 def _fix_stream_header(data: bytes) -> bytes:

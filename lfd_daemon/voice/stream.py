@@ -60,12 +60,15 @@ def keyword_set(vc: VoiceConfig) -> KeywordSet:
 def engine_name(vc: VoiceConfig) -> str:
     """The audio engine: `auto` (and `transcript`, given audio) is vosk when a model is
     configured, else pocketsphinx."""
-    if vc.engine in ("vosk", "pocketsphinx"):
+    if vc.engine in ("vosk", "pocketsphinx", "enrolled"):
         return vc.engine
     name = "vosk" if vc.vosk_model else "pocketsphinx"
     log.info("voice: engine %s → %s for audio (%s)", vc.engine, name,
              f"voice.vosk_model = {vc.vosk_model}" if vc.vosk_model else "no Vosk model set")
     return name
+
+
+ENGINES = ("vosk", "pocketsphinx", "enrolled")
 
 
 def make_spotter(vc: VoiceConfig, engine: str | None = None, vosk_model: object | None = None
@@ -87,7 +90,15 @@ def make_spotter(vc: VoiceConfig, engine: str | None = None, vosk_model: object 
         return PocketsphinxSpotter(kws, vc.pocketsphinx_thresholds, vc.debounce_s, vc.min_conf,
                                    vc.pocketsphinx_pronunciations,
                                    vc.pocketsphinx_min_duration_s, vc.pocketsphinx_min_prob)
-    raise ConfigError(f"voice engine {engine!r}: valid are vosk, pocketsphinx")
+    if engine == "enrolled":
+        from lfd_daemon.voice.engine_enrolled import EnrolledSpotter
+        from lfd_daemon.voice.enrollment import load
+
+        if not vc.enrollment:
+            raise ConfigError("voice engine 'enrolled' needs voice.enrollment, a file made by "
+                              "`lfd-daemon voice enroll`")
+        return EnrolledSpotter(load(expand(vc.enrollment)), vc.debounce_s, vc.min_conf)
+    raise ConfigError(f"voice engine {engine!r}: valid are {', '.join(ENGINES)}")
 
 
 def _check(vc: VoiceConfig) -> None:
