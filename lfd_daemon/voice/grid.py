@@ -21,6 +21,8 @@ from functools import cache
 
 import numpy as np
 
+from lfd_daemon.config import VoiceConfig
+from lfd_daemon.voice.calibrate import Outcome
 from lfd_daemon.voice.corpus import Corpus, Instance, score
 from lfd_daemon.voice.dsp import FS_HZ, active_power, pink_noise
 from lfd_daemon.voice.speech import cached_synthesize, splice
@@ -367,3 +369,62 @@ def enrollment_takes(voice: str, forms: Sequence[str]
     return {f: [(f"{f}{p} {wpm} wpm", np.concatenate([pad, cached_synthesize(f + p, voice, wpm),
                                                       pad]))
                 for p, wpm in TAKE_RENDERINGS] for f in forms}
+
+
+def evaluate(make: Callable[[], KeywordSpotter], part: str, cell_list: Sequence[Cell],
+             per_cell: int, distractor_s: float, voice_variants: Sequence[str] | None = None,
+             distractor_families: Sequence[str] | None = None,
+             distractor_snrs_db: Sequence[float | None] = SNRS_DB
+             ) -> tuple[list[CellResult], Summary]:
+    """A spotter (made fresh per stream) on cells of a part, and on `distractor_s` of neutral
+    plus confusable speech of the same part."""
+    forms = dict(make().keywords.forms)
+    index = {c: i for i, c in enumerate(cells())}
+    results = [evaluate_cell(make, c, cell_corpus(part, c, index[c], per_cell, forms,
+                                                  voice_variants))
+               for c in cell_list]
+    d = distractor_corpus(part, distractor_s, 0, distractor_families, distractor_snrs_db,
+                          voice_variants)
+    false = len(run_spotter(make(), d.pcm))
+    return results, summarize(results, false, d.duration_s)
+
+
+def target_slice(n_cells: int, seed: int = 0) -> tuple[Cell, ...]:
+    """A seeded handful of evaluation cells inside the target (≥ 10 dB, ≤ 190 wpm)."""
+    tgt = [c for c in cells() if c.in_target]
+    rng = np.random.default_rng([SEEDS["eval"], 77, seed])
+    return tuple(tgt[i] for i in sorted(rng.choice(len(tgt), n_cells, replace=False)))
+
+
+PS_SWEEP = tuple(10.0 ** -e for e in (2, 5, 10, 15, 20, 25, 30, 40))  # kws thresholds tried
+
+
+def pocketsphinx_thresholds(vc: VoiceConfig, per_cell: int = 2, distractor_s: float = 60.0
+                            ) -> tuple[dict[str, float], Outcome]:
+    """pocketsphinx's per-pronunciation thresholds chosen on the tuning part only
+    (`calibrate.choose_thresholds`): per family, all its cells in one stream and
+    `distractor_s` of its neutral and confusable speech. Also how they do there."""
+    from lfd_daemon.voice.calibrate import LabelledSet, choose_thresholds, outcome
+    from lfd_daemon.voice.engine_pocketsphinx import gated, keyphrases, sweep
+    from lfd_daemon.voice.stream import keyword_set
+
+    forms = dict(keyword_set(vc).forms)
+    phrases = keyphrases(list(forms), {}, vc.pocketsphinx_pronunciations)
+    allc = cells()
+    sets = []
+    for k, fam in enumerate(english_voices()):
+        corpora = [cell_corpus("tune", c, i, per_cell, forms) for i, c in enumerate(allc)
+                   if c.family == fam]
+        truth, off = [], 0.0
+        for c in corpora:
+            truth += [(i.event, i.onset_s + off) for i in c.instances]
+            off += c.duration_s
+        d = distractor_corpus("tune", distractor_s, k, [fam])
+        sets.append(LabelledSet(tuple(truth), *(
+            gated(sweep(pcm, phrases, PS_SWEEP), phrases, vc.pocketsphinx_min_duration_s,
+                  vc.pocketsphinx_min_prob)
+            for pcm in (np.concatenate([c.pcm for c in corpora]), d.pcm))))
+    event_of = {p.name: forms[p.form] for p in phrases}
+    chosen = choose_thresholds(sets, event_of, PS_SWEEP, tol_s=ONSET_TOL_S,
+                               debounce_s=vc.debounce_s)
+    return chosen, outcome(sets, chosen, event_of, ONSET_TOL_S, vc.debounce_s)
