@@ -35,7 +35,7 @@ def test_parts_share_no_template_sentence_or_seed() -> None:
     assert len(grid.cells()) == len(grid.english_voices()) * 3 * 5
     speeds = [u.speed_wpm for c in grid.cells()[:15]
               for u in grid.plan_cell("eval", c, 0, 4, sorted(FORMS))]
-    assert 110 <= min(speeds) and max(speeds) <= 210
+    assert min(speeds) >= 110 and max(speeds) <= 210
 
 
 def _record(figures, label: str, results, s: grid.Summary, per_cell: bool) -> list[str]:
