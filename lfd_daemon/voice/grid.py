@@ -357,18 +357,18 @@ def table(results: Sequence[CellResult]) -> str:
                      for r in results)
 
 
-TAKE_RENDERINGS = (("", 125), ("!", 150), (".", 175), ("?", 200))  # punctuation, wpm
+TAKE_RENDERINGS = (("", 125, 44), ("!", 150, 56), (".", 175, 50), ("?", 200, 40))  # wpm, pitch
 
 
 def enrollment_takes(voice: str, forms: Sequence[str]
                      ) -> dict[str, list[tuple[str, np.ndarray]]]:
     """Takes of each form in one voice, as a user would record them: the word alone, at
-    four speeds and intonations (pitch 50; grid utterances draw pitch 35-65), half a second
-    of silence around it."""
+    four speeds, pitches and intonations (grid utterances draw 110-210 wpm, pitch 35-65),
+    half a second of silence around it."""
     pad = np.zeros(FS_HZ // 2, np.int16)
-    return {f: [(f"{f}{p} {wpm} wpm", np.concatenate([pad, cached_synthesize(f + p, voice, wpm),
-                                                      pad]))
-                for p, wpm in TAKE_RENDERINGS] for f in forms}
+    return {f: [(f"{f}{p} {wpm} wpm", np.concatenate(
+                [pad, cached_synthesize(f + p, voice, wpm, pitch), pad]))
+                for p, wpm, pitch in TAKE_RENDERINGS] for f in forms}
 
 
 def evaluate(make: Callable[[], KeywordSpotter], part: str, cell_list: Sequence[Cell],

@@ -1,4 +1,5 @@
-"""`lfd-daemon bench --only voice`: each engine's real-time factor and keyword latency."""
+"""`lfd-daemon bench --only voice`: each engine's real-time factor and keyword latency, and
+the evaluation grid per cell (figures in the summary)."""
 
 from __future__ import annotations
 
@@ -12,8 +13,7 @@ def test_voice_benchmarks(figures) -> None:
     out = run_benchmarks()
     for k, v in out.items():
         figures.record(k, v)
-    assert out["pocketsphinx_rtf"] > 5.0  # about 40x real time on 2 idle cores
-    assert 0.0 < out["pocketsphinx_latency_median_s"] < 0.5
-    assert out["pocketsphinx_found_frac"] >= 0.9
-    assert out["vosk_rtf"] > 5.0
+    for engine in ("pocketsphinx", "enrolled", "vosk"):
+        assert out[f"{engine}_rtf"] >= 10.0, engine  # on one core (CPU time)
+        assert 0.0 < out[f"{engine}_latency_p95_s"] <= 0.4, engine
     assert out["vosk_latency_median_s"] < out["vosk_finals_only_latency_median_s"]
