@@ -81,11 +81,13 @@ def test_pocketsphinx_shipped_defaults_on_an_evaluation_slice(figures) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_pocketsphinx_shipped_defaults_on_the_evaluation_grid(figures) -> None:
     _check_pocketsphinx(figures, "pocketsphinx eval grid", grid.cells(), 8, 600.0, True)
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_shipped_thresholds_are_the_tuning_part_choice(figures) -> None:
     chosen, tuned = grid.pocketsphinx_thresholds(VC)
     figures.record("pocketsphinx tuning part: found", 100 * tuned.found / tuned.total, "%")
@@ -133,5 +135,6 @@ def test_enrolled_on_an_evaluation_slice(figures) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_enrolled_on_the_evaluation_grid_each_voice(figures) -> None:
     _check_enrolled(figures, grid.english_voices(), 8, 300.0, True)
