@@ -138,3 +138,18 @@ def test_enrolled_on_an_evaluation_slice(figures) -> None:
 @pytest.mark.timeout(3600)
 def test_enrolled_on_the_evaluation_grid_each_voice(figures) -> None:
     _check_enrolled(figures, grid.english_voices(), 8, 300.0, True)
+
+
+def test_enrolled_real_time_factor_and_latency(figures) -> None:
+    """CPU time (one core's worth) and keyword-to-event latency of the enrolled engine."""
+    from lfd_daemon.voice.bench import concat, measure
+
+    e = enroll(grid.enrollment_takes("en-us", sorted(FORMS)), FORMS, VC.language)
+    index = {c: i for i, c in enumerate(grid.cells())}
+    corpus = concat([grid.cell_corpus("eval", c, index[c], 4, FORMS, [""])
+                     for c in grid.cells(["en-us"]) if c.snr_db is None])
+    m = measure(EnrolledSpotter(e, VC.debounce_s, VC.min_conf), corpus)
+    figures.record("enrolled: real-time factor (CPU time)", m["rtf"], "×", "≥ 10")
+    figures.record("enrolled: keyword latency p95", m["latency_p95_s"], "s", "≤ 0.4")
+    assert m["rtf"] >= 10.0
+    assert 0.0 < m["latency_p95_s"] <= 0.4
