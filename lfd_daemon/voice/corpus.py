@@ -2,7 +2,7 @@
 
 Each keyword instance is a sentence "<before> <keyword> <after>" in a random voice and speed;
 sentences are joined by pauses and pink noise is added at a random SNR. Onsets are known by
-construction (`speech.splice`). Neutral speech uses the same voices with no keyword.
+construction (`speech.splice`). The evaluation grid (`grid.py`) is what measures engines.
 """
 
 from __future__ import annotations
@@ -52,24 +52,6 @@ AFTER = (
     "the tool on the table",
     "it",
     "the handle",
-)
-NEUTRAL = (
-    "the robot moves its arm slowly across the table",
-    "I am looking at the camera and holding my hand still",
-    "this is a demonstration of a simple task",
-    "the cup is red and the box is blue",
-    "we will try that again in a moment",
-    "can you see my hand in the picture",
-    "the light in this room is quite bright today",
-    "move a little to the left and then stop",
-    "the table is clean and the tools are ready",
-    "one more time from the beginning",
-    "my fingers are open and my wrist is straight",
-    "that was good, thank you very much",
-    "the bottle stands next to the small block",
-    "put your hand where the camera can see it",
-    "I think the recording has started",
-    "nothing happens until the next command",
 )
 # Words that sound like the keywords (issue 4 asks which were tried and what happened).
 CONFUSABLE = (
@@ -142,26 +124,6 @@ def keyword_corpus(
         for s, (a, b) in zip(plan, spans, strict=True)
     )
     return Corpus(pcm, instances, tuple(" ".join(s.parts) for s in plan))
-
-
-def neutral_corpus(
-    seed: int,
-    duration_s: float,
-    sentences: Sequence[str] = NEUTRAL,
-    snr_db: tuple[float, float] = (10.0, 20.0),
-    voices: Sequence[str] = VOICES,
-    speeds_wpm: tuple[int, int] = (130, 200),
-) -> Corpus:
-    """At least `duration_s` of speech without keywords, drawn from `sentences`."""
-    rng = np.random.default_rng(seed)
-    plan: list[_Sentence] = []
-    total_s = 0.0
-    while total_s < duration_s:
-        s = _Sentence(rng, [str(rng.choice(sentences))], 0, voices, speeds_wpm, snr_db)
-        plan.append(s)
-        total_s += s.duration_s
-    pcm, _ = _assemble(rng, plan)
-    return Corpus(pcm, (), tuple(s.parts[0] for s in plan))
 
 
 class _Sentence:
