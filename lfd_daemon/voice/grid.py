@@ -228,29 +228,28 @@ def noise(kind: str, n: int, rng: np.random.Generator, part: str) -> np.ndarray:
 
 def render(utts: Sequence[Utterance], rng: np.random.Generator, part: str,
            forms: Mapping[str, str]) -> Corpus:
-    """Utterances → one stream (pauses between), noise per utterance, known keyword spans."""
-    segs = [np.zeros(int(rng.uniform(0.3, 0.8) * FS_HZ))]
-    n = len(segs[0])
+    """Utterances → one stream, known keyword spans. Each utterance comes after a pause of
+    0.6-1.4 s that already carries its noise (a room is noisy before anyone speaks); the
+    stream ends with 0.5 s of the last noise."""
+    segs, n = [], 0
     instances, sentences = [], []
-    prev_noise: tuple[str, float] | None = None
-    for u in utts:
+    for i, u in enumerate(utts):
         sp = splice([cached_synthesize(p, u.voice, u.speed_wpm, u.pitch) for p in u.pieces],
                     [float(rng.uniform(0.03, 0.15)) for _ in u.pieces[1:]])
-        pause = np.zeros(int(rng.uniform(0.6, 1.4) * FS_HZ))
-        seg = np.concatenate([sp.pcm.astype(np.float64), pause])
+        lead = int(rng.uniform(0.6, 1.4) * FS_HZ)
+        tail = int(0.5 * FS_HZ) if i == len(utts) - 1 else 0
+        seg = np.concatenate([np.zeros(lead), sp.pcm.astype(np.float64), np.zeros(tail)])
         if u.snr_db is not None:
             sigma = float(np.sqrt(active_power(sp.pcm) / 10 ** (u.snr_db / 10)))
             seg = seg + sigma * noise(u.noise, len(seg), rng, part)
-            prev_noise = (u.noise, sigma)
         for k in u.keys:
             spoken = u.pieces[k].rstrip(",.?!")
-            instances.append(Instance(forms[spoken], spoken, n / FS_HZ + sp.starts_s[k],
-                                      n / FS_HZ + sp.ends_s[k], u.voice, u.speed_wpm))
+            t0 = (n + lead) / FS_HZ
+            instances.append(Instance(forms[spoken], spoken, t0 + sp.starts_s[k],
+                                      t0 + sp.ends_s[k], u.voice, u.speed_wpm))
         sentences.append(" ".join(u.pieces))
         segs.append(seg)
         n += len(seg)
-    if prev_noise is not None and utts[0].snr_db is not None:  # the lead-in gets noise too
-        segs[0] = segs[0] + prev_noise[1] * noise(utts[0].noise, len(segs[0]), rng, part)
     pcm = np.clip(np.round(np.concatenate(segs)), -32768, 32767).astype(np.int16)
     return Corpus(pcm, tuple(instances), tuple(sentences))
 
