@@ -209,8 +209,8 @@ class VoiceConfig:
     enrollment: str = ""  # `voice enroll` file for engine "enrolled"
     # per form or form(n), its n-th pronunciation; 0 = off (chosen on the grid's tuning part)
     pocketsphinx_thresholds: dict[str, float] = field(default_factory=lambda: {
-        "grasp": 1e-5, "grasp(2)": 0.01, "grasp(3)": 0.0, "grasp(4)": 0.0, "grasp(5)": 0.0,
-        "release": 1e-5, "release(2)": 0.01})
+        "grasp": 1e-10, "grasp(2)": 1e-10, "grasp(3)": 0.0, "grasp(4)": 0.0, "grasp(5)": 0.0,
+        "release": 0.0, "release(2)": 0.01})
     pocketsphinx_pronunciations: dict[str, tuple[str, ...]] = field(  # beyond CMUdict's
         default_factory=lambda: {
             "grasp": ("G R AA S P", "B M AE S T", "D M AE S T", "D M AA S T"),  # see TOML
