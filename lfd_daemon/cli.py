@@ -31,6 +31,7 @@ COMMANDS = (
     "calibrate",
     "tasks",
     "motion",
+    "voice",
 )
 
 PROG = "lfd-daemon"

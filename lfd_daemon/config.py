@@ -268,7 +268,7 @@ class SynthConfig:
     snr_db: float = within(20.0, -20, 100)  # speech over room noise
 
 
-VoiceEngine = Literal["auto", "vosk", "pocketsphinx", "transcript"]
+VoiceEngine = Literal["auto", "vosk", "pocketsphinx", "enrolled", "transcript"]
 
 
 def _default_keywords() -> dict[str, dict[str, tuple[str, ...]]]:
@@ -295,10 +295,11 @@ class VoiceConfig:
     vosk_fillers: dict[str, tuple[str, ...]] = field(default_factory=_default_fillers)
     # a keyword partial stable this long ends the utterance
     vosk_partial_hold_s: float = within(0.1, 0, 10)
-    # per form or form(n), its n-th pronunciation; 0 = off (calibrated, voice/calibrate.py)
+    enrollment: str = ""  # `voice enroll` file for engine "enrolled"
+    # per form or form(n), its n-th pronunciation; 0 = off (chosen on the grid's tuning part)
     pocketsphinx_thresholds: dict[str, float] = field(metadata=_range(0, 1), default_factory=lambda: {  # noqa: E501
-        "grasp": 1e-15, "grasp(2)": 1e-10, "grasp(3)": 1e-10, "grasp(4)": 0.0, "grasp(5)": 1e-5,
-        "release": 0.0, "release(2)": 0.1})
+        "grasp": 1e-10, "grasp(2)": 1e-10, "grasp(3)": 0.0, "grasp(4)": 0.0, "grasp(5)": 0.0,
+        "release": 0.0, "release(2)": 0.01})
     pocketsphinx_pronunciations: dict[str, tuple[str, ...]] = field(  # beyond CMUdict's
         default_factory=lambda: {
             "grasp": ("G R AA S P", "B M AE S T", "D M AE S T", "D M AA S T"),  # see TOML
