@@ -14,7 +14,7 @@ import sys
 import typing
 from collections.abc import Sequence
 
-from lfd_daemon.errors import LfdError, StageError
+from lfd_daemon.errors import EXIT_UNAVAILABLE, DeviceError, LfdError, StageError
 
 COMMANDS = (
     "process",
@@ -68,6 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     try:
         return int(args.func(args) or 0)
+    except DeviceError as e:  # may come later: a service retries it
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return EXIT_UNAVAILABLE
     except LfdError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2

@@ -1,4 +1,8 @@
-"""Error kinds. The CLI maps `LfdError` subclasses to exit status 2 with one line."""
+"""Error kinds. The CLI maps `LfdError` subclasses to exit status 2 with one line, except
+`DeviceError`: status 69 (sysexits' EX_UNAVAILABLE), so that a service whose unit refuses to
+restart on 2 (a configuration error) still retries a camera that is plugged in later."""
+
+EXIT_UNAVAILABLE = 69
 
 
 class LfdError(Exception):
@@ -14,7 +18,7 @@ class InputError(LfdError):
 
 
 class DeviceError(LfdError):
-    """A camera, microphone or other device that cannot be opened."""
+    """A camera, microphone, port or peer that cannot be had now: one line, exit status 69."""
 
 
 class ProtocolError(LfdError):

@@ -68,7 +68,7 @@ def test_bad_record_arguments(tmp_path, capsys, argv, fragment):
 
 
 def test_no_camera_is_one_line(tmp_path, capsys):
-    assert main(["record", "--source", "webcam:9", "--out", str(tmp_path / "o")]) == 2
+    assert main(["record", "--source", "webcam:9", "--out", str(tmp_path / "o")]) == 69
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "webcam 9" in err[0]
 

@@ -162,7 +162,7 @@ def test_bad_usage_is_one_line_and_status_2(tmp_path) -> None:
             [sys.executable, "-m", "lfd_daemon", "sim", "--listen", ep],
             capture_output=True, text=True, timeout=30,
         )
-    assert taken.returncode == 2
+    assert taken.returncode == 69  # unavailable now: a service retries it
     lines = taken.stderr.strip().splitlines()
     assert len(lines) == 1 and "cannot open the Zenoh session" in lines[0]
     assert "Address already in use" in lines[0]

@@ -24,8 +24,8 @@ def _run(capsys, argv):
     return rc, out.out.strip().splitlines(), out.err.strip().splitlines()
 
 
-def _assert_one_line(rc, err, fragment):
-    assert rc == 2
+def _assert_one_line(rc, err, fragment, status=2):
+    assert rc == status
     assert len(err) == 1, err
     assert err[0].startswith("lfd-daemon: error: ")
     assert fragment.lower() in err[0].lower(), err[0]
@@ -218,7 +218,7 @@ def test_enroll_bad_take_count_for_the_microphone(tmp_path, capsys) -> None:
 def test_enroll_microphone_that_does_not_exist(tmp_path, capsys) -> None:
     rc, _, err = _run(capsys, ["voice", "enroll", "--out", str(tmp_path / "e.json"),
                                "--device", "12345"])
-    _assert_one_line(rc, err, "cannot open microphone 12345")
+    _assert_one_line(rc, err, "cannot open microphone 12345", status=69)
     assert not (tmp_path / "e.json").exists()
 
 
