@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
+
+from lfd_daemon.errors import InputError
 
 
 def _umask() -> int:
@@ -27,7 +31,6 @@ def _umask() -> int:
 _UMASK = _umask()
 
 
-
 def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
     """Write through `write(f)` into a temporary file beside `path`, fsync, then rename."""
     path = Path(path)
@@ -39,11 +42,7 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:  # the rename itself survives a power loss only once the directory is synced
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        _fsync_dir(path.parent)  # the rename survives a power loss only once this is synced
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -55,3 +54,44 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def atomic_write_json(path: Path, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+
+
+@contextlib.contextmanager
+def staged_dir(out: Path, replaces: tuple[str, ...]) -> Iterator[Path]:
+    """A fresh sibling directory to write a command's files into; when the block succeeds its
+    entries move into `out` (each name of `replaces` a new run did not write is removed from
+    `out`), when it fails it is removed: a failed command leaves `out` as it was."""
+    out = Path(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
+    except OSError as e:
+        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+    try:
+        os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp's 0700 would hide the run from other users
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if not out.exists():
+        os.rename(tmp, out)  # the whole run appears at once
+    else:
+        for name in {*replaces, *os.listdir(tmp)}:
+            old = out / name
+            if old.is_dir() and not old.is_symlink():
+                shutil.rmtree(old)
+            else:
+                old.unlink(missing_ok=True)
+        for name in os.listdir(tmp):
+            os.rename(tmp / name, out / name)
+        tmp.rmdir()
+    _fsync_dir(out.parent)
+    _fsync_dir(out)
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import queue
-import shutil
 import sys
 import threading
 import time
@@ -20,12 +19,14 @@ from pathlib import Path
 from lfd_daemon.config import Config
 from lfd_daemon.contracts import EndedBy, Summary
 from lfd_daemon.errors import InputError
+from lfd_daemon.files import staged_dir
 from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
 from lfd_daemon.messages import Frame, Intrinsics, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
 from lfd_daemon.perception.pose import open_detector
 from lfd_daemon.queues import put_unless_stopped
 from lfd_daemon.session import Session
+from lfd_daemon.session.runfiles import RUN_FILES
 from lfd_daemon.sources import FrameSource, open_source
 
 _END = object()
@@ -99,35 +100,27 @@ def _voice_events(voice: str | None, cfg: Config, src: FrameSource) -> list[Voic
     return sorted(events, key=lambda e: e.t_end)
 
 
-def _clear_previous_run(out: Path) -> None:
-    """A run directory holds one run: files a new run might not write must not survive."""
-    for name in ("summary.json", "segments.json", "voice.jsonl", "skills.json"):
-        (out / name).unlink(missing_ok=True)
-    if (out / "demos").is_dir():
-        shutil.rmtree(out / "demos")
-
-
 def process(
     cfg: Config, source: str, out: Path, *, intrinsics: Intrinsics | None = None,
     fps: float | None = None, max_depth_m: float | None = None, voice: str | None = None,
 ) -> Summary:
-    """Run one recording; write the run files into `out`; return the summary."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+    """Run one recording; write the run files into `out`; return the summary.
+
+    The files are written into a sibling directory that replaces `out`'s run files only when
+    the whole recording went through: an error halfway leaves no partial run (DECISIONS.md).
+    """
     template = load_hand_template(cfg.tracking)
     with contextlib.ExitStack() as stack:
         src = stack.enter_context(open_source(source, cfg.camera, intrinsics=intrinsics,
                                               fps=fps, max_depth_m=max_depth_m))
         events = _voice_events(voice, cfg, src)  # checked before MediaPipe loads
         detector = stack.enter_context(open_detector(cfg.tracking))
-        _clear_previous_run(out)  # only once the inputs are known to be good
-        rec = open_recording(out / "run.rrd")
-        stack.callback(rec.flush)
+        work = stack.enter_context(staged_dir(out, RUN_FILES + ("run.rrd", "demos")))
+        rec = open_recording(work / "run.rrd")
+        stack.callback(rec.flush)  # before the staged files move (callbacks run in reverse)
         logger = RunLogger(rec, cfg.rerun)
-        session = Session(cfg, out, logger, source=source, mode="learn",
-                          hand_template=template, truth_path=src.truth_path)
+        session = Session(cfg, work, logger, source=source, mode="learn",
+                          hand_template=template, truth_path=src.truth_path, name=out)
         logger.log_static(session.T)
         for ev in events:
             session.on_voice(ev)

@@ -62,16 +62,19 @@ class Session:
 
     `log_frame` is where a frame's Rerun logging goes (default `logger.log_frame`, inline;
     the daemon hands it to a worker thread that drops what it has no time for).
+    `name` is the run's directory as reported when `out` is where it is staged (`process`).
     """
 
     def __init__(
         self, cfg: Config, out: Path, logger: Logger, *, source: str, mode: str = "learn",
         hand_template: np.ndarray | None = None, truth_path: Path | None = None,
         publisher: Publisher | None = None, log_frame: FrameLog | None = None,
+        name: Path | None = None,
     ) -> None:
         if mode not in MODES:
             raise InputError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
         self.cfg, self.out, self.logger = cfg, out, logger
+        self.name = out if name is None else name
         self.source, self.mode = source, mode
         self.teleop = mode in ("teleop", "both")
         self.learn = mode in ("learn", "both")
@@ -189,7 +192,7 @@ class Session:
 
     def health(self, frames_dropped: int, teleop: TeleopFigures | None) -> Health:
         return Health(
-            node="daemon", mode=self.mode, session=str(self.out),
+            node="daemon", mode=self.mode, session=str(self.name),
             uptime_s=time.monotonic() - self.t_start, frames=self.frames,
             frames_dropped=frames_dropped, voice_events=self.n_voice, targets_sent=self.seq,
             hands_p50_ms=self.latency.p50_ms("hands"),
@@ -212,7 +215,7 @@ class Session:
         n = max(self.frames, 1)
         d = self._tip_depths
         summary = Summary(
-            session=str(self.out), source=self.source, mode=self.mode, ended_by=ended_by,
+            session=str(self.name), source=self.source, mode=self.mode, ended_by=ended_by,
             frames=self.frames, frames_read=frames_read, detection_rate=self.detected / n,
             valid_rate=self.valid / n, depth_sources=self._landmarks.source_counts(),
             tracked_point=self.cfg.tracking.point,

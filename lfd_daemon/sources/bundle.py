@@ -30,6 +30,7 @@ COLOR, DEPTH, TIMESTAMPS = "color.mp4", "depth.mkv", "timestamps.csv"
 AUDIO, TRANSCRIPT, TRUTH, META = "audio.wav", "transcript.csv", "truth.json", "meta.json"
 MAX_FRAMES = 10_000_000  # ~93 hours at 30 fps
 MAX_FOCAL_PX = 100_000.0
+MAX_SPAN_S = 1e7  # ~116 days of recording; Rerun's time is int64 ns (~292 years)
 _DEPTH_PARAMS = [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0]
 
 
@@ -225,7 +226,7 @@ class BundleSource(FrameSource):
             rows = csv.reader(f)
             if next(rows, None) != ["index", "t"]:
                 raise InputError(f"{path}: header must be 'index,t'")
-            last = -math.inf
+            first = last = -math.inf
             for n, row in enumerate(rows, start=2):
                 try:
                     t = float(row[1])
@@ -234,6 +235,11 @@ class BundleSource(FrameSource):
                 if not (math.isfinite(t) and t > last):
                     raise InputError(f"{path}:{n}: t = {row[1]} is not a finite time after "
                                      "the previous row's")
+                if first == -math.inf:
+                    first = t
+                if t - first > MAX_SPAN_S:
+                    raise InputError(f"{path}:{n}: t = {row[1]} is more than {MAX_SPAN_S:g} s "
+                                     "after the first row's")
                 last = t
                 yield t
 
