@@ -60,12 +60,23 @@ class Accuracy:
 
 
 @dataclass(frozen=True)
+class LinkFigures:
+    """The robot link: states arriving now; losses (no state for 0.5 s) and their time."""
+
+    up: bool
+    lost: int
+    without_states_s: float
+    last_gap_s: float | None
+
+
+@dataclass(frozen=True)
 class TeleopFigures:
     targets_sent: int
     frames_without_track: int
     robot_states: int
     robot_last_seq: int | None
     robot_rejected: int | None
+    robot_link: LinkFigures
 
 
 @dataclass(frozen=True)

@@ -45,12 +45,14 @@ from lfd_daemon.signals import StopSignals
 from lfd_daemon.sources import open_source
 from lfd_daemon.sources.base import LIVE_KINDS
 from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import RobotLink
 from lfd_daemon.voice.stream import open_voice, parse_spec
 
 log = logging.getLogger(__name__)
 R = TypeVar("R")
 
 HEALTH_PERIOD_S = 1.0
+LINK_POLL_S = 0.1
 SIM_WAIT_S = 5.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
@@ -241,6 +243,8 @@ class LiveRun:
             async with asyncio.TaskGroup() as tg:
                 tasks = [tg.create_task(self._frames()), tg.create_task(self._health()),
                          tg.create_task(self._watch())]
+                if self.node.link is not None:
+                    tasks.append(tg.create_task(self._robot_link(self.node.link)))
                 await self._wake.wait()
                 for t in tasks:
                     t.cancel()
@@ -304,6 +308,11 @@ class LiveRun:
             except Exception as e:
                 raise StageError("health", e) from e
 
+    async def _robot_link(self, link: RobotLink) -> None:
+        while True:  # a loss is logged within LINK_POLL_S of LINK_LOST_AFTER_S
+            await asyncio.sleep(LINK_POLL_S)
+            link.poll_link()
+
     # -- shutdown steps (each in a thread of its own) --------------------------------------
 
     def _drops(self) -> int:
@@ -314,7 +323,7 @@ class LiveRun:
         if link is None:
             return None
         robot, _ = link.latest()
-        return self.session.teleop_figures(robot, link.states)
+        return self.session.teleop_figures(robot, link.states, link.link_figures())
 
     def _stop_capture(self, close_voice: Callable[[], None]) -> None:
         self._accepting = False

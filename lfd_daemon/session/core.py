@@ -26,6 +26,7 @@ from lfd_daemon.contracts import (
     EndedBy,
     EventKind,
     Health,
+    LinkFigures,
     SkillEvent,
     Summary,
     TeleopFigures,
@@ -185,10 +186,11 @@ class Session:
 
     # -- figures --------------------------------------------------------------------------
 
-    def teleop_figures(self, robot: RobotState | None, robot_states: int) -> TeleopFigures:
+    def teleop_figures(self, robot: RobotState | None, robot_states: int,
+                       link: LinkFigures) -> TeleopFigures:
         return TeleopFigures(self.seq, self.lost_frames, robot_states,
                              None if robot is None else robot.last_seq,
-                             None if robot is None else robot.rejected)
+                             None if robot is None else robot.rejected, link)
 
     def health(self, frames_dropped: int, teleop: TeleopFigures | None) -> Health:
         return Health(

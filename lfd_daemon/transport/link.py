@@ -2,12 +2,14 @@
 
 Zenoh calls back on its own threads. A state is decoded and validated there and kept as the
 latest (a reader wants the newest state, never a backlog), and a thread can wait for a
-condition on it. Malformed states are counted, never raised in Zenoh's thread.
+condition on it. Malformed states are counted, never raised in Zenoh's thread. A `LinkWatch`
+follows the states' arrival: the shell polls it for a loss, a state ends it (both logged).
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -15,10 +17,15 @@ from typing import Any
 
 import zenoh
 
+from lfd_daemon.contracts import LinkFigures
 from lfd_daemon.errors import DeviceError, ProtocolError
 from lfd_daemon.messages import RobotState, Target
 from lfd_daemon.transport.codec import decode_state, encode_target
 from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.linkwatch import LinkWatch
+
+log = logging.getLogger(__name__)
+LINK_LOST_AFTER_S = 0.5  # the sim publishes 250 states a second by default
 
 
 class RobotLink:
@@ -32,6 +39,7 @@ class RobotLink:
         self._t_state: float = float("nan")
         self.bad_states = 0
         self.states = 0
+        self._watch = LinkWatch(LINK_LOST_AFTER_S)
         # DROP + express: a late target is worth less than the next one; never queue behind
         self._pub = session.declare_publisher(
             keys.target, congestion_control=zenoh.CongestionControl.DROP,
@@ -57,6 +65,18 @@ class RobotLink:
         """The newest state and its local receive time (time.monotonic)."""
         with self._cond:
             return self._state, self._t_state
+
+    def poll_link(self) -> None:
+        """Log a loss of the robot's states once it lasts `LINK_LOST_AFTER_S` (call often)."""
+        with self._cond:
+            lost = self._watch.poll(time.monotonic())
+        if lost:
+            log.warning("robot link lost: no state on %s for %g s", self.keys.state,
+                        LINK_LOST_AFTER_S)
+
+    def link_figures(self) -> LinkFigures:
+        with self._cond:
+            return self._watch.figures(time.monotonic())
 
     def wait_for(
         self, pred: Callable[[RobotState], bool], timeout_s: float
@@ -98,7 +118,10 @@ class RobotLink:
         with self._cond:
             self._state, self._t_state = state, t_recv
             self.states += 1
+            gap = self._watch.state(t_recv)
             self._cond.notify_all()
+        if gap is not None:
+            log.warning("robot link back: %.2f s without states on %s", gap, self.keys.state)
 
 
 def node_alive(session: zenoh.Session, keys: Keys, node: str, timeout_s: float = 1.0) -> bool:
