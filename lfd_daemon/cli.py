@@ -8,6 +8,7 @@ Exit status: 0 success, 2 bad usage or bad input (one line on stderr, no traceba
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import logging
 import sys
@@ -72,13 +73,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except StageError as e:  # the session was finished with what it had
-        print(f"{PROG}: error: {e}", file=sys.stderr)
+        reason = (f"stage {e.stage} failed: {os_error_line(e.cause)}"
+                  if isinstance(e.cause, OSError) else str(e))
+        print(f"{PROG}: error: {reason}", file=sys.stderr)
+        return 1
+    except OSError as e:  # a full disk, a lost mount: the file, the errno, no traceback
+        logging.getLogger(PROG).debug("OS error", exc_info=True)
+        print(f"{PROG}: error: {os_error_line(e)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
     except Exception:
         logging.getLogger(PROG).exception("internal error")
         return 1
+
+
+def os_error_line(e: OSError) -> str:
+    """The first OSError of a chain (what failed, not the cleanup that failed after it)."""
+    while isinstance(e.__context__, OSError) and not e.__suppress_context__:
+        e = e.__context__
+    name = errno.errorcode.get(e.errno or 0, "?")
+    where = f"{e.filename}: " if e.filename is not None else ""
+    return f"{where}{e.strerror or e} (errno {e.errno} {name})"
 
 
 if __name__ == "__main__":

@@ -31,9 +31,26 @@ def _umask() -> int:
 _UMASK = _umask()
 
 
+@contextlib.contextmanager
+def naming(path: Path) -> Iterator[None]:
+    """An OSError in the block names `path` (a buffered write's error names no file), so a
+    full disk is reported as the file it stopped."""
+    try:
+        yield
+    except OSError as e:
+        if e.filename is None:
+            raise OSError(e.errno, e.strerror, str(path)) from None
+        raise
+
+
 def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
     """Write through `write(f)` into a temporary file beside `path`, fsync, then rename."""
     path = Path(path)
+    with naming(path):
+        _atomic_write(path, write)
+
+
+def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would hide run files from other users

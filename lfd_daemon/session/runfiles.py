@@ -18,7 +18,7 @@ from typing import IO, BinaryIO
 import numpy as np
 
 from lfd_daemon.contracts import to_json
-from lfd_daemon.files import atomic_write
+from lfd_daemon.files import atomic_write, naming
 from lfd_daemon.messages import DEPTH_SOURCES, HandObservation, HandState, VoiceEvent
 
 TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,valid"
@@ -43,18 +43,23 @@ class TrajectoryWriter:
     """One row per colour frame, flushed as it goes so a live session loses nothing."""
 
     def __init__(self, path: Path) -> None:
-        self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
-        self._f.write(TRAJECTORY_HEADER + "\n")
+        self.path = path
+        with naming(path):
+            self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
+            self._f.write(TRAJECTORY_HEADER + "\n")
 
     def write(self, s: HandState) -> None:
         if s.valid:
             row = (float(s.t), *map(float, s.pos), *map(float, s.vel))  # repr: full precision
-            self._f.write(",".join(map(repr, row)) + ",1\n")
+            line = ",".join(map(repr, row)) + ",1\n"
         else:
-            self._f.write(f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n")
+            line = f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n"
+        with naming(self.path):
+            self._f.write(line)
 
     def close(self) -> None:
-        self._f.close()
+        with naming(self.path):
+            self._f.close()
 
 
 def voice_record(ev: VoiceEvent) -> dict:
@@ -68,13 +73,17 @@ class VoiceLog:
     """voice.jsonl, a line per keyword event as it reaches the session."""
 
     def __init__(self, path: Path) -> None:
-        self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
+        self.path = path
+        with naming(path):
+            self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
 
     def write(self, ev: VoiceEvent) -> None:
-        self._f.write(json.dumps(voice_record(ev)) + "\n")
+        with naming(self.path):
+            self._f.write(json.dumps(voice_record(ev)) + "\n")
 
     def close(self) -> None:
-        self._f.close()
+        with naming(self.path):
+            self._f.close()
 
 
 class SpooledLandmarks:
@@ -96,7 +105,8 @@ class SpooledLandmarks:
             a = np.asarray(row[key], dtype=dtype)
             if a.shape != shape:
                 raise ValueError(f"landmarks {key}: shape {a.shape}, expected {shape}")
-            self._files[key].write(a.tobytes())
+            with naming(self.dir / key):
+                self._files[key].write(a.tobytes())
         self.n += 1
         self._counts[o.depth_source] += 1
 
@@ -105,8 +115,9 @@ class SpooledLandmarks:
 
     def save(self, path: Path) -> None:
         """Write the `.npz` atomically and remove the spool."""
-        for f in self._files.values():
-            f.close()
+        for key, f in self._files.items():
+            with naming(self.dir / key):
+                f.close()
         atomic_write(path, self._write_npz)
         shutil.rmtree(self.dir)
 

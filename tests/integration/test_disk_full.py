@@ -1,0 +1,69 @@
+"""A full disk (issue 12.3): `--out` or the runs directory on a 2 MB tmpfs. One line naming
+the file and the errno, exit 1, no traceback, and the files left consistent. Needs root
+(mount); skipped with the reason otherwise."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from lfd_daemon.config import REPO_ROOT
+
+DEMO = REPO_ROOT / "recordings" / "synth_demo"
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a 2 MB tmpfs needs root and mount(8)")
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    try:  # the demo's run takes ~1.8 MB; leave it 256 kB so it surely runs out mid-way
+        (mnt / "ballast").write_bytes(bytes(2048 * 1024 - 256 * 1024))
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=True)
+
+
+def _lfd(*argv, env=None):
+    r = subprocess.run([sys.executable, "-m", "lfd_daemon", *argv], capture_output=True,
+                       text=True, timeout=240, env=env)
+    ours = [ln for ln in r.stderr.splitlines() if ln.startswith("lfd-daemon")]
+    return r.returncode, ours, r.stderr
+
+
+def test_process_on_a_full_disk_is_one_line_and_leaves_nothing(tiny_disk):
+    out = tiny_disk / "o"
+    rc, ours, err = _lfd("process", "--source", str(DEMO), "--out", str(out))
+    assert rc == 1, err
+    assert "Traceback" not in err
+    assert len(ours) == 1, ours
+    assert ours[0].startswith("lfd-daemon: error: ") and str(tiny_disk) in ours[0]
+    assert "No space left on device (errno 28 ENOSPC)" in ours[0]
+    assert os.listdir(tiny_disk) == ["ballast"]  # the staged run went with the error
+
+
+def test_run_on_a_full_disk_keeps_what_was_flushed(tiny_disk):
+    env = dict(os.environ, LFD_RUNS_DIR=str(tiny_disk / "runs"))
+    rc, ours, err = _lfd("run", "--source", str(DEMO), "--mode", "learn", env=env)
+    assert rc == 1, err
+    assert "Traceback" not in err
+    assert len(ours) == 1 and ours[0].startswith("lfd-daemon: error: stage "), ours
+    assert "No space left on device (errno 28 ENOSPC)" in ours[0], ours
+    (session,) = (tiny_disk / "runs").iterdir()  # and nothing else
+    names = os.listdir(session)
+    assert not [n for n in names if n.endswith(".tmp")], names  # nothing half-renamed
+    if "summary.json" in names:
+        json.loads((session / "summary.json").read_text())
+    lines = (session / "trajectory.csv").read_text().splitlines()
+    for line in lines[1:-1]:  # every complete row parses; the last may be cut by the disk
+        assert len([float(v) for v in line.split(",")]) == 8
