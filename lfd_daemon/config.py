@@ -315,6 +315,8 @@ class VoiceConfig:
 class PathsConfig:
     data_dir: str = "~/.local/share/lfd-daemon"  # LFD_DATA_DIR
     runs_dir: str = "~/.local/share/lfd-daemon/runs"  # LFD_RUNS_DIR
+    keep_sessions: int = within(50, 1, 1_000_000)  # `run` keeps the newest ones, at start
+    max_runs_gb: float = above(20.0, 0, 1e6)  # and at most this much of them
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ from lfd_daemon import sdnotify
 from lfd_daemon.config import Config, expand
 from lfd_daemon.contracts import EndedBy, Summary, TeleopFigures
 from lfd_daemon.daemon.node import DaemonNode
+from lfd_daemon.daemon.retention import apply_retention
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
 from lfd_daemon.daemon.workers import Detected, End, LatestWorker, LoopSlot, Perception, to_loop
 from lfd_daemon.errors import InputError, StageError
@@ -186,6 +187,7 @@ class LiveRun:
         except OSError as e:
             raise InputError(f"cannot create the session directory {out}: "
                              f"{e.strerror}") from None
+        apply_retention(out, cfg.paths.keep_sessions, cfg.paths.max_runs_gb)
         rec = self.rec = open_sinks(out / "run.rrd", opts.sink)
         self._push(stack, "flush rerun", rec.flush)
         node = self.node = DaemonNode(cfg.zenoh, self.keys, teleop=self.teleop)

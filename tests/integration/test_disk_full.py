@@ -67,3 +67,31 @@ def test_run_on_a_full_disk_keeps_what_was_flushed(tiny_disk):
     lines = (session / "trajectory.csv").read_text().splitlines()
     for line in lines[1:-1]:  # every complete row parses; the last may be cut by the disk
         assert len([float(v) for v in line.split(",")]) == 8
+
+
+def test_run_applies_retention_at_start(tmp_path):
+    """keep_sessions = 2: the two oldest of three old sessions go, a non-session stays."""
+    import cv2
+    import numpy as np
+
+    from tests.integration.test_run import Daemon, free_tcp_endpoint
+
+    runs = tmp_path / "runs"
+    old = ["20261201T000000Z-aaaaaa", "20261202T000000Z-bbbbbb", "20261203T000000Z-cccccc"]
+    for n in old:
+        (runs / n).mkdir(parents=True)
+        (runs / n / "run.rrd").write_bytes(bytes(1000))
+    (runs / "notes").mkdir()
+    (tmp_path / "imgs" / "rgb").mkdir(parents=True)
+    for i in range(5):
+        cv2.imwrite(str(tmp_path / "imgs" / "rgb" / f"{i}.png"), np.zeros((120, 160, 3), np.uint8))
+    ep = free_tcp_endpoint()
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n'
+                   "[paths]\nkeep_sessions = 2\n")
+    d = Daemon(tmp_path, cfg, "--source", f"images:{tmp_path / 'imgs'}", "--voice", "none",
+               "--mode", "learn")
+    out = d.session()
+    rc, err = d.wait()
+    assert rc == 0, err
+    assert sorted(p.name for p in runs.iterdir()) == sorted([old[2], out.name, "notes"])
