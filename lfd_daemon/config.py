@@ -317,6 +317,7 @@ class PathsConfig:
     runs_dir: str = "~/.local/share/lfd-daemon/runs"  # LFD_RUNS_DIR
     keep_sessions: int = within(50, 1, 1_000_000)  # `run` keeps the newest ones, at start
     max_runs_gb: float = above(20.0, 0, 1e6)  # and at most this much of them
+    min_free_mb: float = within(500.0, 0, 1e7)  # `run` stops cleanly below this free space
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ class EndedBy(enum.StrEnum):
     END_OF_SOURCE = "end of source"
     SIGNAL = "signal"
     ERROR = "error"
+    LOW_DISK = "low disk space"
 
 
 @dataclass(frozen=True)

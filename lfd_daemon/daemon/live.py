@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import shutil
 import threading
 import time
 import uuid
@@ -54,6 +55,7 @@ R = TypeVar("R")
 
 HEALTH_PERIOD_S = 1.0
 LINK_POLL_S = 0.1
+DISK_POLL_S = 0.5  # at ~36 MB a minute, 0.3 MB between two looks
 SIM_WAIT_S = 5.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
@@ -247,6 +249,7 @@ class LiveRun:
                          tg.create_task(self._watch())]
                 if self.node.link is not None:
                     tasks.append(tg.create_task(self._robot_link(self.node.link)))
+                tasks.append(tg.create_task(self._free_space()))
                 await self._wake.wait()
                 for t in tasks:
                     t.cancel()
@@ -314,6 +317,19 @@ class LiveRun:
         while True:  # a loss is logged within LINK_POLL_S of LINK_LOST_AFTER_S
             await asyncio.sleep(LINK_POLL_S)
             link.poll_link()
+
+    async def _free_space(self) -> None:
+        """Stop cleanly while the disk still holds the last segments, landmarks, summary."""
+        min_b = self.cfg.paths.min_free_mb * 1e6
+        while True:
+            free_b = shutil.disk_usage(self.out).free
+            if free_b < min_b:
+                log.warning("%.1f MB free on the disk of %s, below paths.min_free_mb = %g: "
+                            "stopping", free_b / 1e6, self.out, self.cfg.paths.min_free_mb)
+                self.ended_by = EndedBy.LOW_DISK
+                self._wake.set()
+                return
+            await asyncio.sleep(DISK_POLL_S)
 
     # -- shutdown steps (each in a thread of its own) --------------------------------------
 

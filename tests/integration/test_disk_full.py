@@ -95,3 +95,23 @@ def test_run_applies_retention_at_start(tmp_path):
     rc, err = d.wait()
     assert rc == 0, err
     assert sorted(p.name for p in runs.iterdir()) == sorted([old[2], out.name, "notes"])
+
+
+def test_run_stops_cleanly_below_min_free(tiny_disk, tmp_path):
+    """256 kB ballast removed for 1.2 MB free; min_free_mb = 0.6: `run` stops before the disk
+    is full, with every file written and exit 0."""
+    from tests.integration.test_run import _check_files
+
+    (tiny_disk / "ballast").write_bytes(bytes(2048 * 1024 - 1200 * 1024))
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[paths]\nmin_free_mb = 0.6\n")
+    env = dict(os.environ, LFD_RUNS_DIR=str(tiny_disk / "runs"))
+    r = subprocess.run([sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg),
+                        "--source", str(DEMO), "--mode", "learn"], capture_output=True,
+                       text=True, timeout=240, env=env)
+    assert r.returncode == 0, r.stderr
+    assert "below paths.min_free_mb = 0.6: stopping" in r.stderr
+    (session,) = (tiny_disk / "runs").iterdir()
+    traj, summary = _check_files(session)
+    assert summary["ended_by"] == "low disk space"
+    assert 0 < traj.shape[0] < 97
