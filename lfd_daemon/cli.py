@@ -33,6 +33,7 @@ COMMANDS = (
     "tasks",
     "motion",
     "voice",
+    "recover",
 )
 
 PROG = "lfd-daemon"

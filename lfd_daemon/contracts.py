@@ -30,6 +30,7 @@ class EndedBy(enum.StrEnum):
     SIGNAL = "signal"
     ERROR = "error"
     LOW_DISK = "low disk space"
+    KILLED = "killed (recovered)"
 
 
 @dataclass(frozen=True)

@@ -94,8 +94,10 @@ class SpooledLandmarks:
         spool_dir.mkdir()
         self.n = 0
         self._counts: Counter[str] = Counter()
-        self._files: dict[str, BinaryIO] = {k: open(spool_dir / k, "wb")  # noqa: SIM115
-                                            for k in LANDMARK_FIELDS}
+        # unbuffered: a row is on disk (in the page cache) once added, so a kill -9 loses none
+        self._files: dict[str, BinaryIO] = {
+            k: open(spool_dir / k, "wb", buffering=0)  # noqa: SIM115
+            for k in LANDMARK_FIELDS}
 
     def add(self, o: HandObservation) -> None:
         row = {"t": o.t, "px": o.px, "xyz": o.xyz, "world": o.world, "detected": o.detected,
@@ -118,18 +120,37 @@ class SpooledLandmarks:
         for key, f in self._files.items():
             with naming(self.dir / key):
                 f.close()
-        atomic_write(path, self._write_npz)
+        pack_spool(self.dir, self.n, path)
         shutil.rmtree(self.dir)
 
-    def _write_npz(self, out: IO[bytes]) -> None:
+
+def _row_bytes(key: str) -> int:
+    dtype, shape = LANDMARK_FIELDS[key]
+    return dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+
+
+def spooled_rows(spool_dir: Path) -> int:
+    """The frames every spool file holds in full (after a kill: the shortest one's)."""
+    return min((spool_dir / k).stat().st_size // _row_bytes(k) for k in LANDMARK_FIELDS)
+
+
+def pack_spool(spool_dir: Path, n: int, path: Path) -> None:
+    """The first `n` rows of each spool file → one compressed `.npz` at `path`, atomically."""
+    def write(out: IO[bytes]) -> None:
         with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for key, (dtype, shape) in LANDMARK_FIELDS.items():
-                header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
-                          "shape": (self.n, *shape)}
+                header = {"descr": np.lib.format.dtype_to_descr(dtype),
+                          "fortran_order": False, "shape": (n, *shape)}
+                left = n * _row_bytes(key)
                 with zf.open(f"{key}.npy", "w", force_zip64=True) as entry, \
-                        open(self.dir / key, "rb") as src:
+                        open(spool_dir / key, "rb") as src:
                     np.lib.format.write_array_header_1_0(entry, header)
-                    shutil.copyfileobj(src, entry, _COPY_CHUNK)
+                    while left:
+                        chunk = src.read(min(left, _COPY_CHUNK))
+                        entry.write(chunk)
+                        left -= len(chunk)
+
+    atomic_write(path, write)
 
 
 def read_trajectory(path: Path) -> np.ndarray:

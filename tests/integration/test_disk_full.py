@@ -52,9 +52,12 @@ def test_process_on_a_full_disk_is_one_line_and_leaves_nothing(tiny_disk):
     assert os.listdir(tiny_disk) == ["ballast"]  # the staged run went with the error
 
 
-def test_run_on_a_full_disk_keeps_what_was_flushed(tiny_disk):
+def test_run_on_a_full_disk_keeps_what_was_flushed(tiny_disk, tmp_path):
     env = dict(os.environ, LFD_RUNS_DIR=str(tiny_disk / "runs"))
-    rc, ours, err = _lfd("run", "--source", str(DEMO), "--mode", "learn", env=env)
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[paths]\nmin_free_mb = 0\n")  # no watch: the disk runs full
+    rc, ours, err = _lfd("run", "--config", str(cfg), "--source", str(DEMO), "--mode", "learn",
+                         env=env)
     assert rc == 1, err
     assert "Traceback" not in err
     assert len(ours) == 1 and ours[0].startswith("lfd-daemon: error: stage "), ours
