@@ -29,6 +29,8 @@ class EndedBy(enum.StrEnum):
     END_OF_SOURCE = "end of source"
     SIGNAL = "signal"
     ERROR = "error"
+    LOW_DISK = "low disk space"
+    KILLED = "killed (recovered)"
 
 
 @dataclass(frozen=True)
@@ -60,12 +62,23 @@ class Accuracy:
 
 
 @dataclass(frozen=True)
+class LinkFigures:
+    """The robot link: states arriving now; losses (no state for 0.5 s) and their time."""
+
+    up: bool
+    lost: int
+    without_states_s: float
+    last_gap_s: float | None
+
+
+@dataclass(frozen=True)
 class TeleopFigures:
     targets_sent: int
     frames_without_track: int
     robot_states: int
     robot_last_seq: int | None
     robot_rejected: int | None
+    robot_link: LinkFigures
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import shutil
 import threading
 import time
 import uuid
@@ -33,6 +34,7 @@ from lfd_daemon import sdnotify
 from lfd_daemon.config import Config, expand
 from lfd_daemon.contracts import EndedBy, Summary, TeleopFigures
 from lfd_daemon.daemon.node import DaemonNode
+from lfd_daemon.daemon.retention import apply_retention
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
 from lfd_daemon.daemon.workers import Detected, End, LatestWorker, LoopSlot, Perception, to_loop
 from lfd_daemon.errors import InputError, StageError
@@ -45,12 +47,15 @@ from lfd_daemon.signals import StopSignals
 from lfd_daemon.sources import open_source
 from lfd_daemon.sources.base import LIVE_KINDS
 from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import RobotLink
 from lfd_daemon.voice.stream import open_voice, parse_spec
 
 log = logging.getLogger(__name__)
 R = TypeVar("R")
 
 HEALTH_PERIOD_S = 1.0
+LINK_POLL_S = 0.1
+DISK_POLL_S = 0.5  # at ~36 MB a minute, 0.3 MB between two looks
 SIM_WAIT_S = 5.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
@@ -184,6 +189,7 @@ class LiveRun:
         except OSError as e:
             raise InputError(f"cannot create the session directory {out}: "
                              f"{e.strerror}") from None
+        apply_retention(out, cfg.paths.keep_sessions, cfg.paths.max_runs_gb)
         rec = self.rec = open_sinks(out / "run.rrd", opts.sink)
         self._push(stack, "flush rerun", rec.flush)
         node = self.node = DaemonNode(cfg.zenoh, self.keys, teleop=self.teleop)
@@ -241,6 +247,9 @@ class LiveRun:
             async with asyncio.TaskGroup() as tg:
                 tasks = [tg.create_task(self._frames()), tg.create_task(self._health()),
                          tg.create_task(self._watch())]
+                if self.node.link is not None:
+                    tasks.append(tg.create_task(self._robot_link(self.node.link)))
+                tasks.append(tg.create_task(self._free_space()))
                 await self._wake.wait()
                 for t in tasks:
                     t.cancel()
@@ -304,6 +313,24 @@ class LiveRun:
             except Exception as e:
                 raise StageError("health", e) from e
 
+    async def _robot_link(self, link: RobotLink) -> None:
+        while True:  # a loss is logged within LINK_POLL_S of LINK_LOST_AFTER_S
+            await asyncio.sleep(LINK_POLL_S)
+            link.poll_link()
+
+    async def _free_space(self) -> None:
+        """Stop cleanly while the disk still holds the last segments, landmarks, summary."""
+        min_b = self.cfg.paths.min_free_mb * 1e6
+        while True:
+            free_b = shutil.disk_usage(self.out).free
+            if free_b < min_b:
+                log.warning("%.1f MB free on the disk of %s, below paths.min_free_mb = %g: "
+                            "stopping", free_b / 1e6, self.out, self.cfg.paths.min_free_mb)
+                self.ended_by = EndedBy.LOW_DISK
+                self._wake.set()
+                return
+            await asyncio.sleep(DISK_POLL_S)
+
     # -- shutdown steps (each in a thread of its own) --------------------------------------
 
     def _drops(self) -> int:
@@ -314,7 +341,7 @@ class LiveRun:
         if link is None:
             return None
         robot, _ = link.latest()
-        return self.session.teleop_figures(robot, link.states)
+        return self.session.teleop_figures(robot, link.states, link.link_figures())
 
     def _stop_capture(self, close_voice: Callable[[], None]) -> None:
         self._accepting = False

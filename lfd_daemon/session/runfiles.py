@@ -18,7 +18,7 @@ from typing import IO, BinaryIO
 import numpy as np
 
 from lfd_daemon.contracts import to_json
-from lfd_daemon.files import atomic_write
+from lfd_daemon.files import atomic_write, naming
 from lfd_daemon.messages import DEPTH_SOURCES, HandObservation, HandState, VoiceEvent
 
 TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,valid"
@@ -43,18 +43,23 @@ class TrajectoryWriter:
     """One row per colour frame, flushed as it goes so a live session loses nothing."""
 
     def __init__(self, path: Path) -> None:
-        self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
-        self._f.write(TRAJECTORY_HEADER + "\n")
+        self.path = path
+        with naming(path):
+            self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
+            self._f.write(TRAJECTORY_HEADER + "\n")
 
     def write(self, s: HandState) -> None:
         if s.valid:
             row = (float(s.t), *map(float, s.pos), *map(float, s.vel))  # repr: full precision
-            self._f.write(",".join(map(repr, row)) + ",1\n")
+            line = ",".join(map(repr, row)) + ",1\n"
         else:
-            self._f.write(f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n")
+            line = f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n"
+        with naming(self.path):
+            self._f.write(line)
 
     def close(self) -> None:
-        self._f.close()
+        with naming(self.path):
+            self._f.close()
 
 
 def voice_record(ev: VoiceEvent) -> dict:
@@ -68,13 +73,17 @@ class VoiceLog:
     """voice.jsonl, a line per keyword event as it reaches the session."""
 
     def __init__(self, path: Path) -> None:
-        self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
+        self.path = path
+        with naming(path):
+            self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
 
     def write(self, ev: VoiceEvent) -> None:
-        self._f.write(json.dumps(voice_record(ev)) + "\n")
+        with naming(self.path):
+            self._f.write(json.dumps(voice_record(ev)) + "\n")
 
     def close(self) -> None:
-        self._f.close()
+        with naming(self.path):
+            self._f.close()
 
 
 class SpooledLandmarks:
@@ -85,8 +94,10 @@ class SpooledLandmarks:
         spool_dir.mkdir()
         self.n = 0
         self._counts: Counter[str] = Counter()
-        self._files: dict[str, BinaryIO] = {k: open(spool_dir / k, "wb")  # noqa: SIM115
-                                            for k in LANDMARK_FIELDS}
+        # unbuffered: a row is on disk (in the page cache) once added, so a kill -9 loses none
+        self._files: dict[str, BinaryIO] = {
+            k: open(spool_dir / k, "wb", buffering=0)  # noqa: SIM115
+            for k in LANDMARK_FIELDS}
 
     def add(self, o: HandObservation) -> None:
         row = {"t": o.t, "px": o.px, "xyz": o.xyz, "world": o.world, "detected": o.detected,
@@ -96,7 +107,8 @@ class SpooledLandmarks:
             a = np.asarray(row[key], dtype=dtype)
             if a.shape != shape:
                 raise ValueError(f"landmarks {key}: shape {a.shape}, expected {shape}")
-            self._files[key].write(a.tobytes())
+            with naming(self.dir / key):
+                self._files[key].write(a.tobytes())
         self.n += 1
         self._counts[o.depth_source] += 1
 
@@ -105,20 +117,40 @@ class SpooledLandmarks:
 
     def save(self, path: Path) -> None:
         """Write the `.npz` atomically and remove the spool."""
-        for f in self._files.values():
-            f.close()
-        atomic_write(path, self._write_npz)
+        for key, f in self._files.items():
+            with naming(self.dir / key):
+                f.close()
+        pack_spool(self.dir, self.n, path)
         shutil.rmtree(self.dir)
 
-    def _write_npz(self, out: IO[bytes]) -> None:
+
+def _row_bytes(key: str) -> int:
+    dtype, shape = LANDMARK_FIELDS[key]
+    return dtype.itemsize * int(np.prod(shape, dtype=np.int64))
+
+
+def spooled_rows(spool_dir: Path) -> int:
+    """The frames every spool file holds in full (after a kill: the shortest one's)."""
+    return min((spool_dir / k).stat().st_size // _row_bytes(k) for k in LANDMARK_FIELDS)
+
+
+def pack_spool(spool_dir: Path, n: int, path: Path) -> None:
+    """The first `n` rows of each spool file → one compressed `.npz` at `path`, atomically."""
+    def write(out: IO[bytes]) -> None:
         with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             for key, (dtype, shape) in LANDMARK_FIELDS.items():
-                header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
-                          "shape": (self.n, *shape)}
+                header = {"descr": np.lib.format.dtype_to_descr(dtype),
+                          "fortran_order": False, "shape": (n, *shape)}
+                left = n * _row_bytes(key)
                 with zf.open(f"{key}.npy", "w", force_zip64=True) as entry, \
-                        open(self.dir / key, "rb") as src:
+                        open(spool_dir / key, "rb") as src:
                     np.lib.format.write_array_header_1_0(entry, header)
-                    shutil.copyfileobj(src, entry, _COPY_CHUNK)
+                    while left:
+                        chunk = src.read(min(left, _COPY_CHUNK))
+                        entry.write(chunk)
+                        left -= len(chunk)
+
+    atomic_write(path, write)
 
 
 def read_trajectory(path: Path) -> np.ndarray:

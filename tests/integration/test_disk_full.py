@@ -1,0 +1,120 @@
+"""A full disk (issue 12.3): `--out` or the runs directory on a 2 MB tmpfs. One line naming
+the file and the errno, exit 1, no traceback, and the files left consistent. Needs root
+(mount); skipped with the reason otherwise."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from lfd_daemon.config import REPO_ROOT
+
+DEMO = REPO_ROOT / "recordings" / "synth_demo"
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a 2 MB tmpfs needs root and mount(8)")
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    try:  # the demo's run takes ~1.8 MB; leave it 256 kB so it surely runs out mid-way
+        (mnt / "ballast").write_bytes(bytes(2048 * 1024 - 256 * 1024))
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=True)
+
+
+def _lfd(*argv, env=None):
+    r = subprocess.run([sys.executable, "-m", "lfd_daemon", *argv], capture_output=True,
+                       text=True, timeout=240, env=env)
+    ours = [ln for ln in r.stderr.splitlines() if ln.startswith("lfd-daemon")]
+    return r.returncode, ours, r.stderr
+
+
+def test_process_on_a_full_disk_is_one_line_and_leaves_nothing(tiny_disk):
+    out = tiny_disk / "o"
+    rc, ours, err = _lfd("process", "--source", str(DEMO), "--out", str(out))
+    assert rc == 1, err
+    assert "Traceback" not in err
+    assert len(ours) == 1, ours
+    assert ours[0].startswith("lfd-daemon: error: ") and str(tiny_disk) in ours[0]
+    assert "No space left on device (errno 28 ENOSPC)" in ours[0]
+    assert os.listdir(tiny_disk) == ["ballast"]  # the staged run went with the error
+
+
+def test_run_on_a_full_disk_keeps_what_was_flushed(tiny_disk, tmp_path):
+    env = dict(os.environ, LFD_RUNS_DIR=str(tiny_disk / "runs"))
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[paths]\nmin_free_mb = 0\n")  # no watch: the disk runs full
+    rc, ours, err = _lfd("run", "--config", str(cfg), "--source", str(DEMO), "--mode", "learn",
+                         env=env)
+    assert rc == 1, err
+    assert "Traceback" not in err
+    assert len(ours) == 1 and ours[0].startswith("lfd-daemon: error: stage "), ours
+    assert "No space left on device (errno 28 ENOSPC)" in ours[0], ours
+    (session,) = (tiny_disk / "runs").iterdir()  # and nothing else
+    names = os.listdir(session)
+    assert not [n for n in names if n.endswith(".tmp")], names  # nothing half-renamed
+    if "summary.json" in names:
+        json.loads((session / "summary.json").read_text())
+    lines = (session / "trajectory.csv").read_text().splitlines()
+    for line in lines[1:-1]:  # every complete row parses; the last may be cut by the disk
+        assert len([float(v) for v in line.split(",")]) == 8
+
+
+def test_run_applies_retention_at_start(tmp_path):
+    """keep_sessions = 2: the two oldest of three old sessions go, a non-session stays."""
+    import cv2
+    import numpy as np
+
+    from tests.integration.test_run import Daemon, free_tcp_endpoint
+
+    runs = tmp_path / "runs"
+    old = ["20261201T000000Z-aaaaaa", "20261202T000000Z-bbbbbb", "20261203T000000Z-cccccc"]
+    for n in old:
+        (runs / n).mkdir(parents=True)
+        (runs / n / "run.rrd").write_bytes(bytes(1000))
+    (runs / "notes").mkdir()
+    (tmp_path / "imgs" / "rgb").mkdir(parents=True)
+    for i in range(5):
+        cv2.imwrite(str(tmp_path / "imgs" / "rgb" / f"{i}.png"), np.zeros((120, 160, 3), np.uint8))
+    ep = free_tcp_endpoint()
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n'
+                   "[paths]\nkeep_sessions = 2\n")
+    d = Daemon(tmp_path, cfg, "--source", f"images:{tmp_path / 'imgs'}", "--voice", "none",
+               "--mode", "learn")
+    out = d.session()
+    rc, err = d.wait()
+    assert rc == 0, err
+    assert sorted(p.name for p in runs.iterdir()) == sorted([old[2], out.name, "notes"])
+
+
+def test_run_stops_cleanly_below_min_free(tiny_disk, tmp_path):
+    """256 kB ballast removed for 1.2 MB free; min_free_mb = 0.6: `run` stops before the disk
+    is full, with every file written and exit 0."""
+    from tests.integration.test_run import _check_files
+
+    (tiny_disk / "ballast").write_bytes(bytes(2048 * 1024 - 1200 * 1024))
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[paths]\nmin_free_mb = 0.6\n")
+    env = dict(os.environ, LFD_RUNS_DIR=str(tiny_disk / "runs"))
+    r = subprocess.run([sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg),
+                        "--source", str(DEMO), "--mode", "learn"], capture_output=True,
+                       text=True, timeout=240, env=env)
+    assert r.returncode == 0, r.stderr
+    assert "below paths.min_free_mb = 0.6: stopping" in r.stderr
+    (session,) = (tiny_disk / "runs").iterdir()
+    traj, summary = _check_files(session)
+    assert summary["ended_by"] == "low disk space"
+    assert 0 < traj.shape[0] < 97
