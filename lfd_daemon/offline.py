@@ -20,6 +20,8 @@ from pathlib import Path
 from lfd_daemon.config import Config
 from lfd_daemon.contracts import EndedBy, Summary
 from lfd_daemon.errors import InputError
+from lfd_daemon.library.feed import LibraryFeed, open_library
+from lfd_daemon.library.runs import absolute_spec
 from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
 from lfd_daemon.messages import Frame, Intrinsics, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
@@ -110,8 +112,10 @@ def _clear_previous_run(out: Path) -> None:
 def process(
     cfg: Config, source: str, out: Path, *, intrinsics: Intrinsics | None = None,
     fps: float | None = None, max_depth_m: float | None = None, voice: str | None = None,
+    task: str | None = None, task_root: Path | None = None,
 ) -> Summary:
-    """Run one recording; write the run files into `out`; return the summary."""
+    """Run one recording; write the run files into `out`; return the summary. `task`: also
+    teach that task library (under `task_root`, default <paths.data_dir>/tasks)."""
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -122,12 +126,17 @@ def process(
                                               fps=fps, max_depth_m=max_depth_m))
         events = _voice_events(voice, cfg, src)  # checked before MediaPipe loads
         detector = stack.enter_context(open_detector(cfg.tracking))
+        feed = None
+        if task is not None:  # locked for the run; a new one unsaved at a failure is removed
+            lib = stack.enter_context(open_library(cfg, task, task_root))
+            feed = LibraryFeed(lib, str(out.resolve()), cfg.calibration.T_base_camera,
+                               absolute_spec(source))
         _clear_previous_run(out)  # only once the inputs are known to be good
         rec = open_recording(out / "run.rrd")
         stack.callback(rec.flush)
         logger = RunLogger(rec, cfg.rerun)
         session = Session(cfg, out, logger, source=source, mode="learn",
-                          hand_template=template, truth_path=src.truth_path)
+                          hand_template=template, truth_path=src.truth_path, library=feed)
         logger.log_static(session.T)
         for ev in events:
             session.on_voice(ev)

@@ -39,7 +39,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--voice", metavar="V", help="mic[:DEVICE], a .wav, a transcript (.csv t,word "
                    "or .jsonl), or none; default: the recording's own audio or transcript")
     p.add_argument("--out", required=True, type=Path, help="directory for the run files")
+    add_task_arguments(p)
     p.set_defaults(func=run)
+
+
+def add_task_arguments(p: argparse.ArgumentParser) -> None:
+    """--task/--task-root, the same for `process` and `run`."""
+    p.add_argument("--task", metavar="NAME", help="also teach task library NAME: each cycle "
+                   "added (through the quality gate) and saved at its release; a spoken "
+                   "\"undo\" (voice.keywords) drops the last one")
+    p.add_argument("--task-root", type=Path, metavar="DIR",
+                   help="task libraries here (default <paths.data_dir>/tasks)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,7 +65,8 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.offline import process
 
     s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
-                max_depth_m=args.max_depth, voice=args.voice)
+                max_depth_m=args.max_depth, voice=args.voice, task=args.task,
+                task_root=args.task_root)
     print(figures_table(s))
     print(f"run files → {args.out}")
     return 0

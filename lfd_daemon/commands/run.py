@@ -35,6 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    "run.rrd is always saved (save)")
     p.add_argument("--robot", metavar="NAME", help="robot name in the keys (default: config)")
     p.add_argument("--max-depth", type=float, metavar="M", help="clip depth beyond M metres")
+    from lfd_daemon.commands.process import add_task_arguments
+
+    add_task_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -49,6 +52,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     if args.max_depth is not None and args.max_depth <= 0:
         raise InputError("--max-depth must be positive")
+    if args.task is not None and args.mode == "teleop":
+        raise InputError("--task teaches a task library: it needs --mode learn or both")
     zc = cfg.zenoh if args.robot is None else dataclasses.replace(cfg.zenoh, robot=args.robot)
     cfg = dataclasses.replace(cfg, zenoh=zc)
     keys = Keys(zc.prefix, zc.robot)
@@ -58,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
         voice = "mic"
     from lfd_daemon.daemon.live import RunOptions, run_live
 
-    opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth)
+    opts = RunOptions(args.source, voice, args.mode, sink, args.max_depth, args.task,
+                      args.task_root)
     summary = run_live(cfg, opts, keys,
                        on_started=_started)
     if summary is None:

@@ -36,6 +36,8 @@ from lfd_daemon.daemon.node import DaemonNode
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
 from lfd_daemon.daemon.workers import Detected, End, LatestWorker, LoopSlot, Perception, to_loop
 from lfd_daemon.errors import InputError, StageError
+from lfd_daemon.library.feed import LibraryFeed, open_library
+from lfd_daemon.library.runs import absolute_spec
 from lfd_daemon.logging_rerun.logger import RunLogger
 from lfd_daemon.messages import VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
@@ -64,6 +66,8 @@ class RunOptions:
     mode: str = "both"
     sink: SinkSpec = SinkSpec()
     max_depth_m: float | None = None
+    task: str | None = None  # teach this task library (--task)
+    task_root: Path | None = None
 
 
 def session_dir(runs_dir: Path, now: datetime) -> Path:
@@ -176,6 +180,9 @@ class LiveRun:
         vs = stack.enter_context(open_voice(opts.voice, cfg, src.audio_path,
                                             src.transcript_path, src.audio_offset_s))
         detector = stack.enter_context(open_detector(cfg.tracking))
+        # --task: locked from here, closed after the session's finish (the stack unwinds)
+        lib = None if opts.task is None else stack.enter_context(
+            open_library(cfg, opts.task, opts.task_root))
         if await self._stopped():
             return False
         out = self.out = session_dir(expand(cfg.paths.runs_dir), datetime.now(UTC))
@@ -194,10 +201,14 @@ class LiveRun:
             await asyncio.wait([waiting, woken], return_when=asyncio.FIRST_COMPLETED)
             woken.cancel()
         logger = self.logger = RunLogger(rec, cfg.rerun)
+        feed = None if lib is None else LibraryFeed(
+            lib, str(out.resolve()), cfg.calibration.T_base_camera,
+            None if self.live_source else absolute_spec(opts.source))
         self.session = Session(cfg, out, logger, source=opts.source, mode=opts.mode,
                                hand_template=template, truth_path=src.truth_path,
                                publisher=node,
-                               log_frame=lambda *item: self.log_worker.put(item))
+                               log_frame=lambda *item: self.log_worker.put(item),
+                               library=feed)
         logger.log_static(self.session.T)
         if self.teleop:
             self._push(stack, "send hold", self._hold)

@@ -8,9 +8,12 @@ once. States are kept only since the last release (a reach starts there at the e
 from __future__ import annotations
 
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
+from lfd_daemon.config import Config, expand
+from lfd_daemon.errors import InputError
 from lfd_daemon.library.library import (
     Entry,
     Source,
@@ -18,7 +21,19 @@ from lfd_daemon.library.library import (
     cycle_of_segments,
     frames_of_states,
 )
+from lfd_daemon.library.quality import GateBounds
 from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment
+from lfd_daemon.skills import TaskModel
+
+UNDO = "undo"  # the keyword event (voice.keywords) that drops the cycle just taught
+
+
+def open_library(cfg: Config, name: str, root: Path | None) -> TaskLibrary:
+    """Task `name`'s library under `root` (default <paths.data_dir>/tasks) for a session to
+    teach, created with the configured DMP constants and calibration when it is new."""
+    root = expand(cfg.paths.data_dir) / "tasks" if root is None else root
+    create = TaskModel.from_config(cfg.skills, np.asarray(cfg.calibration.T_base_camera, float))
+    return TaskLibrary.open(root, name, create=create, bounds=GateBounds.from_config(cfg.skills))
 
 
 class LibraryFeed:
@@ -65,8 +80,12 @@ class LibraryFeed:
         return [*notices, _notice(entry, seg.t_end, self.lib.name)]
 
     def undo(self, t: float) -> Notice:
-        """The spoken "undo": drop the demonstration added last, and save."""
-        entry = self.lib.undo()
+        """The spoken "undo": drop the demonstration added last, and save (an empty library
+        is a notice: a word heard by mistake must not end the session)."""
+        try:
+            entry = self.lib.undo()
+        except InputError as e:
+            return Notice(NoticeKind.LIBRARY_SKIPPED, t, f"undo: {e}")
         self.lib.save()
         return Notice(NoticeKind.LIBRARY_UNDONE, t,
                       f"{self.lib.name}: removed demonstration {entry.id}")

@@ -57,7 +57,7 @@ def read_run(run_dir: Path) -> tuple[TaskModel, list[Cycle]]:
             raise InputError(f"{run_dir}: trajectory.csv has no frame in cycle {d.cycle}")
         cut = Frames(*(a[idx] for a in (frames.t, frames.pos, frames.vel, frames.valid)))
         cycles.append(Cycle(session, d.cycle, dict(d.segments), spans, cut,
-                            Source(_absolute(spec), lo, hi, int(idx[0]), int(idx[-1]))))
+                            Source(absolute_spec(spec), lo, hi, int(idx[0]), int(idx[-1]))))
     if not cycles:
         raise InputError(f"{run_dir}: the run learned no demonstration")
     return task, cycles
@@ -94,7 +94,7 @@ def _trajectory(path: Path, T_base_cam: np.ndarray) -> Frames:
     return frames_in_base(data[:, 0], data[:, 1:4], data[:, 4:7], data[:, 7] == 1, T_base_cam)
 
 
-def _absolute(spec: str) -> str:
+def absolute_spec(spec: str) -> str:
     """The source spec with its path made absolute, so the library finds it from anywhere."""
     scheme, sep, rest = spec.partition(":")
     if sep and scheme == "images":

@@ -34,6 +34,7 @@ from lfd_daemon.contracts import (
 )
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
+from lfd_daemon.library.feed import UNDO, LibraryFeed
 from lfd_daemon.messages import Frame, HandObservation, HandState, RobotState, Target, VoiceEvent
 from lfd_daemon.perception.observe import RawHand
 from lfd_daemon.segmentation.records import segment_record
@@ -62,12 +63,15 @@ class Session:
 
     `log_frame` is where a frame's Rerun logging goes (default `logger.log_frame`, inline;
     the daemon hands it to a worker thread that drops what it has no time for).
+    `library`: the task library this run teaches (--task): each finished cycle goes into it,
+    a heard "undo" takes the last one out (the shell opens and closes it).
     """
 
     def __init__(
         self, cfg: Config, out: Path, logger: Logger, *, source: str, mode: str = "learn",
         hand_template: np.ndarray | None = None, truth_path: Path | None = None,
         publisher: Publisher | None = None, log_frame: FrameLog | None = None,
+        library: LibraryFeed | None = None,
     ) -> None:
         if mode not in MODES:
             raise InputError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
@@ -99,6 +103,8 @@ class Session:
         self._voice = VoiceLog(out / "voice.jsonl")
         self._landmarks = SpooledLandmarks(out / ".landmarks.spool")
         self.learner = TaskLearner(cfg, out, logger, self.T) if self.learn else None
+        self._library = library
+        self._n_taught = 0  # the learner's segments handed to the library
 
     # -- per frame and per event ----------------------------------------------------------
 
@@ -118,6 +124,9 @@ class Session:
         if self.learner is not None:
             self.learner.on_state(state)
             self._publish_learned()
+            if self._library is not None:
+                self._library.on_state(state)
+                self._teach()
         t3 = time.monotonic()
         target = None
         if self.teleop:
@@ -157,10 +166,23 @@ class Session:
             self._publisher.event(EventKind.VOICE, voice_record(ev))  # before its segments
         self._voice.write(ev)
         self.logger.log_voice(ev)
+        if ev.word == UNDO and self._library is not None and self.learner is not None:
+            self._teach()  # every cycle released before the word is in the library
+            self.learner.notice(self._library.undo(ev.t_start))
+            return
         if self.learner is not None:
             self.learner.on_voice(ev)
             self._publish_learned()
         self.width = self.gripper.after(ev.word, self.width)
+
+    def _teach(self) -> None:
+        """The learner's new segments into the task library (it adds a cycle at release)."""
+        if self._library is None or self.learner is None:
+            return
+        for seg in self.learner.segments[self._n_taught:]:
+            for n in self._library.on_segment(seg):
+                self.learner.notice(n)
+        self._n_taught = len(self.learner.segments)
 
     def _publish_learned(self) -> None:
         """New segments and changed skills → events; the skills queryable's new snapshot."""
@@ -208,6 +230,7 @@ class Session:
             if self.learner is not None:
                 self.learner.finish()
                 self._publish_learned()  # what the end of the stream completed
+                self._teach()
         learner = self.learner
         n = max(self.frames, 1)
         d = self._tip_depths

@@ -30,6 +30,9 @@ def _finite_or_none(x: float | None) -> float | None:
     return float(x) if x is not None and np.isfinite(x) else None
 
 
+_INFO = (NoticeKind.SKILL_UPDATED, NoticeKind.LIBRARY_ABSORBED)
+
+
 class TaskLearner:
     def __init__(self, cfg: Config, out: Path, logger: Logger, T_base_cam: np.ndarray) -> None:
         self.out, self.logger = out, logger
@@ -49,21 +52,22 @@ class TaskLearner:
     def _handle(self, outputs: list[Segment | Notice]) -> None:
         for o in outputs:
             if isinstance(o, Notice):
-                self._notice(o)
+                self.notice(o)
                 continue
             self.segments.append(o)
             self.logger.log_segment(o)
             atomic_write_json(self.out / "segments.json",
                               [segment_record(s) for s in self.segments])
             for n in self.task.absorb([o], self.T):
-                self._notice(n)
+                self.notice(n)
             if o.label == "release" and any(s.count for s in self.task.skills.values()):
                 save_task(self.task, self.out / "skills.json")
                 self._saved = True
 
-    def _notice(self, n: Notice) -> None:
+    def notice(self, n: Notice) -> None:
+        """Kept for the summary's counts and logged (also the task library's notices)."""
         self.notices.append(n)
-        level = logging.INFO if n.kind == NoticeKind.SKILL_UPDATED else logging.WARNING
+        level = logging.INFO if n.kind in _INFO else logging.WARNING
         log.log(level, "%s at t=%.3f s: %s", n.kind, n.t, n.message)
 
     def finish(self) -> None:

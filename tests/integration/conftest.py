@@ -62,20 +62,30 @@ def rgbd_runs(shared, tmp_path_factory) -> dict[str, Path]:
 
 
 LIBRARY_SEEDS = (21, 22, 23, 25)  # one cycle each; 25 is the held-out fourth
+LIBRARY_TAUGHT = LIBRARY_SEEDS[:3]
 
 
 @pytest.fixture(scope="session")
-def library_runs(shared, tmp_path_factory) -> dict[int, Path]:
+def library_teaching(shared, tmp_path_factory) -> tuple[dict[int, Path], Path]:
     """Four seeded recordings of the same pick-and-place task, each `process`ed once with its
-    transcript: the sessions the task library tests teach from."""
+    transcript, the three taught ones with `--task pick` into one library root (three sessions
+    teaching it): the runs and that root."""
     runs = {}
     photo = shared / "photos" / "11k_f_dorsal_open.jpg"
+    root = tmp_path_factory.mktemp("lib_taught")
     for seed in LIBRARY_SEEDS:
         rec = tmp_path_factory.mktemp(f"lib_rec_{seed}") / f"s{seed}.db3"
         assert main(["synth", "--photo", str(photo), "--out", str(rec), "--seed", str(seed),
                      "--cycles", "1"]) == 0
         out = tmp_path_factory.mktemp(f"lib_run_{seed}")
+        teach = ["--task", "pick", "--task-root", str(root)] if seed in LIBRARY_TAUGHT else []
         assert main(["process", "--source", str(rec), "--voice",
-                     str(rec.with_suffix(".transcript.csv")), "--out", str(out)]) == 0
+                     str(rec.with_suffix(".transcript.csv")), "--out", str(out), *teach]) == 0
         runs[seed] = out
-    return runs
+    return runs, root
+
+
+@pytest.fixture(scope="session")
+def library_runs(library_teaching) -> dict[int, Path]:
+    """The run directories of `library_teaching` (what `tasks add` teaches from)."""
+    return library_teaching[0]

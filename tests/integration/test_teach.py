@@ -1,0 +1,107 @@
+"""`process --task`: sessions teach a task library as they run (issue 14, wired into the
+session core): three `process --task` calls equal one batch fit, a spoken "undo" drops the
+cycle just taught, a locked library refuses the run with one line."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from unit.library.fits import worst_relative_error
+
+from lfd_daemon.cli import main
+from lfd_daemon.library import TaskLibrary
+from lfd_daemon.skills import load_task
+
+LIBRARY_TAUGHT = (21, 22, 23)  # conftest.LIBRARY_TAUGHT
+
+UNDO_CONFIG = """
+[voice.keywords.en]
+grasp = ["grasp"]
+release = ["release"]
+undo = ["undo"]
+"""
+
+
+def test_three_process_task_calls_equal_one_batch_fit(library_teaching, figures):
+    runs, root = library_teaching
+    lib = TaskLibrary.read(root, "pick")
+    assert [e.status for e in lib.entries] == ["absorbed"] * 3
+    assert [Path(e.cycle.session) for e in lib.entries] == [runs[s] for s in LIBRARY_TAUGHT]
+    for s in LIBRARY_TAUGHT:
+        summary = json.loads((runs[s] / "summary.json").read_text())
+        assert summary["notices"].get("library_absorbed") == 1, summary["notices"]
+    # the batch fit: every run's own demonstrations (its skills.json, learned as it ran)
+    taught = [load_task(runs[s] / "skills.json").demos[0].segments for s in LIBRARY_TAUGHT]
+    rel = worst_relative_error(lib.task(), taught)
+    figures.record("3 process --task calls vs batch fit, weights rel", rel, "", "<= 1e-9")
+    assert rel <= 1e-9
+    assert {k: s.count for k, s in lib.task().skills.items()} == \
+        {"reach": 3, "move": 3, "position": 3}
+
+
+def with_undo_after_last_release(src: Path, dst: Path, delay_s: float = 0.8) -> float:
+    """The transcript with "undo" spoken `delay_s` after its last "release"; its time."""
+    with open(src, newline="") as f:
+        rows = list(csv.DictReader(f))
+    fields = list(rows[0])
+    t_rel = max(float(r["t"]) for r in rows if r["word"] == "release")
+    undo = {k: "" for k in fields} | {"t": f"{t_rel + delay_s:.3f}", "word": "undo"}
+    if "t_end" in undo:
+        undo["t_end"] = f"{t_rel + delay_s + 0.4:.3f}"
+    if "conf" in undo:
+        undo["conf"] = "1.0"
+    with open(dst, "w", newline="") as f:
+        w = csv.DictWriter(f, fields)
+        w.writeheader()
+        w.writerows([*rows, undo])
+    return t_rel + delay_s
+
+
+def test_spoken_undo_drops_the_cycle_just_taught(synthetic, tmp_path, capsys):
+    rec = synthetic["two"]  # two cycles
+    transcript = tmp_path / "undo.transcript.csv"
+    with_undo_after_last_release(rec.with_suffix(".transcript.csv"), transcript)
+    config = tmp_path / "undo.toml"
+    config.write_text(UNDO_CONFIG)
+    root, out = tmp_path / "tasks", tmp_path / "run"
+    assert main(["process", "--source", str(rec), "--voice", str(transcript), "--config",
+                 str(config), "--out", str(out), "--task", "pick", "--task-root",
+                 str(root)]) == 0
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    n = summary["notices"]  # the second cycle's reach starts at the first's release: held
+    assert n.get("library_absorbed", 0) + n.get("library_held", 0) == 2, n
+    assert summary["notices"].get("library_undone") == 1, summary["notices"]
+    assert "unknown_word" not in summary["notices"]  # "undo" never reached the segmenter
+    lib = TaskLibrary.read(root, "pick")
+    assert [(e.id, e.cycle.cycle) for e in lib.entries] == [(0, 0)]
+    # exactly the first cycle: the run's own first demonstration (the run learned both)
+    demos = load_task(out / "skills.json").demos
+    assert [d.cycle for d in demos] == [0, 1]
+    assert worst_relative_error(lib.task(), [demos[0].segments]) <= 1e-9
+    assert {k: s.count for k, s in lib.task().skills.items()} == \
+        {"reach": 1, "move": 1, "position": 1}
+
+
+def test_a_locked_library_refuses_the_run(synthetic, tmp_path, capsys):
+    root, out = tmp_path / "tasks", tmp_path / "run"
+    rec = synthetic["one"]
+    with TaskLibrary.open(root, "pick", create=load_task_model()):
+        assert main(["process", "--source", str(rec), "--voice",
+                     str(rec.with_suffix(".transcript.csv")), "--out", str(out),
+                     "--task", "pick", "--task-root", str(root)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("lfd-daemon: error: ") \
+        and "is locked by process" in err, err
+    assert not list(out.iterdir())  # no run file written
+    assert not (root / "pick" / "skills.json").exists()
+
+
+def load_task_model():
+    from lfd_daemon.config import load_config
+    from lfd_daemon.skills import TaskModel
+
+    cfg = load_config(None)
+    return TaskModel.from_config(cfg.skills, cfg.calibration.T_base_camera)
