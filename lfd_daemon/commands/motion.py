@@ -13,6 +13,7 @@ import json
 import warnings
 from pathlib import Path
 
+from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
 
 START_WORD, STOP_WORD = "start", "stop"
@@ -52,21 +53,34 @@ def voice_window(run_dir: Path) -> tuple[float, float] | None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lfd_daemon.config import load_config
+
+    check_name(args.name)
+    out: Path = args.out
+    if out.is_dir() or not out.parent.is_dir():
+        raise InputError(f"--out {out}: not a file in an existing directory")
+    print(learn_into(load_config(args.config), args.name, args.runs, out))
+    return 0
+
+
+def check_name(name: str) -> str:
+    if not name or not all(c.isalnum() or c in "_-" for c in name):
+        raise InputError(f"motion name {name!r}: use letters, digits, _ and -")
+    return name
+
+
+def learn_into(cfg: Config, name: str, runs: list[Path], out: Path) -> str:
+    """Each run directory one demonstration of motion `name`, absorbed into the motion file
+    `out` (created, or read and extended); what was learned, in one line. Every input is
+    checked before `out` is written (atomically)."""
     import numpy as np
 
-    from lfd_daemon.config import load_config
     from lfd_daemon.files import atomic_write_json
     from lfd_daemon.session.runfiles import read_trajectory
     from lfd_daemon.skills import DmpParams
     from lfd_daemon.skills.motion import TrackRules, from_dict, learn_motion, to_dict, track_demo
 
-    name = args.name
-    if not name or not all(c.isalnum() or c in "_-" for c in name):
-        raise InputError(f"motion name {name!r}: use letters, digits, _ and -")
-    out: Path = args.out
-    if out.is_dir() or not out.parent.is_dir():
-        raise InputError(f"--out {out}: not a file in an existing directory")
-    cfg = load_config(args.config)
+    check_name(name)
     c, seg = cfg.skills, cfg.segmentation
     params = DmpParams(n_weights=c.n_weights, n_samples=c.n_samples, alpha_y=c.alpha_y,
                        beta_y=c.beta_y, ridge=c.ridge, dt_s=c.dt_s)
@@ -74,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
                        c.min_duration_s, c.min_samples)
     T = np.asarray(cfg.calibration.T_base_camera, float)
     demos = []
-    for r in args.runs:
+    for r in runs:
         f = r / "trajectory.csv"
         if not f.is_file():
             raise InputError(f"{r}: no trajectory.csv (not a run directory of `process`)")
@@ -90,15 +104,14 @@ def run(args: argparse.Namespace) -> int:
         try:
             skills = from_dict(json.loads(out.read_text()), str(out))
         except (OSError, ValueError) as e:
-            raise InputError(f"--out {out}: cannot read it ({e})") from None
+            raise InputError(f"{out}: cannot read the motion file ({e})") from None
     old = skills.get(name)
     if old is not None and old.params != params:
         raise InputError(f"{out}: motion {name!r} was learned with other [skills] settings")
     skills[name] = learn_motion(name, demos, params, old)
     atomic_write_json(out, to_dict(skills))
     sk = skills[name]
-    print(f"motion {name!r}: {len(demos)} demonstration(s) absorbed, {sk.count} in all, mean "
-          f"duration {sk.defaults()[0]:.2f} s, reproduction RMS "
-          f"{1e3 * sk.reproduction_rmse(dict(enumerate(demos, sk.count - len(demos)))):.1f} mm"
-          f" → {out}")
-    return 0
+    return (f"motion {name!r}: {len(demos)} demonstration(s) absorbed, {sk.count} in all, mean "
+            f"duration {sk.defaults()[0]:.2f} s, reproduction RMS "
+            f"{1e3 * sk.reproduction_rmse(dict(enumerate(demos, sk.count - len(demos)))):.1f}"
+            f" mm → {out}")

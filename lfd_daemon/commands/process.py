@@ -6,6 +6,7 @@ import argparse
 import math
 from pathlib import Path
 
+from lfd_daemon.config import Config
 from lfd_daemon.contracts import Summary
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Intrinsics
@@ -48,8 +49,26 @@ def add_task_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--task", metavar="NAME", help="also teach task library NAME: each cycle "
                    "added (through the quality gate) and saved at its release; a spoken "
                    "\"undo\" (voice.keywords) drops the last one")
+    p.add_argument("--motion", metavar="NAME", help="also learn the demonstration as motion "
+                   "skill NAME (its whole valid track, or between spoken start/stop), absorbed "
+                   "into <task root>/motions.json")
     p.add_argument("--task-root", type=Path, metavar="DIR",
-                   help="task libraries here (default <paths.data_dir>/tasks)")
+                   help="task libraries and motions.json here (default <paths.data_dir>/tasks)")
+
+
+def learn_motion_of_run(cfg: Config, args: argparse.Namespace, run_dir: Path) -> str | None:
+    """--motion: the run's track absorbed into the motion file; what was learned."""
+    if args.motion is None:
+        return None
+    from lfd_daemon.commands.motion import learn_into
+    from lfd_daemon.config import expand
+
+    root = expand(cfg.paths.data_dir) / "tasks" if args.task_root is None else args.task_root
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"cannot create {root}: {e.strerror}") from None
+    return learn_into(cfg, args.motion, [run_dir], root / "motions.json")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -62,6 +81,10 @@ def run(args: argparse.Namespace) -> int:
         intr = Intrinsics(fx, fy, cx, cy, 0, 0)
     positive("--max-depth", args.max_depth)
     positive("--fps", args.fps)
+    if args.motion is not None:
+        from lfd_daemon.commands.motion import check_name
+
+        check_name(args.motion)
     from lfd_daemon.offline import process
 
     s = process(cfg, args.source, args.out, intrinsics=intr, fps=args.fps,
@@ -69,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
                 task_root=args.task_root)
     print(figures_table(s))
     print(f"run files → {args.out}")
+    motion = learn_motion_of_run(cfg, args, args.out)
+    if motion is not None:
+        print(motion)
     return 0
 
 

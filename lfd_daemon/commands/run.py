@@ -42,7 +42,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lfd_daemon.commands.process import figures_table
+    from lfd_daemon.commands.process import figures_table, learn_motion_of_run
     from lfd_daemon.config import load_config
     from lfd_daemon.daemon.sinks import parse_sink
     from lfd_daemon.errors import InputError
@@ -54,6 +54,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--max-depth must be positive")
     if args.task is not None and args.mode == "teleop":
         raise InputError("--task teaches a task library: it needs --mode learn or both")
+    if args.motion is not None:
+        from lfd_daemon.commands.motion import check_name
+
+        check_name(args.motion)
     zc = cfg.zenoh if args.robot is None else dataclasses.replace(cfg.zenoh, robot=args.robot)
     cfg = dataclasses.replace(cfg, zenoh=zc)
     keys = Keys(zc.prefix, zc.robot)
@@ -72,6 +76,11 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(figures_table(summary))
     print(f"ended by {summary.ended_by}; run files → {summary.session}")
+    from pathlib import Path
+
+    motion = learn_motion_of_run(cfg, args, Path(summary.session))
+    if motion is not None:
+        print(motion)
     return 0
 
 

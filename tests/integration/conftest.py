@@ -68,8 +68,8 @@ LIBRARY_TAUGHT = LIBRARY_SEEDS[:3]
 @pytest.fixture(scope="session")
 def library_teaching(shared, tmp_path_factory) -> tuple[dict[int, Path], Path]:
     """Four seeded recordings of the same pick-and-place task, each `process`ed once with its
-    transcript, the three taught ones with `--task pick` into one library root (three sessions
-    teaching it): the runs and that root."""
+    transcript, the three taught ones with `--task pick --motion pickpath` into one library
+    root (three sessions teaching it): the runs and that root."""
     runs = {}
     photo = shared / "photos" / "11k_f_dorsal_open.jpg"
     root = tmp_path_factory.mktemp("lib_taught")
@@ -78,7 +78,8 @@ def library_teaching(shared, tmp_path_factory) -> tuple[dict[int, Path], Path]:
         assert main(["synth", "--photo", str(photo), "--out", str(rec), "--seed", str(seed),
                      "--cycles", "1"]) == 0
         out = tmp_path_factory.mktemp(f"lib_run_{seed}")
-        teach = ["--task", "pick", "--task-root", str(root)] if seed in LIBRARY_TAUGHT else []
+        teach = ["--task", "pick", "--motion", "pickpath", "--task-root", str(root)] \
+            if seed in LIBRARY_TAUGHT else []
         assert main(["process", "--source", str(rec), "--voice",
                      str(rec.with_suffix(".transcript.csv")), "--out", str(out), *teach]) == 0
         runs[seed] = out

@@ -1,6 +1,7 @@
-"""`process --task`: sessions teach a task library as they run (issue 14, wired into the
-session core): three `process --task` calls equal one batch fit, a spoken "undo" drops the
-cycle just taught, a locked library refuses the run with one line."""
+"""`process --task` / `--motion`: sessions teach a task library and motion skills as they run
+(issues 14 and 16, wired into the session core): three `process --task` calls equal one batch
+fit, a spoken "undo" drops the cycle just taught, three `--motion` calls equal one
+`motion learn` of the three runs, bad input is one line."""
 
 from __future__ import annotations
 
@@ -8,11 +9,15 @@ import csv
 import json
 from pathlib import Path
 
+import cv2
+import numpy as np
 from unit.library.fits import worst_relative_error
 
 from lfd_daemon.cli import main
 from lfd_daemon.library import TaskLibrary
 from lfd_daemon.skills import load_task
+from lfd_daemon.skills.motion import from_dict
+from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
 LIBRARY_TAUGHT = (21, 22, 23)  # conftest.LIBRARY_TAUGHT
 
@@ -85,6 +90,31 @@ def test_spoken_undo_drops_the_cycle_just_taught(synthetic, tmp_path, capsys):
         {"reach": 1, "move": 1, "position": 1}
 
 
+def test_run_teaches_and_undo_drops_the_cycle_just_taught(synthetic, tmp_path, monkeypatch,
+                                                         capsys):
+    """The live daemon on the recording (paced in real time): the same hook as `process`."""
+    rec = synthetic["two"]
+    transcript = tmp_path / "undo.transcript.csv"
+    with_undo_after_last_release(rec.with_suffix(".transcript.csv"), transcript)
+    ep = free_tcp_endpoint()
+    config = tmp_path / "undo.toml"
+    config.write_text(UNDO_CONFIG + f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n')
+    monkeypatch.setenv("LFD_RUNS_DIR", str(tmp_path / "runs"))
+    root = tmp_path / "tasks"
+    assert main(["run", "--config", str(config), "--source", str(rec), "--voice",
+                 str(transcript), "--mode", "learn", "--task", "pick", "--motion", "wave",
+                 "--task-root", str(root)]) == 0
+    out = capsys.readouterr().out
+    assert "motion 'wave': 1 demonstration(s) absorbed, 1 in all" in out
+    session = next((tmp_path / "runs").iterdir())
+    lib = TaskLibrary.read(root, "pick")
+    assert [(e.id, e.cycle.cycle, Path(e.cycle.session)) for e in lib.entries] == \
+        [(0, 0, session.resolve())]
+    assert worst_relative_error(lib.task(), [load_task(session / "skills.json")
+                                             .demos[0].segments]) <= 1e-9
+    assert from_dict(json.loads((root / "motions.json").read_text()), "m")["wave"].count == 1
+
+
 def test_a_locked_library_refuses_the_run(synthetic, tmp_path, capsys):
     root, out = tmp_path / "tasks", tmp_path / "run"
     rec = synthetic["one"]
@@ -105,3 +135,38 @@ def load_task_model():
 
     cfg = load_config(None)
     return TaskModel.from_config(cfg.skills, cfg.calibration.T_base_camera)
+
+
+def test_three_process_motion_calls_equal_one_motion_learn(library_teaching, tmp_path, figures,
+                                                          capsys):
+    runs, root = library_teaching
+    taught = json.loads((root / "motions.json").read_text())
+    batch = tmp_path / "batch.json"
+    assert main(["motion", "learn", "pickpath", *(str(runs[s]) for s in LIBRARY_TAUGHT),
+                 "--out", str(batch)]) == 0
+    capsys.readouterr()
+    a = from_dict(taught, "taught")["pickpath"]
+    b = from_dict(json.loads(batch.read_text()), "batch")["pickpath"]
+    assert a.count == b.count == 3
+    rel = float(np.max(np.abs(a.weights - b.weights)) / np.max(np.abs(b.weights)))
+    figures.record("3 process --motion calls vs motion learn of 3 runs, weights rel", rel, "",
+                   "<= 1e-9")
+    assert rel <= 1e-9
+
+
+def test_motion_without_a_track_is_one_line(tmp_path, capsys):
+    images = tmp_path / "blank"
+    (images / "rgb").mkdir(parents=True)
+    for i in range(5):  # no hand in any frame: an empty track
+        cv2.imwrite(str(images / "rgb" / f"{i:03d}.png"), np.zeros((120, 160, 3), np.uint8))
+    root = tmp_path / "tasks"
+    assert main(["process", "--source", f"images:{images}", "--fps", "10", "--voice", "none",
+                 "--out", str(tmp_path / "run"), "--motion", "wave", "--task-root",
+                 str(root)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("lfd-daemon: error: ") \
+        and "0 valid samples" in err, err
+    assert not (root / "motions.json").exists()
+    assert main(["process", "--source", f"images:{images}", "--fps", "10", "--voice", "none",
+                 "--out", str(tmp_path / "run"), "--motion", "no/name"]) == 2
+    assert "motion name" in capsys.readouterr().err
