@@ -38,7 +38,8 @@ def open_library(cfg: Config, name: str, root: Path | None) -> TaskLibrary:
 
 class LibraryFeed:
     """`source_spec`: the recording the session reads (or writes), so that export finds the
-    colour frames by their indices; None for a live camera that nothing records."""
+    colour frames by their indices; None for a live camera that nothing records. A cycle
+    whose frames are not consecutive (the daemon dropped some) is kept without its source."""
 
     def __init__(self, lib: TaskLibrary, session: str, T_base_cam: np.ndarray,
                  source_spec: str | None = None) -> None:
@@ -67,8 +68,10 @@ class LibraryFeed:
             self._states.popleft()
         if not states:
             return [Notice(NoticeKind.LIBRARY_SKIPPED, seg.t_end, "cycle without hand states")]
-        source = None if self.source_spec is None else Source(
-            self.source_spec, lo, seg.t_end, states[0].index, states[-1].index)
+        first, last = states[0].index, states[-1].index
+        # a live run that dropped frames has no row per source frame: export cannot pair them
+        source = None if self.source_spec is None or last - first + 1 != len(states) else \
+            Source(self.source_spec, lo, seg.t_end, first, last)
         cycle, notices = cycle_of_segments(self.session, segments,
                                            frames_of_states(states, self.T), self.T,
                                            self.lib.task(), source)

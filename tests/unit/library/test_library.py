@@ -318,3 +318,32 @@ def test_tasks_cli_defaults_to_the_data_dir(tmp_path, monkeypatch, capsys):
     assert main(["tasks", "list"]) == 0
     assert capsys.readouterr().out.startswith("pick: 1 demonstrations (0 held back); reach 1")
     assert main(["tasks"]) == 2 and "required: VERB" in capsys.readouterr().err
+
+
+def test_the_feed_with_dropped_frames_and_nothing_to_undo(tmp_path):
+    """A live run that dropped frames: the cycle is kept without its source (its rows are not
+    one per source frame) and reads back; an undo with nothing to undo is a notice."""
+    from lfd_daemon.library.feed import LibraryFeed
+    from lfd_daemon.messages import HandState
+
+    T = np.eye(4)
+    with TaskLibrary.open(tmp_path, "pick", create=TaskModel(PARAMS, T)) as lib:
+        feed = LibraryFeed(lib, "live", T, "rec.db3")
+        assert feed.undo(0.0).kind == "library_skipped"
+        w, t, segs = cycle(0), 0.0, []
+        for label in ("reach", "grasp", "move", "position", "release"):
+            if label in ("grasp", "release"):
+                segs.append(Segment(label, t, t, 0))
+                continue
+            d = w.segments[label]
+            segs.append(Segment(label, t, t + d.duration_s, 0, t + d.t_s, d.pos, d.vel))
+            t += d.duration_s
+        dt = 1 / 15
+        for i in range(int(t / dt) + 3):
+            if i % 4 != 1:  # every fourth frame dropped
+                feed.on_state(HandState(i, i * dt, True, np.array([0.4, 0.0, 0.2]),
+                                        np.zeros(3), np.zeros((21, 3)), False))
+        kinds = [n.kind for s in segs for n in feed.on_segment(s)]
+        assert kinds == ["library_absorbed"]
+        assert lib.entries[0].cycle.source is None
+    assert TaskLibrary.read(tmp_path, "pick").entries[0].cycle.source is None
