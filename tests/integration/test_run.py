@@ -266,6 +266,8 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
     (["--source", str(DEMO), "--max-depth", "-1"], "max-depth"),
     (["--source", str(DEMO), "--robot", "a/b"], "robot name"),
     (["--source", str(DEMO), "--mode", "dance"], "invalid choice"),
+    (["--source", str(DEMO), "--mode", "teleop", "--task", "pick"], "needs --mode learn"),
+    (["--source", str(DEMO), "--motion", "a/b"], "motion name"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys, argv, fragment):
     monkeypatch.setenv("LFD_RUNS_DIR", str(tmp_path / "runs"))
