@@ -8,9 +8,12 @@ once. States are kept only since the last release (a reach starts there at the e
 from __future__ import annotations
 
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
+from lfd_daemon.config import Config, expand
+from lfd_daemon.errors import InputError
 from lfd_daemon.library.library import (
     Entry,
     Source,
@@ -18,12 +21,25 @@ from lfd_daemon.library.library import (
     cycle_of_segments,
     frames_of_states,
 )
+from lfd_daemon.library.quality import GateBounds
 from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment
+from lfd_daemon.skills import TaskModel
+
+UNDO = "undo"  # the keyword event (voice.keywords) that drops the cycle just taught
+
+
+def open_library(cfg: Config, name: str, root: Path | None) -> TaskLibrary:
+    """Task `name`'s library under `root` (default <paths.data_dir>/tasks) for a session to
+    teach, created with the configured DMP constants and calibration when it is new."""
+    root = expand(cfg.paths.data_dir) / "tasks" if root is None else root
+    create = TaskModel.from_config(cfg.skills, np.asarray(cfg.calibration.T_base_camera, float))
+    return TaskLibrary.open(root, name, create=create, bounds=GateBounds.from_config(cfg.skills))
 
 
 class LibraryFeed:
     """`source_spec`: the recording the session reads (or writes), so that export finds the
-    colour frames by their indices; None for a live camera that nothing records."""
+    colour frames by their indices; None for a live camera that nothing records. A cycle
+    whose frames are not consecutive (the daemon dropped some) is kept without its source."""
 
     def __init__(self, lib: TaskLibrary, session: str, T_base_cam: np.ndarray,
                  source_spec: str | None = None) -> None:
@@ -52,8 +68,10 @@ class LibraryFeed:
             self._states.popleft()
         if not states:
             return [Notice(NoticeKind.LIBRARY_SKIPPED, seg.t_end, "cycle without hand states")]
-        source = None if self.source_spec is None else Source(
-            self.source_spec, lo, seg.t_end, states[0].index, states[-1].index)
+        first, last = states[0].index, states[-1].index
+        # a live run that dropped frames has no row per source frame: export cannot pair them
+        source = None if self.source_spec is None or last - first + 1 != len(states) else \
+            Source(self.source_spec, lo, seg.t_end, first, last)
         cycle, notices = cycle_of_segments(self.session, segments,
                                            frames_of_states(states, self.T), self.T,
                                            self.lib.task(), source)
@@ -65,8 +83,12 @@ class LibraryFeed:
         return [*notices, _notice(entry, seg.t_end, self.lib.name)]
 
     def undo(self, t: float) -> Notice:
-        """The spoken "undo": drop the demonstration added last, and save."""
-        entry = self.lib.undo()
+        """The spoken "undo": drop the demonstration added last, and save (an empty library
+        is a notice: a word heard by mistake must not end the session)."""
+        try:
+            entry = self.lib.undo()
+        except InputError as e:
+            return Notice(NoticeKind.LIBRARY_SKIPPED, t, f"undo: {e}")
         self.lib.save()
         return Notice(NoticeKind.LIBRARY_UNDONE, t,
                       f"{self.lib.name}: removed demonstration {entry.id}")
