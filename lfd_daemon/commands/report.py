@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from lfd_daemon.errors import InputError
+from lfd_daemon.session.runfiles import TRAJECTORY_COLUMNS, TRAJECTORY_HEADER
 
-TRAJECTORY_HEADER = ["t", "x", "y", "z", "vx", "vy", "vz", "valid"]
 SEGMENT_COLORS = {"reach": "tab:blue", "move": "tab:green", "position": "tab:orange"}
 EVENT_COLORS = {"grasp": "tab:red", "release": "tab:purple"}
 GOAL_OFFSETS_M = ((0.0, 0.0, 0.0), (0.05, 0.05, 0.0), (-0.05, 0.08, 0.0), (0.05, -0.05, 0.05))
@@ -36,16 +36,16 @@ def _read_trajectory(path: Path) -> Any:
     with open(path) as f:
         header = f.readline().strip().split(",")
         has_rows = bool(f.readline().strip())
-    if header != TRAJECTORY_HEADER:
-        raise InputError(f"{path}: header {','.join(header)!r}, expected t,x,y,z,vx,vy,vz,valid")
+    if header != TRAJECTORY_HEADER.split(","):
+        raise InputError(f"{path}: header {','.join(header)!r}, expected {TRAJECTORY_HEADER}")
     if not has_rows:
         raise InputError(f"{path}: no rows")
     try:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
     except ValueError as e:
         raise InputError(f"{path}: {e}") from None
-    if data.shape[1] != len(TRAJECTORY_HEADER):
-        raise InputError(f"{path}: expected rows of {len(TRAJECTORY_HEADER)} numbers")
+    if data.shape[1] != TRAJECTORY_COLUMNS:
+        raise InputError(f"{path}: expected rows of {TRAJECTORY_COLUMNS} numbers")
     return data
 
 

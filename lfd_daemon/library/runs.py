@@ -16,7 +16,7 @@ import numpy as np
 
 from lfd_daemon.errors import InputError
 from lfd_daemon.library.library import Cycle, Frames, Source, frames_in_base
-from lfd_daemon.session.runfiles import TRAJECTORY_HEADER
+from lfd_daemon.session.runfiles import TRAJECTORY_COLUMNS, TRAJECTORY_HEADER
 from lfd_daemon.skills import TaskModel, load_task
 
 
@@ -89,8 +89,9 @@ def _trajectory(path: Path, T_base_cam: np.ndarray) -> Frames:
         raise InputError(f"run file missing: {path}") from None
     except (OSError, ValueError) as e:
         raise InputError(f"cannot read {path}: {e}") from None
-    if header != TRAJECTORY_HEADER or data.shape[1] != 8 or len(data) == 0:
-        raise InputError(f"{path}: expected a header {TRAJECTORY_HEADER} and rows of 8 numbers")
+    if header != TRAJECTORY_HEADER or data.shape[1] != TRAJECTORY_COLUMNS or len(data) == 0:
+        raise InputError(f"{path}: expected a header {TRAJECTORY_HEADER} and rows of "
+                         f"{TRAJECTORY_COLUMNS} numbers")
     return frames_in_base(data[:, 0], data[:, 1:4], data[:, 4:7], data[:, 7] == 1, T_base_cam)
 
 

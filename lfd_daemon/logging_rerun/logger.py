@@ -34,7 +34,14 @@ from lfd_daemon.messages import (
     Target,
     VoiceEvent,
 )
-from lfd_daemon.perception.landmarks import CONNECTIONS, INDEX_TIP, NAMES
+from lfd_daemon.perception.landmarks import (
+    CONNECTIONS,
+    INDEX_MCP,
+    INDEX_TIP,
+    MIDDLE_MCP,
+    NAMES,
+    WRIST,
+)
 from lfd_daemon.skills.rerun_log import log_rollout
 
 FRAME_INDEX_MAX = 20_000  # frames `at` can place an event on (11 min at 30 fps), then halved
@@ -48,6 +55,8 @@ _SEGMENT_COLORS = {
 _KEYPOINTS = np.arange(21)
 _RADII_2D = np.where(_KEYPOINTS == INDEX_TIP, -5.0, -2.0)
 _LOST_COLOR = (230, 40, 40)
+_PALM = np.array([WRIST, INDEX_MCP, MIDDLE_MCP, 13, 17])  # wrist and the four knuckles
+_TRIAD_M = 0.05
 FLUSH_TICK_S = 0.25  # the SDK batcher's period (RERUN_FLUSH_TICK_SECS): the live viewer's lag
 _FPS_FRAMES = 30  # the status panel's frame rate is over the last this many frames
 
@@ -129,9 +138,24 @@ class RunLogger:
             self.rec.set_time("time", duration=t)
 
     def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
-                  raw_tip: np.ndarray) -> None:
+                  raw_tip: np.ndarray, hand_quat_wxyz: np.ndarray | None = None) -> None:
         with self._lock:
             self._log_frame(frame, obs, state, raw_tip)
+            self._log_hand_frame(obs, hand_quat_wxyz)
+
+    def _log_hand_frame(self, obs: HandObservation, q: np.ndarray | None) -> None:
+        """The filtered hand frame as a triad (x red, y green, z blue) on the palm's centre
+        (wrist and knuckles); cleared while the orientation or the palm is not known. The
+        quaternion goes as plain floats: `rr.Quaternion` fails on numpy 1.26 (`copy=`)."""
+        palm = obs.xyz[_PALM]
+        palm = palm[np.isfinite(palm).all(axis=1)] if obs.detected else palm[:0]
+        if q is None or not np.isfinite(q).all() or not len(palm):
+            self.rec.log(paths.HAND_FRAME, rr.Clear(recursive=False))
+            return
+        centre = palm.mean(axis=0)
+        self.rec.log(paths.HAND_FRAME, rr.Transform3D(
+            translation=centre, quaternion=[float(q[1]), float(q[2]), float(q[3]), float(q[0])]),
+            rr.Arrows3D(vectors=_TRIAD_M * np.eye(3), colors=np.eye(3) * 255))
 
     def _log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
                    raw_tip: np.ndarray) -> None:

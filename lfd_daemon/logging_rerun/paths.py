@@ -11,6 +11,7 @@ HAND = "world/camera/hand"
 LANDMARKS3D = "world/camera/hand/landmarks3d"
 TIP_RAW = "world/camera/hand/tip/raw"
 TIP_FILTERED = "world/camera/hand/tip/filtered"
+HAND_FRAME = "world/camera/hand/frame"  # the filtered hand orientation, a triad on the palm
 HAND_SPEED = "hand/speed"
 HAND_LOST = "hand/lost"  # a marker per frame without a hand
 VOICE_WORDS = "voice/words"

@@ -1,10 +1,11 @@
 """One run of the pipeline, the same for `process` and `run`: the synchronous core both drive.
 
 Per frame (`on_frame`): MediaPipe's hands (found by the shell, the expensive threaded part)
-→ depth, Kalman, tracked point → Rerun and the run files → the keyword events whose word
-has ended by this frame's time (as it would have been heard live) → segmenter and skills →
-a teleop target. Keyword events (`on_voice`) wait in the session until the frames catch up,
-so a file spotted faster than real time and a transcript read at once give the same run.
+→ depth, Kalman, tracked point, hand orientation → Rerun and the run files → the keyword
+events whose word has ended by this frame's time (as it would have been heard live) →
+segmenter and skills → a teleop target. Keyword events (`on_voice`) wait in the session
+until the frames catch up, so a file spotted faster than real time and a transcript read at
+once give the same run.
 `finish` flushes everything and returns the `Summary`.
 
 No threads, devices or sockets here: the shell hands in the logger and the publisher.
@@ -34,6 +35,7 @@ from lfd_daemon.contracts import (
 )
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
+from lfd_daemon.filtering.rotation import HandOrientation
 from lfd_daemon.messages import Frame, HandObservation, HandState, RobotState, Target, VoiceEvent
 from lfd_daemon.perception.observe import RawHand
 from lfd_daemon.segmentation.records import segment_record
@@ -54,7 +56,7 @@ from lfd_daemon.teleop import Gripper, TeleopMapper
 log = logging.getLogger(__name__)
 
 MODES = ("teleop", "learn", "both")
-FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray], None]
+FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray, np.ndarray], None]
 
 
 class Session:
@@ -81,6 +83,7 @@ class Session:
         self.T = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
         self.latency = Latencies()
         self.track = HandTrack(cfg, hand_template)
+        self.orientation = HandOrientation(cfg.orientation)
         self.mapper = TeleopMapper(self.T, np.asarray(cfg.robot.gripper_down_quat_wxyz, float))
         self.gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
         self.width = math.nan  # unchanged until the first keyword
@@ -109,10 +112,11 @@ class Session:
         t0 = time.monotonic()
         obs, state = self.track.step(frame.index, frame.t, hands, frame.depth,
                                      frame.intrinsics)
+        rot = self.orientation.step(frame.t, obs.xyz if obs.detected else None, obs.handedness)
         t1 = time.monotonic()
-        self._log_frame(frame, obs, state, self.track.point(obs.xyz))
-        self._traj.write(state)
-        self._landmarks.add(obs)
+        self._log_frame(frame, obs, state, self.track.point(obs.xyz), rot.quat_wxyz)
+        self._traj.write(state, rot)
+        self._landmarks.add(obs, self.orientation.measured)
         t2 = time.monotonic()
         self._release(frame.t)
         if self.learner is not None:

@@ -19,9 +19,11 @@ import numpy as np
 
 from lfd_daemon.contracts import to_json
 from lfd_daemon.files import atomic_write
+from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import DEPTH_SOURCES, HandObservation, HandState, VoiceEvent
 
-TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,valid"
+TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,valid,qw,qx,qy,qz,wx,wy,wz"
+TRAJECTORY_COLUMNS = len(TRAJECTORY_HEADER.split(","))
 RUN_FILES = ("trajectory.csv", "voice.jsonl", "segments.json", "skills.json", "landmarks.npz",
              "summary.json")
 
@@ -35,23 +37,27 @@ LANDMARK_FIELDS: dict[str, tuple[np.dtype, tuple[int, ...]]] = {
     "score": (np.dtype(np.float64), ()),
     "handedness": (np.dtype(np.int8), ()),
     "depth_source": (np.dtype("U16"), ()),
+    "hand_quat_raw": (np.dtype(np.float64), (4,)),  # the unfiltered hand frame → C (wxyz)
 }
 _COPY_CHUNK = 1 << 20
 
 
 class TrajectoryWriter:
-    """One row per colour frame, flushed as it goes so a live session loses nothing."""
+    """One row per colour frame, flushed as it goes so a live session loses nothing: the
+    tracked point, then the filtered hand orientation (NaN while it has no track: it starts,
+    coasts and ends on its own, apart from the point's `valid`)."""
 
     def __init__(self, path: Path) -> None:
         self._f = open(path, "w", buffering=1)  # noqa: SIM115 (lives with the writer)
         self._f.write(TRAJECTORY_HEADER + "\n")
 
-    def write(self, s: HandState) -> None:
+    def write(self, s: HandState, rot: RotationOutput) -> None:
+        turn = ",".join(map(repr, (*map(float, rot.quat_wxyz), *map(float, rot.angvel_radps))))
         if s.valid:
             row = (float(s.t), *map(float, s.pos), *map(float, s.vel))  # repr: full precision
-            self._f.write(",".join(map(repr, row)) + ",1\n")
+            self._f.write(",".join(map(repr, row)) + f",1,{turn}\n")
         else:
-            self._f.write(f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0\n")
+            self._f.write(f"{float(s.t)!r},nan,nan,nan,nan,nan,nan,0,{turn}\n")
 
     def close(self) -> None:
         self._f.close()
@@ -88,10 +94,10 @@ class SpooledLandmarks:
         self._files: dict[str, BinaryIO] = {k: open(spool_dir / k, "wb")  # noqa: SIM115
                                             for k in LANDMARK_FIELDS}
 
-    def add(self, o: HandObservation) -> None:
+    def add(self, o: HandObservation, quat_raw_wxyz: np.ndarray) -> None:
         row = {"t": o.t, "px": o.px, "xyz": o.xyz, "world": o.world, "detected": o.detected,
                "score": o.score if o.detected else np.nan, "handedness": o.handedness,
-               "depth_source": o.depth_source}
+               "depth_source": o.depth_source, "hand_quat_raw": quat_raw_wxyz}
         for key, (dtype, shape) in LANDMARK_FIELDS.items():
             a = np.asarray(row[key], dtype=dtype)
             if a.shape != shape:
@@ -122,9 +128,9 @@ class SpooledLandmarks:
 
 
 def read_trajectory(path: Path) -> np.ndarray:
-    """trajectory.csv → (N, 8) array (t, x, y, z, vx, vy, vz, valid); (0, 8) for no frame."""
+    """trajectory.csv → (N, 15) array in `TRAJECTORY_HEADER`'s columns; (0, 15) for no frame."""
     with open(path) as f:
         lines = f.read().splitlines()[1:]
     if not lines:
-        return np.empty((0, 8))
+        return np.empty((0, TRAJECTORY_COLUMNS))
     return np.loadtxt(lines, delimiter=",", ndmin=2)

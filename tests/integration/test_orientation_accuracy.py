@@ -4,7 +4,8 @@ shown", first item).
 Every open-hand photo, its own seed and distance, made by `lfd-daemon synth --turn` (the hand
 rolls up to ±60° in the image plane and tilts up to ±25° out of it, in perspective) and run
 through `lfd-daemon process`; the hand frame and the rotation filter then run offline on the
-landmarks it wrote (landmarks.npz, `xyz` in C), as the session core will run them per frame.
+landmarks it wrote (landmarks.npz, `xyz` in C), and must agree with what the session core
+ran per frame and wrote (trajectory.csv, landmarks.npz, the triad in run.rrd).
 Errors are split about the camera's optical axis: in-plane (the twist about z of
 q_est ⊗ q_true⁻¹) and out-of-plane (the swing that remains). Nothing here was tuned on these
 recordings: the filter's constants are physical (config.py), the palm template comes from
@@ -23,8 +24,10 @@ from lfd_daemon.cli import main
 from lfd_daemon.config import OrientationConfig
 from lfd_daemon.filtering.rotation import HandOrientation
 from lfd_daemon.perception.orientation import hand_frames, is_right_hand
-from lfd_daemon.session.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
 from lfd_daemon.synth.truth import load_truth
+
+from .rrd_read import values
 
 CASES = (  # (photo, seed, distance m)
     ("11k_f_dorsal_open.jpg", 21, 0.6),
@@ -130,3 +133,28 @@ def test_tip_position_on_turning_hands(turning, figures):
         figures.record(f"{name} tip median", np.median(e), "mm", "<= 10")
         figures.record(f"{name} tip p95", np.percentile(e, 95), "mm", "<= 25")
         assert np.median(e) <= 10 and np.percentile(e, 95) <= 25, name
+
+
+def test_session_wrote_the_orientation_the_offline_stage_computes(turning, figures):
+    """trajectory.csv's qw..wz and landmarks.npz's raw hand frame are, frame for frame, the
+    stage run offline on the landmarks; the Rerun triad follows the filtered frame."""
+    cols = TRAJECTORY_HEADER.split(",")
+    iq, iw = cols.index("qw"), cols.index("wx")
+    for name, _, lm, filtered, raw, run in turning:
+        traj = read_trajectory(Path(run) / "trajectory.csv")
+        q = np.array([o.quat_wxyz for o in filtered])
+        w = np.array([o.angvel_radps for o in filtered])
+        np.testing.assert_array_equal(traj[:, iq:iq + 4], q, err_msg=name)
+        np.testing.assert_array_equal(traj[:, iw:iw + 3], w, err_msg=name)
+        np.testing.assert_array_equal(lm["hand_quat_raw"], raw, err_msg=name)
+        valid = np.isfinite(q).all(axis=1)
+        figures.record(f"{name} orientation rows", 100 * valid.mean(), "%")
+        assert valid.mean() > 0.9 and np.isnan(q[~valid]).all(), name
+        palm = np.isfinite(lm["xyz"][:, [0, 5, 9, 13, 17]]).all(axis=2).any(axis=1)
+        drawn = valid & lm["detected"] & palm  # a triad needs the palm in view
+        t, quats = values(Path(run) / "run.rrd", "/world/camera/hand/frame", "RotationQuat")
+        shown = np.array([len(v) == 4 for v in quats])  # the rest are clears (empty)
+        np.testing.assert_allclose(t[shown], lm["t"][drawn], atol=1e-6, err_msg=name)
+        assert shown.sum() < len(t) or drawn.all(), name
+        got = np.array([v for v in quats if len(v) == 4])[:, [3, 0, 1, 2]]  # xyzw → wxyz
+        np.testing.assert_allclose(np.abs(np.sum(got * q[drawn], axis=1)), 1.0, atol=1e-5)

@@ -13,9 +13,10 @@ import pytest
 
 from lfd_daemon.cli import main
 from lfd_daemon.files import atomic_write_json
+from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, Segment
 from lfd_daemon.segmentation.records import segment_record
-from lfd_daemon.session.runfiles import TrajectoryWriter
+from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, TrajectoryWriter
 from lfd_daemon.skills import learn_task, save_task
 
 T_BASE_CAM = np.array(
@@ -54,7 +55,8 @@ def run_dir(tmp_path_factory) -> Path:
     writer = TrajectoryWriter(out / "trajectory.csv")
     for i, ti in enumerate(t):
         writer.write(HandState(i, float(ti), not lost[i], pos_c[i], vel_c[i],
-                               np.tile(pos_c[i], (21, 1)), False))
+                               np.tile(pos_c[i], (21, 1)), False),
+                     RotationOutput(np.array([1.0, 0, 0, 0]), np.zeros(3), True, False, True))
     writer.close()
 
     def cut(label: str, t0: float, t1: float) -> Segment:
@@ -108,9 +110,10 @@ def _one_line_error(capsys, argv, fragment):
 @pytest.mark.parametrize(("name", "content", "fragment"), [
     ("trajectory.csv", None, "run file missing"),
     ("trajectory.csv", "t,x,y\n0,1,2\n", "header"),
-    ("trajectory.csv", "t,x,y,z,vx,vy,vz,valid\n", "no rows"),
-    ("trajectory.csv", "t,x,y,z,vx,vy,vz,valid\n0,1,2\n", "expected rows of 8"),
-    ("trajectory.csv", "t,x,y,z,vx,vy,vz,valid\n0,1,2,x,4,5,6,1\n", "trajectory.csv"),
+    ("trajectory.csv", "t,x,y,z,vx,vy,vz,valid\n0,1,2,3,4,5,6,1\n", "header"),  # before 6-DoF
+    ("trajectory.csv", f"{TRAJECTORY_HEADER}\n", "no rows"),
+    ("trajectory.csv", f"{TRAJECTORY_HEADER}\n0,1,2\n", "expected rows of 15"),
+    ("trajectory.csv", f"{TRAJECTORY_HEADER}\n0,1,2,x,4,5,6,1,1,0,0,0,0,0,0\n", "trajectory.csv"),
     ("segments.json", None, "run file missing"),
     ("segments.json", "[{", "segments.json"),
     ("segments.json", '[{"label": "move", "t_start": "soon", "t_end": 2}]', "expected a list"),

@@ -240,16 +240,17 @@ def _observations(n: int) -> Iterator[HandObservation]:
 @pytest.mark.parametrize("n", [0, 1, 250])
 def test_spooled_landmarks_hold_every_frame(tmp_path, n):
     obs = list(_observations(n))
+    quats = np.random.default_rng(n).normal(size=(n, 4))
     spool = SpooledLandmarks(tmp_path / ".spool")
-    for o in obs:
-        spool.add(o)
+    for o, q in zip(obs, quats, strict=True):
+        spool.add(o, q)
     spool.save(tmp_path / "b.npz")
     assert not (tmp_path / ".spool").exists()
     want = {"t": [o.t for o in obs], "px": [o.px for o in obs], "xyz": [o.xyz for o in obs],
             "world": [o.world for o in obs], "detected": [o.detected for o in obs],
             "score": [o.score if o.detected else np.nan for o in obs],
             "handedness": [o.handedness for o in obs],
-            "depth_source": [o.depth_source for o in obs]}
+            "depth_source": [o.depth_source for o in obs], "hand_quat_raw": quats}
     b = np.load(tmp_path / "b.npz")
     assert sorted(b.files) == sorted(LANDMARK_FIELDS)
     for key, (dtype, shape) in LANDMARK_FIELDS.items():
