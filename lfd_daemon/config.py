@@ -114,6 +114,16 @@ class OrientationConfig:
 
 
 @dataclass(frozen=True)
+class TeleopConfig:
+    """How the hand's orientation turns the gripper (teleop.OrientationClutch)."""
+
+    # full: every relative turn; yaw: only about the base's z (pick-and-place); off: none
+    orientation: Literal["full", "yaw", "off"] = "yaw"
+    # deg, the gripper's approach axis at most this far from straight down (beyond: clamped)
+    max_tilt_deg: float = within(30.0, 0, 90)
+
+
+@dataclass(frozen=True)
 class SegmentationConfig:
     smooth_accel_std: float = above(1.5, 0, 1000)  # m/s², RTS smoother's white-acceleration noise
     # std the smoother gives each filtered position (hand jitter)
@@ -323,6 +333,7 @@ class Config:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     orientation: OrientationConfig = field(default_factory=OrientationConfig)
+    teleop: TeleopConfig = field(default_factory=TeleopConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     rerun: RerunConfig = field(default_factory=RerunConfig)

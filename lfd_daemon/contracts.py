@@ -66,6 +66,7 @@ class TeleopFigures:
     robot_states: int
     robot_last_seq: int | None
     robot_rejected: int | None
+    tilt_clamped: int  # teleop frames whose gripper orientation was clamped to the tilt limit
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
-"""Teleoperation mapping (pure): the filtered hand point in C → a pose target in W.
+"""Teleoperation mapping (pure): the filtered hand point and frame in C → a pose target in W.
 
-No clamping or rate limiting here: the sim owns the workspace clamp, the motion limits and the
-deadman, so the daemon only maps and stops sending when the track is lost.
+Positions are not clamped here: the sim owns the workspace clamp, the motion limits (angular
+too) and the deadman, so the daemon only maps and stops sending when the track is lost. The
+orientation is relative (`OrientationClutch`) and its tilt from vertical is clamped here, where
+the mode that allows tilt is known.
 """
 
 from __future__ import annotations
@@ -11,7 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
+from lfd_daemon.config import TeleopConfig
+from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, Target, TargetKind
+
+Z = np.array([0.0, 0.0, 1.0])
 
 
 def to_base(T_base_camera: np.ndarray, pos_c: np.ndarray, vel_c: np.ndarray
@@ -44,15 +51,69 @@ class TeleopMapper:
     T_base_camera: np.ndarray  # (4, 4)
     quat_wxyz: np.ndarray  # (4,) the gripper-down orientation
 
-    def target(self, state: HandState, seq: int, t_sent: float, gripper_width: float = math.nan
-               ) -> Target | None:
+    def target(self, state: HandState, seq: int, t_sent: float, gripper_width: float = math.nan,
+               quat_wxyz: np.ndarray | None = None) -> Target | None:
+        """`quat_wxyz`: the gripper orientation to command (None: gripper down)."""
         if not state.valid or not (np.isfinite(state.pos).all() and np.isfinite(state.vel).all()):
             return None
         pos, vel = to_base(self.T_base_camera, state.pos, state.vel)
-        return Target(seq, t_sent, TargetKind.POSE, pos, self.quat_wxyz.copy(), vel,
+        q = self.quat_wxyz if quat_wxyz is None else quat_wxyz
+        return Target(seq, t_sent, TargetKind.POSE, pos, np.array(q, float), vel,
                       float(gripper_width))
 
     def hold(self, seq: int, t_sent: float) -> Target:
         """Stay where you are (the end of a teleop session): position and velocity unused."""
         return Target(seq, t_sent, TargetKind.HOLD, np.zeros(3), self.quat_wxyz.copy(),
                       np.zeros(3), math.nan)
+
+
+def limit_tilt(q_wxyz: np.ndarray, q_down_wxyz: np.ndarray, max_tilt_rad: float
+               ) -> tuple[np.ndarray, bool]:
+    """`q` with its approach axis at most `max_tilt_rad` from the gripper-down one (the swing
+    of q ⊗ q_down⁻¹ off the base z scaled back, its yaw kept); True when it was clamped."""
+    e = qt.mul(q_wxyz, qt.conj(q_down_wxyz))
+    twist, swing = qt.swing_twist(e, Z)
+    if swing <= max_tilt_rad:
+        return q_wxyz, False
+    yaw = qt.exp(float(twist) * Z)
+    r = qt.log(qt.mul(e, qt.conj(yaw)))  # e = swing ⊗ yaw
+    return qt.mul(qt.mul(qt.exp(r * (max_tilt_rad / float(swing))), yaw), q_down_wxyz), True
+
+
+class OrientationClutch:
+    """The gripper orientation from the hand's, relative to the moment of arming.
+
+    Arming is the first frame with an orientation track (again after each loss: a lost track
+    declutches): the hand's orientation then means the gripper's last commanded one (gripper
+    down at the start). Afterwards the hand's turn since arming, in W, turns the gripper
+    (`full`), or only its part about the base z (`yaw`), or nothing (`off`); the result's tilt
+    from vertical is clamped (`clamped` counts the frames)."""
+
+    def __init__(self, cfg: TeleopConfig, T_base_camera: np.ndarray, q_down_wxyz: np.ndarray
+                 ) -> None:
+        self.mode = cfg.orientation
+        self.max_tilt_rad = math.radians(cfg.max_tilt_deg)
+        self.q_base_camera = qt.from_matrix(np.asarray(T_base_camera, float)[:3, :3])
+        self.q_down = qt.normalize(np.asarray(q_down_wxyz, float))
+        self.q_cmd = self.q_down
+        self._armed: tuple[np.ndarray, np.ndarray] | None = None  # hand in W, gripper
+        self.clamped = 0
+
+    def step(self, rot: RotationOutput) -> np.ndarray:
+        """The gripper orientation (wxyz, in W) to command with this frame's target."""
+        if not rot.valid:
+            self._armed = None
+            return self.q_cmd
+        hand = qt.mul(self.q_base_camera, rot.quat_wxyz)
+        if self._armed is None:
+            self._armed = (hand, self.q_cmd)
+        if self.mode == "off":
+            return self.q_cmd
+        hand0, grip0 = self._armed
+        turn = qt.mul(hand, qt.conj(hand0))  # in W's axes
+        if self.mode == "yaw":
+            turn = qt.exp(float(qt.swing_twist(turn, Z)[0]) * Z)
+        q, clamped = limit_tilt(qt.mul(turn, grip0), self.q_down, self.max_tilt_rad)
+        self.clamped += clamped
+        self.q_cmd = qt.normalize(q)
+        return self.q_cmd

@@ -51,7 +51,7 @@ from lfd_daemon.session.runfiles import (
 )
 from lfd_daemon.session.track import HandTrack
 from lfd_daemon.skills.store import task_to_dict
-from lfd_daemon.teleop import Gripper, TeleopMapper
+from lfd_daemon.teleop import Gripper, OrientationClutch, TeleopMapper
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +85,7 @@ class Session:
         self.track = HandTrack(cfg, hand_template)
         self.orientation = HandOrientation(cfg.orientation)
         self.mapper = TeleopMapper(self.T, np.asarray(cfg.robot.gripper_down_quat_wxyz, float))
+        self.clutch = OrientationClutch(cfg.teleop, self.T, self.mapper.quat_wxyz)
         self.gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
         self.width = math.nan  # unchanged until the first keyword
         self.seq = 0  # targets sent
@@ -125,7 +126,8 @@ class Session:
         t3 = time.monotonic()
         target = None
         if self.teleop:
-            target = self.mapper.target(state, self.seq + 1, time.monotonic(), self.width)
+            target = self.mapper.target(state, self.seq + 1, time.monotonic(), self.width,
+                                        self.clutch.step(rot))
             if target is None:
                 self.lost_frames += 1
             else:
@@ -189,7 +191,7 @@ class Session:
     def teleop_figures(self, robot: RobotState | None, robot_states: int) -> TeleopFigures:
         return TeleopFigures(self.seq, self.lost_frames, robot_states,
                              None if robot is None else robot.last_seq,
-                             None if robot is None else robot.rejected)
+                             None if robot is None else robot.rejected, self.clutch.clamped)
 
     def health(self, frames_dropped: int, teleop: TeleopFigures | None) -> Health:
         return Health(

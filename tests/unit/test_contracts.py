@@ -29,7 +29,7 @@ from lfd_daemon.messages import Notice, NoticeKind, Target, TargetKind, VoiceEve
 from lfd_daemon.session.runfiles import voice_record
 from lfd_daemon.transport.codec import decode_target, encode_target
 
-TELEOP = TeleopFigures(96, 1, 640, 97, 0)
+TELEOP = TeleopFigures(96, 1, 640, 97, 0, 3)
 SUMMARY = Summary(
     session="/runs/x", source="recordings/synth_demo", mode="both", ended_by=EndedBy.SIGNAL,
     frames=97, frames_read=97, detection_rate=0.98, valid_rate=0.97,

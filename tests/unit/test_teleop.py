@@ -1,4 +1,5 @@
-"""The teleop mapping: C → W with T_base_camera, targets only while tracked, gripper latch."""
+"""The teleop mapping: C → W with T_base_camera, targets only while tracked, gripper latch,
+the relative orientation (clutch, yaw/full/off, tilt limit)."""
 
 from __future__ import annotations
 
@@ -6,9 +7,11 @@ import math
 
 import numpy as np
 
-from lfd_daemon.config import load_config
+from lfd_daemon import quaternion as qt
+from lfd_daemon.config import TeleopConfig, load_config
+from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, TargetKind
-from lfd_daemon.teleop import Gripper, TeleopMapper, to_base
+from lfd_daemon.teleop import Gripper, OrientationClutch, TeleopMapper, to_base
 from lfd_daemon.transport.codec import decode_target, encode_target
 
 T = np.asarray(load_config(None).calibration.T_base_camera, dtype=float)
@@ -64,3 +67,67 @@ def test_gripper_width_unchanged_until_a_keyword():
     assert g.after("something", w) == 0.0
     w = g.after("release", w)
     assert w == 0.08
+
+
+Q_BC = qt.from_matrix(T[:3, :3])
+Z = np.array([0.0, 0.0, 1.0])
+HAND0_C = qt.normalize(np.array([0.9, 0.1, -0.3, 0.2]))  # some hand frame → C
+
+
+def _rot(turn_w: np.ndarray | None) -> RotationOutput:
+    """The filter's output for the hand turned by `turn_w` (in W's axes) since HAND0_C."""
+    if turn_w is None:
+        return RotationOutput(np.full(4, np.nan), np.full(3, np.nan), False, False, False)
+    hand_w = qt.mul(turn_w, qt.mul(Q_BC, HAND0_C))
+    return RotationOutput(qt.mul(qt.conj(Q_BC), hand_w), np.zeros(3), True, False, True)
+
+
+def _about(axis, deg) -> np.ndarray:
+    return qt.exp(np.radians(deg) * np.asarray(axis, float))
+
+
+def _yaw_tilt_deg(q) -> tuple[float, float]:
+    twist, swing = qt.swing_twist(qt.mul(q, qt.conj(DOWN)), Z)
+    return float(np.degrees(twist)), float(np.degrees(swing))
+
+
+def test_arming_maps_the_hand_s_orientation_to_the_gripper_s():
+    for mode in ("full", "yaw", "off"):
+        c = OrientationClutch(TeleopConfig(orientation=mode), T, DOWN)
+        assert qt.angle(c.step(_rot(qt.exp(np.zeros(3)))), DOWN) < 1e-9, mode
+
+
+def test_yaw_mode_follows_the_turn_about_base_z_only():
+    c = OrientationClutch(TeleopConfig(orientation="yaw"), T, DOWN)
+    c.step(_rot(_about(Z, 0)))
+    yaw, tilt = _yaw_tilt_deg(c.step(_rot(_about(Z, 40))))
+    assert abs(yaw - 40) < 1e-6 and tilt < 1e-6
+    # a tilt of the hand (about base x) does not tilt the gripper
+    yaw, tilt = _yaw_tilt_deg(c.step(_rot(qt.mul(_about([1, 0, 0], 25), _about(Z, -30)))))
+    assert abs(yaw + 30) < 1e-6 and tilt < 1e-6 and c.clamped == 0
+
+
+def test_full_mode_turns_with_the_hand_and_clamps_the_tilt():
+    c = OrientationClutch(TeleopConfig(orientation="full", max_tilt_deg=30), T, DOWN)
+    c.step(_rot(_about(Z, 0)))
+    turn = qt.mul(_about([1, 0, 0], 20), _about(Z, 15))
+    assert qt.angle(c.step(_rot(turn)), qt.mul(turn, DOWN)) < 1e-9  # within the limit: exact
+    assert c.clamped == 0
+    yaw, tilt = _yaw_tilt_deg(c.step(_rot(qt.mul(_about([0, 1, 0], 70), _about(Z, 15)))))
+    assert abs(tilt - 30) < 1e-6 and abs(yaw - 15) < 1e-6 and c.clamped == 1
+
+
+def test_off_mode_keeps_the_gripper_down():
+    c = OrientationClutch(TeleopConfig(orientation="off"), T, DOWN)
+    for deg in (0, 30, 90):
+        assert qt.angle(c.step(_rot(_about([1, 1, 1], deg))), DOWN) < 1e-9
+
+
+def test_a_lost_track_declutches_and_rearms_at_the_last_command():
+    c = OrientationClutch(TeleopConfig(orientation="yaw"), T, DOWN)
+    c.step(_rot(_about(Z, 0)))
+    held = c.step(_rot(_about(Z, 50)))
+    assert qt.angle(c.step(_rot(None)), held) < 1e-12  # no track: hold the last command
+    assert qt.angle(c.step(_rot(_about(Z, -20))), held) < 1e-9  # re-armed: no jump
+    yaw, _ = _yaw_tilt_deg(c.step(_rot(_about(Z, 0))))
+    assert abs(yaw - 70) < 1e-6  # 50° then 20° more since re-arming
