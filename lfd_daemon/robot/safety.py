@@ -286,13 +286,15 @@ def quat_exp(r: np.ndarray) -> np.ndarray:
 
 
 class OrientationShaper:
-    """The orientation reference: turns towards the target at ≤ ω_max, slowing within τ."""
+    """The orientation reference: turns towards the target at ≤ ω_max, its angular velocity
+    changing at ≤ α_max, slowing within τ (and in time to stop at α_max)."""
 
     TAU_S = 0.1
 
     def __init__(self, cfg: RobotConfig, dt: float) -> None:
         self.dt = dt
         self.w_max = cfg.max_angular_speed_radps
+        self.dw_max = cfg.max_angular_accel_radps2 * dt
         self.q = np.array([1.0, 0.0, 0.0, 0.0])
         self.q_goal = self.q.copy()
         self.w = np.zeros(3)
@@ -320,7 +322,10 @@ class OrientationShaper:
             self.w[:] = 0.0
             self.at_goal = True
             return
-        speed = min(self.w_max, angle / self.TAU_S)
-        self.w[:] = r * (speed / angle)
+        speed = min(self.w_max, angle / self.TAU_S,
+                    math.sqrt(2.0 * self.dw_max / self.dt * angle))
+        dw = r * (speed / angle) - self.w
+        n = math.sqrt(float(dw @ dw))
+        self.w += dw if n <= self.dw_max else dw * (self.dw_max / n)
         q = quat_mul(quat_exp(self.w * self.dt), self.q)
         self.q[:] = q / math.sqrt(float(q @ q))

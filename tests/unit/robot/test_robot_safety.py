@@ -234,20 +234,27 @@ def test_hermite_segment_meets_its_ends_and_continues_linearly() -> None:
     np.testing.assert_allclose(later[2], 0.0)
 
 
-def test_orientation_turns_at_most_at_the_angular_speed_limit() -> None:
+def test_orientation_turns_at_most_at_the_angular_speed_and_acceleration_limits() -> None:
     o = OrientationShaper(CFG, DT)
     o.reset(DOWN)
     goal = quat_mul(quat_exp(np.array([0.0, 0.0, 1.5])), DOWN)  # 1.5 rad about z
     o.set_goal(goal)
-    angles = []
-    for _ in range(3000):
+    angles, w = [], []
+    for k in range(5000):
         prev = o.q.copy()
         o.step()
         r = quat_error(o.q, prev)
         angles.append(float(np.linalg.norm(r)) / DT)
+        w.append(o.w.copy())
+        if k == 700:  # the goal turns the other way mid-motion
+            goal = quat_mul(quat_exp(np.array([0.3, 0.0, -0.5])), DOWN)
+            o.set_goal(goal)
     assert max(angles) <= CFG.max_angular_speed_radps * (1 + 1e-6)
+    accel = np.linalg.norm(np.diff(np.array(w), axis=0), axis=1) / DT
+    assert accel.max() <= CFG.max_angular_accel_radps2 * (1 + 1e-6)
+    assert accel.max() > 0.5 * CFG.max_angular_accel_radps2  # the limit was reached
     assert np.linalg.norm(quat_error(goal, o.q)) < 1e-6
-    np.testing.assert_allclose(quat_error(goal, DOWN), [0.0, 0.0, 1.5], atol=1e-12)
+    np.testing.assert_allclose(quat_error(goal, DOWN), [0.3, 0.0, -0.5], atol=1e-12)
 
 
 def test_a_sequence_jump_beyond_the_bound_is_rejected_and_the_stream_goes_on() -> None:
