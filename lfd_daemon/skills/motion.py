@@ -47,7 +47,7 @@ def track_demo(
     traj: np.ndarray, T_base_cam: np.ndarray, n_samples: int, rules: TrackRules,
     window_s: tuple[float, float] | None = None, what: str = "track",
 ) -> Demo:
-    """A demonstration in W from trajectory.csv rows (N, 8: t, x, y, z, vx, vy, vz, valid).
+    """A demonstration in W from trajectory.csv rows (N, ≥ 8: t, x, y, z, vx, vy, vz, valid, ...).
 
     The longest valid run (gaps up to `max_gap_s` bridged by the smoother) inside `window_s`.
     Raises InputError saying why when nothing learnable is left."""

@@ -28,7 +28,11 @@ from lfd_daemon.config import REPO_ROOT
 from lfd_daemon.contracts import EndedBy, Summary, from_json
 from lfd_daemon.daemon import live
 from lfd_daemon.messages import Frame, Intrinsics
-from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
+from lfd_daemon.session.runfiles import (
+    TRAJECTORY_COLUMNS,
+    TRAJECTORY_HEADER,
+    read_trajectory,
+)
 from lfd_daemon.sources.base import FrameSource
 from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
@@ -283,7 +287,7 @@ def test_a_second_signal_exits_at_once_with_valid_files(tmp_path, figures):
     assert rc == 130 and dt <= 1.0
     assert (out / "trajectory.csv").read_text().splitlines()[0] == TRAJECTORY_HEADER
     traj = read_trajectory(out / "trajectory.csv")
-    assert traj.shape[1] == 8 and traj.shape[0] > 60
+    assert traj.shape[1] == TRAJECTORY_COLUMNS and traj.shape[0] > 60
     skills = json.loads((out / "skills.json").read_text())
     assert skills["skills"]["reach"]["count"] == 1
 
