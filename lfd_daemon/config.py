@@ -114,6 +114,16 @@ class OrientationConfig:
 
 
 @dataclass(frozen=True)
+class TeleopConfig:
+    """How the hand's orientation turns the gripper (teleop.OrientationClutch)."""
+
+    # full: every relative turn; yaw: only about the base's z (pick-and-place); off: none
+    orientation: Literal["full", "yaw", "off"] = "yaw"
+    # deg, the gripper's approach axis at most this far from straight down (beyond: clamped)
+    max_tilt_deg: float = within(30.0, 0, 90)
+
+
+@dataclass(frozen=True)
 class SegmentationConfig:
     smooth_accel_std: float = above(1.5, 0, 1000)  # m/s², RTS smoother's white-acceleration noise
     # std the smoother gives each filtered position (hand jitter)
@@ -198,6 +208,7 @@ class RobotConfig:
     max_accel_mps2: float = above(4.0, 0, 13)
     max_jerk_mps3: float = above(1000.0, 0, 6500)
     max_angular_speed_radps: float = above(1.0, 0, 2.5)
+    max_angular_accel_radps2: float = above(10.0, 0, 25)  # Franka's rotational: 25 rad/s²
     # deadman/hold brake the reference at this × max_accel: the arm lags at the onset
     # (torque-rate limit) and then brakes up to ~9 % harder
     brake_accel_fraction: float = above(0.9, 0, 1)
@@ -326,6 +337,7 @@ class Config:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     kalman: KalmanConfig = field(default_factory=KalmanConfig)
     orientation: OrientationConfig = field(default_factory=OrientationConfig)
+    teleop: TeleopConfig = field(default_factory=TeleopConfig)
     segmentation: SegmentationConfig = field(default_factory=SegmentationConfig)
     calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
     rerun: RerunConfig = field(default_factory=RerunConfig)

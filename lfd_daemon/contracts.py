@@ -79,6 +79,7 @@ class TeleopFigures:
     robot_last_seq: int | None
     robot_rejected: int | None
     robot_link: LinkFigures
+    tilt_clamped: int  # teleop frames whose gripper orientation was clamped to the tilt limit
 
 
 @dataclass(frozen=True)
