@@ -123,9 +123,9 @@ def process(
         events = _voice_events(voice, cfg, src)  # checked before MediaPipe loads
         detector = stack.enter_context(open_detector(cfg.tracking))
         _clear_previous_run(out)  # only once the inputs are known to be good
-        rec = open_recording(out / "run.rrd")
+        rec = open_recording(out / "run.rrd", kind="process")
         stack.callback(rec.flush)
-        logger = RunLogger(rec, cfg.rerun)
+        logger = RunLogger(rec, cfg.rerun, kind="process")
         session = Session(cfg, out, logger, source=source, mode="learn",
                           hand_template=template, truth_path=src.truth_path)
         logger.log_static(session.T)

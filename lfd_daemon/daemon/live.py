@@ -3,9 +3,10 @@
 - Startup is an `AsyncExitStack`: each resource is pushed as it is created, together with the
   shutdown step that ends it, so a failure (or a signal) anywhere unwinds exactly what exists,
   and the normal end unwinds it in order: stop capture, close the Rerun worker, finish the
-  session (last segments, skills.json, landmarks, summary), send a hold, close Zenoh, flush
-  Rerun. Each step runs in a thread of its own under `asyncio.timeout` and is logged when it
-  times out; the next one runs anyway.
+  session (last segments, skills.json, landmarks, summary), send a hold, close Zenoh, close
+  the robot view (teleop: its last batch; it re-raises its thread's error), flush Rerun.
+  Each step runs in a thread of its own under `asyncio.timeout` and is logged when it times
+  out; the next one runs anyway.
 - Running is a `TaskGroup`: frames, health, and a watch that raises the first stage failure.
   Blocking C stages stay off the loop: camera reader and MediaPipe (`workers.Perception`),
   keyword spotting (its own thread), Rerun frame logging with its JPEG encoding
@@ -18,8 +19,11 @@
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
+import dataclasses
 import logging
+import math
 import threading
 import time
 import uuid
@@ -29,15 +33,19 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, TypeVar
 
+import numpy as np
+
 from lfd_daemon import sdnotify
 from lfd_daemon.config import Config, expand
-from lfd_daemon.contracts import EndedBy, Summary, TeleopFigures
+from lfd_daemon.contracts import EndedBy, Health, Summary, TeleopFigures
 from lfd_daemon.daemon.node import DaemonNode
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
 from lfd_daemon.daemon.workers import Detected, End, LatestWorker, LoopSlot, Perception, to_loop
 from lfd_daemon.errors import InputError, StageError
 from lfd_daemon.logging_rerun.logger import RunLogger
-from lfd_daemon.messages import VoiceEvent
+from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, state_sample
+from lfd_daemon.logging_rerun.status import RobotStatus
+from lfd_daemon.messages import RobotState, Target, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
 from lfd_daemon.perception.pose import open_detector
 from lfd_daemon.session import MODES, Session
@@ -52,9 +60,12 @@ R = TypeVar("R")
 
 HEALTH_PERIOD_S = 1.0
 SIM_WAIT_S = 5.0
+STATE_CLOCK_WINDOW_S = 1.0  # the sim's clock against the daemon's: least delay over this
+EARLY_STATES = 500  # robot states kept before the first frame (2 s at 250 Hz)
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
-                  "send hold": 1.0, "close zenoh": 3.0, "flush rerun": 10.0}
+                  "send hold": 1.0, "close zenoh": 3.0, "close robot view": 5.0,
+                  "flush rerun": 10.0}
 
 
 @dataclass(frozen=True)
@@ -107,6 +118,28 @@ def in_thread(fn: Callable[[], R], name: str) -> asyncio.Future[R]:
     return fut
 
 
+class LeastDelay:
+    """The smallest offset (receipt − stamp) over the last `window_s` of stamps: a burst's
+    late deliveries do not count, and a clock that drifts is followed within the window.
+    Amortised O(1) per sample (a monotonic queue)."""
+
+    def __init__(self, window_s: float) -> None:
+        self.window_s = window_s
+        self._q: collections.deque[tuple[float, float]] = collections.deque()
+
+    def add(self, t: float, offset: float) -> None:
+        q = self._q
+        while q and q[-1][1] >= offset:
+            q.pop()
+        q.append((t, offset))
+        while q[0][0] < t - self.window_s:
+            q.popleft()
+
+    @property
+    def value(self) -> float:
+        return self._q[0][1]
+
+
 def run_live(cfg: Config, opts: RunOptions, keys: Keys,
              on_started: Callable[[Path], None] | None = None) -> Summary | None:
     """One live session until the source ends or a signal; its summary (None: a signal came
@@ -126,6 +159,18 @@ class LiveRun:
         self.summary: Summary | None = None
         self._accepting = True  # frames and words still reach the session
         self.perception: Perception | None = None  # once the capture threads run
+        # teleop's view of the arm (`_robot_state`): a state's own time (sim clock) onto the
+        # run clock by two offsets: receipt (monotonic) minus sim time, the least delayed of
+        # the last second (`LeastDelay`), and a frame's receipt minus its run time, the least
+        # delayed yet. Receipt times alone come in bursts (Zenoh's batches) that left gaps
+        # in the drawn motion; sim time alone drifts when the sim runs behind real time.
+        self._state_lock = threading.Lock()
+        self._sim_to_mono = LeastDelay(STATE_CLOCK_WINDOW_S)
+        self._mono_minus_run = math.inf
+        self._early: collections.deque[RobotState] = collections.deque(maxlen=EARLY_STATES)
+        self._target_pos = np.full(3, np.nan)  # the last target sent; NaN while none
+        self._t_target = -math.inf  # monotonic time it was sent
+        self._robot_flags: tuple[bool, bool, bool, bool] | None = None
 
     async def main(self, on_started: Callable[[Path], None] | None) -> Summary | None:
         loop = asyncio.get_running_loop()
@@ -184,16 +229,20 @@ class LiveRun:
         except OSError as e:
             raise InputError(f"cannot create the session directory {out}: "
                              f"{e.strerror}") from None
-        rec = self.rec = open_sinks(out / "run.rrd", opts.sink)
+        rec = self.rec = open_sinks(out / "run.rrd", opts.sink, kind=opts.mode)
         self._push(stack, "flush rerun", rec.flush)
-        node = self.node = DaemonNode(cfg.zenoh, self.keys, teleop=self.teleop)
+        if self.teleop:  # the arm in the world, fed from Zenoh's thread (`_robot_state`)
+            self.view = RobotLog(rec, joint_hz=SESSION_JOINT_HZ).start()
+            self._push(stack, "close robot view", self.view.close)
+        node = self.node = DaemonNode(cfg.zenoh, self.keys, teleop=self.teleop,
+                                      on_state=self._robot_state if self.teleop else None)
         self._push(stack, "close zenoh", node.close)
         if self.teleop:
             waiting = in_thread(lambda: node.wait_for_sim(SIM_WAIT_S), "wait for sim")
             woken = asyncio.ensure_future(self._wake.wait())
             await asyncio.wait([waiting, woken], return_when=asyncio.FIRST_COMPLETED)
             woken.cancel()
-        logger = self.logger = RunLogger(rec, cfg.rerun)
+        logger = self.logger = RunLogger(rec, cfg.rerun, kind=opts.mode)
         self.session = Session(cfg, out, logger, source=opts.source, mode=opts.mode,
                                hand_template=template, truth_path=src.truth_path,
                                publisher=node,
@@ -277,6 +326,7 @@ class LiveRun:
         self._wake.set()
 
     def _frame(self, d: Detected) -> None:
+        self._run_clock(d)
         state, target = self.session.on_frame(d.frame, d.hands, d.detect_s)
         if self.teleop:
             t0 = time.monotonic()
@@ -288,9 +338,59 @@ class LiveRun:
                 robot, _ = link.latest()
             except Exception as e:
                 raise StageError("teleop", e) from e
-            self.logger.log_target(state, target, robot)
+            self._robot_status(d.frame.t, target, robot, t0)
             self.session.latency.add("teleop", time.monotonic() - t0)
         self.session.latency.add("frame_age", time.monotonic() - d.t_recv)
+
+    def _robot_state(self, state: RobotState, t_recv: float) -> None:
+        """Each robot state, on Zenoh's thread, into the robot view (a queue append); until
+        the first frame gives the run clock, the newest are kept for it."""
+        with self._state_lock:
+            self._sim_to_mono.add(state.t, t_recv - state.t)
+            if math.isfinite(self._mono_minus_run):
+                self._draw(state)
+            else:
+                self._early.append(state)
+
+    def _draw(self, state: RobotState) -> None:
+        self.view.add(state_sample(state, self._t_run(state), self._target_pos))
+
+    def _t_run(self, state: RobotState) -> float:
+        return state.t + self._sim_to_mono.value - self._mono_minus_run
+
+    def _run_clock(self, d: Detected) -> None:
+        """The frame's offset to the run clock; on the first frame, the states kept since the
+        run began are drawn."""
+        off = d.t_recv - d.frame.t
+        if not off < self._mono_minus_run:
+            return
+        with self._state_lock:
+            first = not math.isfinite(self._mono_minus_run)
+            self._mono_minus_run = off
+            if first and self.teleop:
+                for state in self._early:
+                    if self._t_run(state) >= d.frame.t:
+                        self._draw(state)
+                self._early.clear()
+
+    def _robot_status(self, t: float, target: Target | None, robot: RobotState | None,
+                      now: float) -> None:
+        """The status panel's robot line, when it changed: armed (the sim answers), following
+        (a target went out with this frame), holding (armed, no target: the sim holds),
+        deadman (no target for longer than the sim's deadman)."""
+        if target is not None:
+            self._target_pos, self._t_target = target.position, now
+        else:
+            self._target_pos = np.full(3, np.nan)
+        armed = robot is not None
+        flags = (armed, armed and target is None, target is not None,
+                 now - self._t_target > self.cfg.robot.deadman_s)
+        if flags != self._robot_flags:
+            self._robot_flags = flags
+            robot_status = self.logger.status.status.robot or RobotStatus()
+            self.logger.status.set(t, robot=dataclasses.replace(
+                robot_status, armed=flags[0], holding=flags[1], following=flags[2],
+                deadman=flags[3]))
 
     async def _health(self) -> None:
         watchdog = sdnotify.Watchdog()  # systemd's WatchdogSec: pinged by the event loop only
@@ -301,8 +401,26 @@ class LiveRun:
                 h = self.session.health(self._drops(), self._teleop_figures())
                 self.node.health(h)
                 self.logger.log_health(self.session.t_frame, h, self.log_worker.dropped)
+                self._rates_status(h)
             except Exception as e:
                 raise StageError("health", e) from e
+
+    def _rates_status(self, h: Health) -> None:
+        """The status panel's rates, once per health period: latency p95 (a frame's age when
+        the session has handled it), drops, and the arm's gripper width and tracking error."""
+        age_ms = self.session.latency.ms.get("frame_age")
+        changes: dict[str, Any] = {
+            "latency_p95_ms": float(np.percentile(age_ms, 95)) if age_ms else None,
+            "drops": h.frames_dropped + self.log_worker.dropped}
+        link = self.node.link
+        robot = None if link is None else link.latest()[0]
+        if robot is not None:
+            err = float(np.linalg.norm(self._target_pos - robot.ee_position))
+            changes["robot"] = dataclasses.replace(
+                self.logger.status.status.robot or RobotStatus(),
+                gripper_width_m=robot.gripper_width,
+                tracking_error_m=err if math.isfinite(err) else None)
+        self.logger.status.set(self.session.t_frame, **changes)
 
     # -- shutdown steps (each in a thread of its own) --------------------------------------
 

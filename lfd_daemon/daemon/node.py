@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
 
 from lfd_daemon.config import ZenohConfig
 from lfd_daemon.contracts import EventKind, Health, to_json
+from lfd_daemon.messages import RobotState
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
@@ -29,7 +31,8 @@ NODE = "daemon"
 class DaemonNode:
     """One peer session; `link` is the robot's link when the mode teleoperates."""
 
-    def __init__(self, zc: ZenohConfig, keys: Keys, *, teleop: bool) -> None:
+    def __init__(self, zc: ZenohConfig, keys: Keys, *, teleop: bool,
+                 on_state: Callable[[RobotState, float], None] | None = None) -> None:
         self.keys = keys
         self.session = open_session(session_config(zc, "node"))
         self._skills: dict[str, bytes] = {}
@@ -38,7 +41,7 @@ class DaemonNode:
         self._token = self.session.liveliness().declare_token(keys.health(NODE))
         self._queryable = self.session.declare_queryable(f"{keys.prefix}/skills/*",
                                                          self._on_skills_query)
-        self.link = RobotLink(self.session, keys) if teleop else None
+        self.link = RobotLink(self.session, keys, on_state) if teleop else None
 
     def wait_for_sim(self, timeout_s: float) -> bool:
         """Whether the sim's liveliness token shows up within `timeout_s` (logged if not)."""

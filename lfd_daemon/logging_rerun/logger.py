@@ -23,19 +23,18 @@ from lfd_daemon.config import RerunConfig
 from lfd_daemon.contracts import Health
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.blueprint import blueprint_for
-from lfd_daemon.logging_rerun.status import SessionStatus, StatusLog
+from lfd_daemon.logging_rerun.status import SessionStatus, StatusLog, skill_statuses
 from lfd_daemon.messages import (
     Frame,
     HandObservation,
     HandState,
     Intrinsics,
-    RobotState,
     Segment,
-    Target,
     VoiceEvent,
 )
 from lfd_daemon.perception.landmarks import CONNECTIONS, INDEX_TIP, NAMES
-from lfd_daemon.skills.rerun_log import log_rollout
+from lfd_daemon.skills import TaskModel
+from lfd_daemon.skills.rerun_log import log_skills
 
 FRAME_INDEX_MAX = 20_000  # frames `at` can place an event on (11 min at 30 fps), then halved
 
@@ -48,6 +47,9 @@ _SEGMENT_COLORS = {
 _KEYPOINTS = np.arange(21)
 _RADII_2D = np.where(_KEYPOINTS == INDEX_TIP, -5.0, -2.0)
 _LOST_COLOR = (230, 40, 40)
+# what a discrete segment opens: grasp the carrying (split into move and position at release),
+# release the next reach
+_OPENS = {"grasp": "move/position", "release": "reach"}
 FLUSH_TICK_S = 0.25  # the SDK batcher's period (RERUN_FLUSH_TICK_SECS): the live viewer's lag
 _FPS_FRAMES = 30  # the status panel's frame rate is over the last this many frames
 
@@ -85,7 +87,9 @@ class RunLogger:
     def __init__(self, rec: rr.RecordingStream, cfg: RerunConfig, kind: str = "process") -> None:
         self.rec = rec
         self.cfg = cfg
-        self.status = StatusLog(rec, SessionStatus(kind))
+        learns = kind in ("process", "learn", "both")  # a session starts reaching
+        self.status = StatusLog(rec, SessionStatus(kind, segment_open="reach" if learns
+                                                   else None))
         self._fps_t: collections.deque[float] = collections.deque(maxlen=_FPS_FRAMES)
         self._t_depth = -np.inf
         self._t_image = -np.inf
@@ -188,28 +192,12 @@ class RunLogger:
             self.status.set(ev.t, last_keyword=ev.word, keyword_source=ev.engine,
                             keyword_t=ev.t)
 
-    def log_rollout(self, name: str, t0: float, t: np.ndarray, pos: np.ndarray,
-                    demo_pos: np.ndarray | None) -> None:
-        """A skill's rollout (times `t`), beside its demonstration, where it started (`t0`)."""
+    def log_skills(self, t: float, task: TaskModel) -> None:
+        """The skills view (every demonstration with its rollout, static) and the status
+        panel's skills with their demonstration counts, as the task stands at run time `t`."""
         with self._lock:
-            self.at(t0)
-            log_rollout(self.rec, name, t, pos, demo_pos)
-
-    def log_target(self, state: HandState, target: Target | None,
-                   robot: RobotState | None) -> None:
-        """Teleop at this frame: the target sent (cleared when none) and the arm's EE."""
-        with self._lock:
-            rec = self.rec
-            rec.set_time("frame", sequence=state.index)
-            rec.set_time("time", duration=state.t)
-            if target is None:
-                rec.log(f"{paths.ROBOT}/target", rr.Clear(recursive=False))
-            else:
-                rec.log(f"{paths.ROBOT}/target", rr.Points3D(
-                    target.position[None], radii=0.01, colors=(255, 200, 0)))
-            if robot is not None:
-                rec.log(f"{paths.ROBOT}/ee", rr.Points3D(robot.ee_position[None], radii=0.01,
-                                                         colors=(0, 200, 255)))
+            log_skills(self.rec, task)
+            self.status.set(t, skills=skill_statuses(task))
 
     def log_health(self, t: float, health: Health, rerun_frames_dropped: int) -> None:
         with self._lock:
@@ -227,7 +215,9 @@ class RunLogger:
     def _log_segment(self, seg: Segment) -> None:
         color = _SEGMENT_COLORS[seg.label]
         path = f"{paths.SEGMENTS}/{seg.label}"
-        self.status.set(seg.t_start if seg.discrete else seg.t_end, last_segment=seg.label)
+        t_emit = seg.t_start if seg.discrete else seg.t_end
+        self.status.set(t_emit, last_segment=seg.label,
+                        segment_open=_OPENS.get(seg.label, self.status.status.segment_open))
         self.at(seg.t_start)
         # a marker at zero speed where the segment starts, for the speed plot
         self.rec.log(path, rr.Scalars(0.0),

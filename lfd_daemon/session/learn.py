@@ -39,6 +39,7 @@ class TaskLearner:
         self.segments: list[Segment] = []
         self.notices: list[Notice] = []
         self._saved = False
+        self._skills_changed = False  # since the skills view was last logged
 
     def on_state(self, state: HandState) -> None:
         self._handle(self.segmenter.on_state(state))
@@ -55,8 +56,13 @@ class TaskLearner:
             self.logger.log_segment(o)
             atomic_write_json(self.out / "segments.json",
                               [segment_record(s) for s in self.segments])
-            for n in self.task.absorb([o], self.T):
+            notices = self.task.absorb([o], self.T)
+            for n in notices:
                 self._notice(n)
+            self._skills_changed |= o.discrete or any(
+                n.kind == NoticeKind.SKILL_UPDATED for n in notices)
+            if o.label == "release":
+                self._log_skills(o.t_end)
             if o.label == "release" and any(s.count for s in self.task.skills.values()):
                 save_task(self.task, self.out / "skills.json")
                 self._saved = True
@@ -67,13 +73,21 @@ class TaskLearner:
         log.log(level, "%s at t=%.3f s: %s", n.kind, n.t, n.message)
 
     def finish(self) -> None:
-        """End of the run: the last segments, the skills file, rollouts logged."""
+        """End of the run: the last segments and the skills file."""
         self._handle(self.segmenter.finish())
         if not self.segments:
             atomic_write_json(self.out / "segments.json", [])
         if self.task.reproduction_rmse() and not self._saved:
             save_task(self.task, self.out / "skills.json")
-        self._log_rollouts()
+        if self.segments:
+            self._log_skills(self.segments[-1].t_end)
+
+    def _log_skills(self, t: float) -> None:
+        """The skills view and counts after each demonstration (its release) and at the end;
+        not per segment: every skill's rollouts are recomputed, ~10 ms on the loop."""
+        if self._skills_changed:
+            self.logger.log_skills(t, self.task)
+            self._skills_changed = False
 
     def segment_counts(self) -> dict[str, int]:
         return dict(Counter(s.label for s in self.segments))
@@ -86,18 +100,3 @@ class TaskLearner:
     def notice_counts(self) -> dict[str, int]:
         return dict(Counter(str(n.kind) for n in self.notices
                             if n.kind != NoticeKind.SKILL_UPDATED))
-
-    def _log_rollouts(self) -> None:
-        """Each skill reproduced at its latest demonstration, beside that demonstration."""
-        for name, skill in self.task.skills.items():
-            if not skill.count:
-                continue
-            r = skill.records[-1]
-            demo = next((d.segments[name] for d in self.task.demos
-                         if d.index == r.demo and name in d.segments), None)
-            gv = r.goal_velocity if skill.variant == "goal_velocity" else None
-            ro = skill.rollout(r.start, r.goal, r.duration_s, r.start_velocity, gv)
-            seg = next((s for s in reversed(self.segments) if s.label == name), None)
-            t0 = seg.t_start if seg is not None else 0.0
-            self.logger.log_rollout(name, t0, ro.t_s + t0, ro.pos,
-                                    None if demo is None else demo.pos)

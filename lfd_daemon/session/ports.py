@@ -8,7 +8,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from lfd_daemon.contracts import EventKind
-from lfd_daemon.messages import Frame, HandObservation, HandState, Segment, Target, VoiceEvent
+from lfd_daemon.messages import Frame, HandObservation, HandState, Segment, VoiceEvent
+from lfd_daemon.skills import TaskModel
 
 
 class Logger(Protocol):
@@ -21,10 +22,7 @@ class Logger(Protocol):
 
     def log_segment(self, seg: Segment) -> None: ...
 
-    def log_rollout(self, name: str, t0: float, t: np.ndarray, pos: np.ndarray,
-                    demo_pos: np.ndarray | None) -> None: ...
-
-    def log_target(self, state: HandState, target: Target | None) -> None: ...
+    def log_skills(self, t: float, task: TaskModel) -> None: ...
 
 
 class Publisher(Protocol):

@@ -24,8 +24,11 @@ from lfd_daemon.transport.keys import Keys
 class RobotLink:
     """Publish targets to `<prefix>/<robot>/target`, follow `/state`, call `/cmd/<verb>`."""
 
-    def __init__(self, session: zenoh.Session, keys: Keys) -> None:
+    def __init__(self, session: zenoh.Session, keys: Keys,
+                 on_state: Callable[[RobotState, float], None] | None = None) -> None:
+        """`on_state(state, t_recv)`: every valid state, on Zenoh's thread (keep it short)."""
         self._session = session
+        self._on_state_cb = on_state
         self.keys = keys
         self._cond = threading.Condition()
         self._state: RobotState | None = None
@@ -99,6 +102,8 @@ class RobotLink:
             self._state, self._t_state = state, t_recv
             self.states += 1
             self._cond.notify_all()
+        if self._on_state_cb is not None:
+            self._on_state_cb(state, t_recv)
 
 
 def node_alive(session: zenoh.Session, keys: Keys, node: str, timeout_s: float = 1.0) -> bool:

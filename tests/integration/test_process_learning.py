@@ -47,7 +47,7 @@ def test_rrd_holds_voice_segments_and_rollouts(rgbd_runs):
     rec = rdf.load_recording(str(rgbd_runs["hrt1_task_1"] / "run.rrd"))
     paths = {c.entity_path for c in rec.schema().component_columns()}
     for p in ["/voice/words", "/segments/grasp", "/segments/release", "/segments/move",
-              "/hand/speed", "/world/skills/reach/rollout", "/world/skills/reach/demo"]:
+              "/hand/speed", "/world/skills/reach/rollouts", "/world/skills/reach/demos"]:
         assert p in paths, (p, sorted(paths))
 
 

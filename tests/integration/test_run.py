@@ -167,7 +167,7 @@ def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
         assert skills[name]["count"] == 1
         assert served[name]["weights"] == skills[name]["weights"]  # the file's JSON, served
     assert {"/world/camera/image/color", "/world/camera/hand/tip/filtered", "/voice/words",
-            "/segments/release", "/world/skills/move/rollout", "/health/frames_dropped"
+            "/segments/release", "/world/skills/move/rollouts", "/health/frames_dropped"
             } <= _entities(out / "run.rrd")
     words = [r["word"] for k, r in got if k == "voice"]
     assert words == ["grasp", "release"]

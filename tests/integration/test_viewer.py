@@ -224,30 +224,67 @@ def test_process_file_has_its_layout_status_and_no_labels(rgbd_runs):
     assert not any(p.startswith("/world/robot") for p in columns(rrd))
 
 
-def test_a_teleop_session_file_has_the_robot_layout(tmp_path):
-    """The `both` layout as the live session opens its file (`open_sinks`), with the robot
-    view fed as a session feeds it; the live wiring itself comes with the session core."""
+def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, figures):
+    """`run --mode both` on the demo recording, driving a real sim process over Zenoh on
+    loopback: the file has the arm (geometry, poses ≥ 30 Hz over the session), the target
+    and tracking error, the status panel, the `both` layout, the skills view, no labels."""
     from lfd_daemon.config import load_config
-    from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
-    from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, RobotSample
+    from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ
+    from lfd_daemon.session.runfiles import read_trajectory
+    from lfd_daemon.transport.sim_process import SimProcess
 
-    rrd = tmp_path / "run.rrd"
-    switch = sys.getswitchinterval()
-    rec = open_sinks(rrd, SinkSpec("save"), kind="both")
-    sys.setswitchinterval(switch)
-    with RobotLog(rec, joint_hz=SESSION_JOINT_HZ) as view:
-        q = np.array(load_config(None).robot.home_q)
-        for i in range(500):  # 2 s of 250 Hz states
-            view.add(RobotSample(i / 250, q + 0.001 * i, 0.08, np.zeros(7),
-                                 np.array([0.3, 0.0, 0.5]), np.array([0.31, 0.0, 0.5])))
-    rec.flush()
+    from .test_run import DEMO, T_TELEOP, Daemon, _config
+
+    ep = free_tcp_endpoint()
+    cfg = _config(tmp_path, ep, T_TELEOP)
+    with SimProcess(listen=ep, config=cfg):
+        d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", "both")
+        out = d.session()
+        rc, err = d.wait()
+    assert rc == 0, err
+    rrd = out / "run.rrd"
+    t_frames = read_trajectory(out / "trajectory.csv")[:, 0]
+    times = assert_robot(rrd, t_frames[-1])
+    t_hand = times["/world/robot/links/hand"]
+    figures.record("run both: hand pose rate", (t_hand.size - 1) / (t_hand[-1] - t_hand[0]),
+                   "Hz", ">= 30")
+    figures.record("run both: first pose after first frame", t_hand[0] - t_frames[0], "s",
+                   "<= 0.1")
+    _, hand = values(rrd, "/world/robot/links/hand", "Translation3D")
+    assert np.ptp(np.array(hand), axis=0).max() > 0.05  # the arm moved with the hand
+    t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
+    assert abs((t.size - 1) / (t[-1] - t[0]) - SESSION_JOINT_HZ) < 2.0
+    t_err, err_m = values(rrd, "/world/robot/tracking_error", "Scalar")
+    assert t_err.size > 100 and np.median(err_m) < 0.05
+    _, target = values(rrd, "/world/robot/target", "Position3D")
+    lo = np.asarray(load_config(cfg).robot.workspace_min_m)
+    hi = np.asarray(load_config(cfg).robot.workspace_max_m)
+    assert target and np.all((np.array(target) >= lo - 1e-6) & (np.array(target) <= hi + 1e-6))
+    # the status document: mode, segments, keywords, skills, the robot, the rates
+    t_status, text = values(rrd, "/status", "Text")
+    doc = "".join(text)
+    assert text[0].startswith("## both") and "**segment open:** reach" in text[0]
+    for part in ("**segment open:** move/position", "**last segment:** release",
+                 "**last keyword:** release", "| reach | 1 |", "| move | 1 |",
+                 "| position | 1 |", "armed **yes**", "following **yes**", "fps",
+                 "latency p95", "drops", "gripper", "tracking error"):
+        assert part in doc, part
+    assert len(text) < 4 * t_frames.size  # on change, not a document every frame
+    figures.record("run both: status documents", len(text), "docs",
+                   f"< 4 x {t_frames.size} frames")
     views = {(c, n) for c, n, _ in blueprint_views(rrd)}
     assert views == HAND_VIEWS | {("3D", "world: hand, camera, robot"),
                                   ("TimeSeries", "tracking error (m)")}
-    times = assert_robot(rrd, 2.0 - 1 / 250)
-    t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
-    assert abs((t.size - 1) / (t[-1] - t[0]) - SESSION_JOINT_HZ) < 1.0
-    assert len(times) == 12
+    for entity in ("/world/camera/image/landmarks2d", "/world/camera/hand/landmarks3d"):
+        _, shown = values(rrd, entity, "ShowLabels")
+        assert shown and not any(shown), entity
+    for name in ("reach", "move", "position"):  # the skills view, from the session's learner
+        for part in ("demos", "rollouts"):
+            assert static_values(rrd, f"/world/skills/{name}/{part}", "LineStrip3D"), name
+    # the camera with its frustum (pinhole) at T_base_camera, in the robot's world
+    assert static_values(rrd, "/world/camera/image", "Resolution")
+    np.testing.assert_allclose(static_values(rrd, "/world/camera", "Translation3D")[0],
+                               np.asarray(T_TELEOP)[:3, 3], atol=1e-6)
 
 
 def test_a_failure_in_the_robot_logging_thread_reaches_the_caller(tmp_path):
