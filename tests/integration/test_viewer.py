@@ -253,7 +253,8 @@ def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, fig
     _, hand = values(rrd, "/world/robot/links/hand", "Translation3D")
     assert np.ptp(np.array(hand), axis=0).max() > 0.05  # the arm moved with the hand
     t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
-    assert abs((t.size - 1) / (t[-1] - t[0]) - SESSION_JOINT_HZ) < 2.0
+    assert np.diff(t).min() >= 1 / SESSION_JOINT_HZ - 1e-6  # joints decimated for the file
+    assert (t.size - 1) / (t[-1] - t[0]) >= 30.0  # yet still plotted densely
     t_err, err_m = values(rrd, "/world/robot/tracking_error", "Scalar")
     assert t_err.size > 100 and np.median(err_m) < 0.05
     _, target = values(rrd, "/world/robot/target", "Position3D")

@@ -72,8 +72,9 @@ def _session(shared: Path, rrd: Path, seconds: float, *, threaded: bool) -> list
     logger = RunLogger(rec, cfg.rerun, kind="both")
     logger.log_static(np.asarray(cfg.calibration.T_base_camera))
     robot = RobotLog(rec, joint_hz=SESSION_JOINT_HZ).start()
-    worker = (LatestWorker(lambda item: logger.log_frame(*item), "rerun-frames") if threaded
-              else None)
+    errors: list[BaseException] = []
+    worker = (LatestWorker(lambda item: logger.log_frame(*item), "rerun-frames", errors.append)
+              if threaded else None)
     costs = []
     wall0 = time.monotonic()
     for i in range(int(seconds * FPS)):
@@ -98,6 +99,7 @@ def _session(shared: Path, rrd: Path, seconds: float, *, threaded: bool) -> list
     robot.close()
     rec.flush()
     sys.setswitchinterval(switch)
+    assert not errors  # the frame logging thread ran to the end
     return costs
 
 
