@@ -167,6 +167,7 @@ class LiveRun:
         self._state_lock = threading.Lock()
         self._sim_to_mono = LeastDelay(STATE_CLOCK_WINDOW_S)
         self._mono_minus_run = math.inf
+        self._t_state_kept = -math.inf  # sim time of the last state handed to the view
         self._early: collections.deque[RobotState] = collections.deque(maxlen=EARLY_STATES)
         self._target_pos = np.full(3, np.nan)  # the last target sent; NaN while none
         self._t_target = -math.inf  # monotonic time it was sent
@@ -343,10 +344,15 @@ class LiveRun:
         self.session.latency.add("frame_age", time.monotonic() - d.t_recv)
 
     def _robot_state(self, state: RobotState, t_recv: float) -> None:
-        """Each robot state, on Zenoh's thread, into the robot view (a queue append); until
+        """A robot state, on Zenoh's thread, into the robot view (a queue append), one per
+        pose period of the view (sim time): the view draws no more poses, and every state
+        (250 Hz) cost the daemon frames (test_teleop, once: 20 drops of 97, 3 after). Until
         the first frame gives the run clock, the newest are kept for it."""
         with self._state_lock:
             self._sim_to_mono.add(state.t, t_recv - state.t)
+            if state.t < self._t_state_kept + self.view.pose_period_s - 1e-9:
+                return
+            self._t_state_kept = state.t
             if math.isfinite(self._mono_minus_run):
                 self._draw(state)
             else:
