@@ -61,7 +61,7 @@ R = TypeVar("R")
 HEALTH_PERIOD_S = 1.0
 SIM_WAIT_S = 5.0
 STATE_CLOCK_WINDOW_S = 1.0  # the sim's clock against the daemon's: least delay over this
-EARLY_STATES = 500  # robot states kept before the first frame (2 s at 250 Hz)
+EARLY_STATES = 100  # robot states kept before the first frame (2.5 s at the view's 40 Hz)
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
                   "send hold": 1.0, "close zenoh": 3.0, "close robot view": 5.0,
