@@ -125,9 +125,9 @@ def process(
             feed = LibraryFeed(lib, str(out.resolve()), cfg.calibration.T_base_camera,
                                absolute_spec(source))
         work = stack.enter_context(staged_dir(out, RUN_FILES + ("run.rrd", "demos")))
-        rec = open_recording(work / "run.rrd")
+        rec = open_recording(work / "run.rrd", kind="process")
         stack.callback(rec.flush)  # before the staged files move (callbacks run in reverse)
-        logger = RunLogger(rec, cfg.rerun)
+        logger = RunLogger(rec, cfg.rerun, kind="process")
         session = Session(cfg, work, logger, source=source, mode="learn",
                           hand_template=template, truth_path=src.truth_path, name=out,
                           library=feed)

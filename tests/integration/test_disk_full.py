@@ -13,6 +13,7 @@ import sys
 import pytest
 
 from lfd_daemon.config import REPO_ROOT
+from lfd_daemon.session.runfiles import TRAJECTORY_COLUMNS
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 
@@ -69,7 +70,7 @@ def test_run_on_a_full_disk_keeps_what_was_flushed(tiny_disk, tmp_path):
         json.loads((session / "summary.json").read_text())
     lines = (session / "trajectory.csv").read_text().splitlines()
     for line in lines[1:-1]:  # every complete row parses; the last may be cut by the disk
-        assert len([float(v) for v in line.split(",")]) == 8
+        assert len([float(v) for v in line.split(",")]) == TRAJECTORY_COLUMNS
 
 
 def test_run_applies_retention_at_start(tmp_path):
