@@ -296,6 +296,9 @@ class VoiceConfig:
     # a keyword partial stable this long ends the utterance
     vosk_partial_hold_s: float = within(0.1, 0, 10)
     enrollment: str = ""  # `voice enroll` file for engine "enrolled"
+    # motion: keywords checked against the hand's slow-downs, a missing one completed; off
+    fusion: Literal["motion", "off"] = "motion"
+    acknowledge: Literal["beep", "off"] = "off"  # beep: a short earcon per accepted event
     # per form or form(n), its n-th pronunciation; 0 = off (chosen on the grid's tuning part)
     pocketsphinx_thresholds: dict[str, float] = field(metadata=_range(0, 1), default_factory=lambda: {  # noqa: E501
         "grasp": 1e-10, "grasp(2)": 1e-10, "grasp(3)": 0.0, "grasp(4)": 0.0, "grasp(5)": 0.0,

@@ -152,6 +152,8 @@ class Segment:
     t_s: np.ndarray | None = None  # (N,)
     pos: np.ndarray | None = None  # (N, 3) m
     vel: np.ndarray | None = None  # (N, 3) m/s
+    source: Literal["voice", "motion"] = "voice"  # grasp/release: heard, or completed by fusion
+    flagged: bool = False  # grasp/release heard far from any slow-down of the hand
 
     @property
     def discrete(self) -> bool:
@@ -173,6 +175,8 @@ class NoticeKind(StrEnum):
     TRACK_GAP = "track_gap"
     TOO_FEW_SAMPLES = "too_few_samples"
     WINDOW_TRUNCATED = "window_truncated"
+    MOTION_COMPLETED = "motion_completed"
+    FAR_FROM_MOTION = "far_from_motion"
     SKILL_UPDATED = "skill_updated"
     SKILL_REJECTED = "skill_rejected"
     LIBRARY_SKIPPED = "library_skipped"

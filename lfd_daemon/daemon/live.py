@@ -32,6 +32,7 @@ from typing import Any, TypeVar
 from lfd_daemon import sdnotify
 from lfd_daemon.config import Config, expand
 from lfd_daemon.contracts import EndedBy, Summary, TeleopFigures
+from lfd_daemon.daemon.ack import Acknowledger
 from lfd_daemon.daemon.node import DaemonNode
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
 from lfd_daemon.daemon.workers import Detected, End, LatestWorker, LoopSlot, Perception, to_loop
@@ -197,7 +198,8 @@ class LiveRun:
         self.session = Session(cfg, out, logger, source=opts.source, mode=opts.mode,
                                hand_template=template, truth_path=src.truth_path,
                                publisher=node,
-                               log_frame=lambda *item: self.log_worker.put(item))
+                               log_frame=lambda *item: self.log_worker.put(item),
+                               acknowledge=Acknowledger(cfg.voice.acknowledge))
         logger.log_static(self.session.T)
         if self.teleop:
             self._push(stack, "send hold", self._hold)

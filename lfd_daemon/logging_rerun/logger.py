@@ -183,7 +183,7 @@ class RunLogger:
         with self._lock:
             self.at(ev.t)
             self.rec.log(paths.VOICE_WORDS, rr.TextLog(
-                f"{ev.word} ('{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
+                f"{ev.word} (voice: '{ev.spoken or ev.word}', {ev.engine}, conf {ev.conf:.2f})",
                 level=rr.TextLogLevel.INFO))
             self.status.set(ev.t, last_keyword=ev.word, keyword_source=ev.engine,
                             keyword_t=ev.t)
@@ -233,7 +233,13 @@ class RunLogger:
         self.rec.log(path, rr.Scalars(0.0),
                      rr.SeriesPoints(colors=[color], names=[seg.label], marker_sizes=[6.0]))
         if seg.discrete or seg.pos is None:
-            self.rec.log(path, rr.TextLog(f"{seg.label} at {seg.t_start:.3f} s"))
+            self.rec.log(path, rr.TextLog(f"{seg.label} at {seg.t_start:.3f} s ({seg.source})"))
+            if seg.source == "motion":  # beside the words heard: the one completed for them
+                self.rec.log(paths.VOICE_WORDS, rr.TextLog(
+                    f"{seg.label} (motion: not heard, placed at the hand's slow-down)",
+                    level=rr.TextLogLevel.WARN))
+                self.status.set(seg.t_start, last_keyword=seg.label, keyword_source="motion",
+                                keyword_t=seg.t_start)
             return
         self.rec.log(f"{paths.HAND}/{path}", rr.LineStrips3D([seg.pos], colors=color))
         self.rec.log(path, rr.TextLog(

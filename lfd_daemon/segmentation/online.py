@@ -16,6 +16,12 @@ Choices for words out of order or without a track (each one also produces a `Not
 - a track lost between grasp and release is bridged by the smoother when the gap is at most
   `max_gap_s`, otherwise move and position of that cycle are dropped (`track_gap`);
 - at the end of the stream a grasp without release is reported (`unfinished_cycle`).
+
+With `fusion` (`[voice] fusion = "motion"`, see `fusion.py`) an event is acted on once the
+states have passed its onset by `NEAR_S`, and checked against the hand's slow-downs since the
+last event: one far from all of them is flagged (`far_from_motion`) and, between grasp and
+release (during the move), ignored; a release without a grasp, or a grasp while holding, has
+the missing word completed from the motion (`motion_completed`, `source="motion"`).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import numpy as np
 
 from lfd_daemon.config import SegmentationConfig
 from lfd_daemon.messages import HandState, MtmLabel, Notice, NoticeKind, Segment, VoiceEvent
+from lfd_daemon.segmentation import fusion as fu
 from lfd_daemon.segmentation.smooth import rts_smooth
 from lfd_daemon.segmentation.split import split_index
 
@@ -37,8 +44,10 @@ EVENTS = ("grasp", "release")
 class OnlineSegmenter:
     """Feed states and voice events as they come; each call returns what became known."""
 
-    def __init__(self, cfg: SegmentationConfig) -> None:
+    def __init__(self, cfg: SegmentationConfig, fusion: bool = False) -> None:
         self.cfg = cfg
+        self.fusion = fusion
+        self._wait_s = fu.NEAR_S if fusion else 0.0  # states needed past an onset
         self._states: deque[HandState] = deque()
         self._pending: list[tuple[float, int, VoiceEvent]] = []  # sorted by onset
         self._arrivals = 0
@@ -80,6 +89,10 @@ class OnlineSegmenter:
     def finish(self) -> Output:
         """End of stream: handle the remaining events and report an unfinished cycle."""
         out = self._run(final=True)
+        if self._held and self.fusion:  # the last release missed: the stream's end is next
+            t_r = fu.missing_release(self._slowdowns(), self._t_phase, self._t_now)
+            if t_r is not None:
+                out += [self._completed("release", t_r), *self._release(t_r, source="motion")]
         if self._held:
             out.append(Notice(NoticeKind.UNFINISHED_CYCLE, self._t_now,
                               f"grasp at t={self._t_phase:.3f} s without release: move and "
@@ -88,7 +101,7 @@ class OnlineSegmenter:
 
     def _run(self, final: bool) -> Output:
         out: Output = []
-        while self._pending and (final or self._pending[0][0] < self._t_now):
+        while self._pending and (final or self._pending[0][0] + self._wait_s < self._t_now):
             _, _, ev = self._pending.pop(0)
             out += self._handle(ev)
         return out
@@ -99,9 +112,50 @@ class OnlineSegmenter:
             return [Notice(NoticeKind.OUT_OF_ORDER, te, f"{ev.word} at t={te:.3f} s is not "
                            f"after the previous event at t={self._t_event:.3f} s; dropped")]
         self._t_event = te
+        if self.fusion:
+            return self._fused(ev.word, te)
         return self._grasp(te) if ev.word == "grasp" else self._release(te)
 
-    def _grasp(self, te: float) -> Output:
+    def _fused(self, word: str, te: float) -> Output:
+        """The event checked against the slow-downs since the current phase began."""
+        spans = self._slowdowns()
+        if not fu.near_slowdown(te, spans):
+            far = Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} at t={te:.3f} s is far from "
+                         f"any slow-down of the hand")
+            if self._held:
+                return [far, Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} during the move "
+                                    f"of cycle {self._cycle}: not acted on")]
+            return [far, *(self._grasp(te, flagged=True) if word == "grasp"
+                           else self._release(te))]
+        out: Output = []
+        if word == "grasp" and self._held:
+            t_r = fu.missing_release(spans, self._t_phase, te)
+            if t_r is not None:
+                out.append(self._completed("release", t_r))
+                out += self._release(t_r, source="motion")
+        elif word == "release" and not self._held:
+            t_g = fu.missing_grasp(spans, te)
+            if t_g is not None and t_g > self._t_phase:
+                out.append(self._completed("grasp", t_g))
+                out += self._grasp(t_g, source="motion")
+        return out + (self._grasp(te) if word == "grasp" else self._release(te))
+
+    def _completed(self, word: str, t: float) -> Notice:
+        return Notice(NoticeKind.MOTION_COMPLETED, t, f"{word} not heard: placed at "
+                      f"t={t:.3f} s from the hand's slow-down (cycle {self._cycle})")
+
+    def _slowdowns(self) -> np.ndarray:
+        """Slow-downs of the RTS-smoothed speed over the tracked states kept."""
+        ts, valid, measured = self._arrays()
+        run = np.flatnonzero(valid)
+        if run.size < self.cfg.min_samples:
+            return np.empty((0, 2))
+        _, vel = rts_smooth(ts[run], np.array([self._states[i].pos for i in run]),
+                            measured[run], self.cfg.smooth_accel_std,
+                            self.cfg.smooth_meas_std_m)
+        return fu.slowdowns(ts[run], np.linalg.norm(vel, axis=1))
+
+    def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False) -> Output:
         if self._held:
             return [Notice(NoticeKind.DUPLICATE_GRASP, te, f"grasp at t={te:.3f} s while already "
                            f"holding since t={self._t_phase:.3f} s; dropped")]
@@ -118,11 +172,11 @@ class OnlineSegmenter:
         else:
             t_start = self._t_phase if continuous else float(ts[run[0]])
             out += self._continuous(("reach",), ts, measured, run, t_start, te)
-        out.append(Segment("grasp", te, te, self._cycle))
+        out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
         self._held, self._t_phase, self._truncated = True, te, False
         return out
 
-    def _release(self, te: float) -> Output:
+    def _release(self, te: float, *, source: str = "voice") -> Output:
         if not self._held:
             self._t_phase, self._truncated = te, False
             return [Notice(NoticeKind.RELEASE_WITHOUT_GRASP, te, f"release at t={te:.3f} s "
@@ -141,7 +195,7 @@ class OnlineSegmenter:
                               f"no move/position in cycle {self._cycle}"))
         else:
             out += self._continuous(("move", "position"), ts, measured, run, self._t_phase, te)
-        out.append(Segment("release", te, te, self._cycle))
+        out.append(Segment("release", te, te, self._cycle, source=source))
         self._cycle += 1
         self._held, self._t_phase, self._truncated = False, te, False
         return out

@@ -55,6 +55,8 @@ log = logging.getLogger(__name__)
 
 MODES = ("teleop", "learn", "both")
 FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray], None]
+# an accepted grasp/release, at once: word, its time (s, run clock), source (voice | motion)
+Acknowledge = Callable[[str, float, str], None]
 
 
 class Session:
@@ -62,12 +64,14 @@ class Session:
 
     `log_frame` is where a frame's Rerun logging goes (default `logger.log_frame`, inline;
     the daemon hands it to a worker thread that drops what it has no time for).
+    `acknowledge` is told of every accepted event (the daemon's terminal line and earcon).
     """
 
     def __init__(
         self, cfg: Config, out: Path, logger: Logger, *, source: str, mode: str = "learn",
         hand_template: np.ndarray | None = None, truth_path: Path | None = None,
         publisher: Publisher | None = None, log_frame: FrameLog | None = None,
+        acknowledge: Acknowledge | None = None,
     ) -> None:
         if mode not in MODES:
             raise InputError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
@@ -78,6 +82,8 @@ class Session:
         self._truth_path = truth_path
         self._publisher = publisher
         self._log_frame = logger.log_frame if log_frame is None else log_frame
+        self._acknowledge = acknowledge
+        self._n_acked = 0  # learner segments looked at for motion-completed events
         self.T = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
         self.latency = Latencies()
         self.track = HandTrack(cfg, hand_template)
@@ -117,6 +123,7 @@ class Session:
         self._release(frame.t)
         if self.learner is not None:
             self.learner.on_state(state)
+            self._ack_motion()
             self._publish_learned()
         t3 = time.monotonic()
         target = None
@@ -157,10 +164,23 @@ class Session:
             self._publisher.event(EventKind.VOICE, voice_record(ev))  # before its segments
         self._voice.write(ev)
         self.logger.log_voice(ev)
+        if self._acknowledge is not None:
+            self._acknowledge(ev.word, ev.t, "voice")
         if self.learner is not None:
             self.learner.on_voice(ev)
+            self._ack_motion()
             self._publish_learned()
         self.width = self.gripper.after(ev.word, self.width)
+
+    def _ack_motion(self) -> None:
+        """The grasps and releases motion fusion completed since the last look."""
+        learner = self.learner
+        if learner is None or self._acknowledge is None:
+            return
+        for seg in learner.segments[self._n_acked:]:
+            if seg.source == "motion":
+                self._acknowledge(seg.label, seg.t_start, "motion")
+        self._n_acked = len(learner.segments)
 
     def _publish_learned(self) -> None:
         """New segments and changed skills → events; the skills queryable's new snapshot."""
@@ -207,6 +227,7 @@ class Session:
             closing.callback(self.close)
             if self.learner is not None:
                 self.learner.finish()
+                self._ack_motion()
                 self._publish_learned()  # what the end of the stream completed
         learner = self.learner
         n = max(self.frames, 1)

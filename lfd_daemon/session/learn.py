@@ -34,7 +34,7 @@ class TaskLearner:
     def __init__(self, cfg: Config, out: Path, logger: Logger, T_base_cam: np.ndarray) -> None:
         self.out, self.logger = out, logger
         self.T = np.asarray(T_base_cam, dtype=float)
-        self.segmenter = OnlineSegmenter(cfg.segmentation)
+        self.segmenter = OnlineSegmenter(cfg.segmentation, fusion=cfg.voice.fusion == "motion")
         self.task = TaskModel.from_config(cfg.skills, self.T)
         self.segments: list[Segment] = []
         self.notices: list[Notice] = []

@@ -171,6 +171,8 @@ def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
             } <= _entities(out / "run.rrd")
     words = [r["word"] for k, r in got if k == "voice"]
     assert words == ["grasp", "release"]
+    acks = [ln for ln in err.splitlines() if ln.startswith("lfd-daemon: ") and "(voice)" in ln]
+    assert [ln.split()[1] for ln in acks] == words  # each heard event acknowledged
     assert [r["label"] for k, r in got if k == "segment"] == labels
     fps = summary["frames"] / summary["wall_s"]
     figures.record("run_learn_frames", summary["frames"], "frames", "97 in the recording")

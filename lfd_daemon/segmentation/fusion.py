@@ -1,0 +1,85 @@
+"""Motion fusion (`[voice] fusion = "motion"`): the hand's slow-downs check and complete the words.
+
+A grasp happens where the hand arrives at its reach target and slows; a release where it
+slows again after the move, just before it leaves. So a *slow-down* is a stretch of at least
+`MIN_DWELL_S` where the smoothed speed stays below `SLOW_FRAC` of the window's peak speed (the
+brief dip between the move's and the position's speed peaks is shorter than that). Inside a
+slow-down the hand is *still* where the speed is below `STILL_FRAC` of the peak: a grasp
+closes `GRASP_AFTER_S` after the hand comes to rest, a release opens `RELEASE_BEFORE_S` before
+it sets off again (the hand lets go, then leaves).
+
+- A keyword whose onset is farther than `NEAR_S` from every slow-down is flagged.
+- A release without a grasp: the grasp is placed where the hand comes to rest in the last
+  slow-down before the one the release falls in.
+- A grasp while holding (the release was missed): the release is placed where the hand sets
+  off at the end of the first slow-down after the previous grasp's own.
+
+Pure functions on a window's times and speeds; the segmenter calls them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+SLOW_FRAC = 0.1  # slow: speed below this × the window's peak speed
+# chosen on the synthetic seed 4 recording only (DECISIONS.md); evaluated on others
+STILL_FRAC = 0.02  # still: below this × the peak
+GRASP_AFTER_S = 0.1  # grasp: this long after the hand comes to rest
+RELEASE_BEFORE_S = 0.15  # release: this long before it sets off
+MIN_DWELL_S = 0.25  # a slow stretch at least this long is a slow-down
+NEAR_S = 0.3  # a keyword this close to a slow-down agrees (a spotter onset's tolerance)
+
+
+def slowdowns(t_s: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """(k, 4) slow-downs of a window in time order: start, end, first and last still time
+    (the sample of least speed when none is still)."""
+    t_s, speed = np.asarray(t_s, float), np.asarray(speed, float)
+    if t_s.size < 2 or not np.max(speed) > 0.0:
+        return np.empty((0, 4))
+    peak = np.max(speed)
+    edges = np.diff(np.r_[0, (speed < SLOW_FRAC * peak).astype(np.int8), 0])
+    rows = []
+    for i, j in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+        if t_s[j - 1] - t_s[i] < MIN_DWELL_S:
+            continue
+        still = i + np.flatnonzero(speed[i:j] < STILL_FRAC * peak)
+        if not still.size:
+            still = i + np.array([np.argmin(speed[i:j])])
+        rows.append((t_s[i], t_s[j - 1], t_s[still[0]], t_s[still[-1]]))
+    return np.array(rows).reshape(-1, 4)
+
+
+def near_slowdown(t: float, spans: np.ndarray) -> bool:
+    """Whether `t` lies within `NEAR_S` of a slow-down."""
+    return bool(np.any((spans[:, 0] - NEAR_S <= t) & (t <= spans[:, 1] + NEAR_S)))
+
+
+def _containing(t: float, spans: np.ndarray) -> int | None:
+    """Index of the slow-down nearest `t` if `t` is near one."""
+    if not near_slowdown(t, spans):
+        return None
+    d = np.maximum(spans[:, 0] - t, 0.0) + np.maximum(t - spans[:, 1], 0.0)
+    return int(np.argmin(d))
+
+
+def missing_grasp(spans: np.ndarray, t_release: float) -> float | None:
+    """Grasp time for a release heard without one: the arrival of the slow-down before the
+    release's own; None when the motion shows none."""
+    own = _containing(t_release, spans)
+    end = spans[own, 0] if own is not None else t_release
+    before = spans[spans[:, 1] < end]
+    if not len(before):
+        return None
+    return float(min(before[-1, 2] + GRASP_AFTER_S, before[-1, 1]))
+
+
+def missing_release(spans: np.ndarray, t_grasp: float, t_next_grasp: float) -> float | None:
+    """Release time for a grasp heard while holding since `t_grasp`: the departure of the
+    first slow-down after the previous grasp's own and before the new grasp's; None if none."""
+    own, nxt = _containing(t_grasp, spans), _containing(t_next_grasp, spans)
+    start = spans[own, 1] if own is not None else t_grasp
+    end = spans[nxt, 0] if nxt is not None else t_next_grasp
+    between = spans[(spans[:, 0] > start) & (spans[:, 1] < end)]
+    if not len(between):
+        return None
+    return float(max(between[0, 3] - RELEASE_BEFORE_S, between[0, 0]))

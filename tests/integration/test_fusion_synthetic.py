@@ -1,0 +1,184 @@
+"""Motion fusion on seeded two-cycle synthetic recordings (issue 10, item 4).
+
+Each keyword of the transcript is deleted in turn (the word the audio would have missed);
+the run must still give all ten segments in order, the missing boundary within 0.2 s of the
+truth and marked `source: motion`. A false "release" said during the move is flagged and
+does not split the cycle. The thresholds of `segmentation/fusion.py` were chosen on seed 4
+(the shared "two" recording); these are other seeds (evaluation).
+
+One case goes through `process` end to end; the others feed the same run's tracked states
+and the edited keyword list through the `TaskLearner` the Session drives (MediaPipe runs once
+per recording).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lfd_daemon.cli import main
+from lfd_daemon.config import load_config
+from lfd_daemon.messages import HandState, NoticeKind, VoiceEvent
+from lfd_daemon.session.learn import TaskLearner
+from lfd_daemon.session.runfiles import read_trajectory
+
+ORDER = ["reach", "grasp", "move", "position", "release"] * 2
+PHOTO = "11k_f_dorsal_open.jpg"
+EVAL_SEEDS = (41, 42, 43, 44, 45, 46, 47, 48, 49, 50)
+LIMIT_S = 0.2
+
+
+class _NoLog:
+    def log_segment(self, seg) -> None: ...
+
+    def log_rollout(self, *a) -> None: ...
+
+
+def _record(shared: Path, tmp: Path, seed: int) -> Path:
+    rec = tmp / f"s{seed}.db3"
+    assert main(["synth", "--photo", str(shared / "photos" / PHOTO), "--out", str(rec),
+                 "--seed", str(seed), "--cycles", "2"]) == 0
+    return rec
+
+
+def _transcript(rec: Path) -> list[tuple[float, str]]:
+    lines = rec.with_suffix(".transcript.csv").read_text().splitlines()[1:]
+    return [(float(t), w) for t, w in (ln.split(",") for ln in lines)]
+
+
+def _keywords(rec: Path) -> list[dict]:
+    return [s for s in json.loads(rec.with_suffix(".truth.json").read_text())["segments"]
+            if "t" in s]
+
+
+def _without(rows: list[tuple[float, str]], t: float) -> list[tuple[float, str]]:
+    out = [r for r in rows if abs(r[0] - t) > 1e-3]
+    assert len(out) == len(rows) - 1
+    return out
+
+
+def _learn(run: Path, events: list[tuple[float, str]], out: Path,
+           fusion: str = "motion") -> tuple[list[dict], TaskLearner]:
+    """The Session's learner on the run's tracked states and these keyword onsets (a word's
+    event reaches it 0.4 s after its onset, as a transcript's do)."""
+    out.mkdir()
+    cfg = load_config()
+    cfg = dataclasses.replace(cfg, voice=dataclasses.replace(cfg.voice, fusion=fusion))
+    learner = TaskLearner(cfg, out, _NoLog(), np.asarray(cfg.calibration.T_base_camera))
+    evs = [VoiceEvent(w, t, t + 0.4, t, 1.0, "transcript") for t, w in events
+           if w in ("grasp", "release")]
+    for row in read_trajectory(run / "trajectory.csv"):
+        while evs and evs[0].t_end <= row[0]:
+            learner.on_voice(evs.pop(0))
+        learner.on_state(HandState(0, float(row[0]), bool(row[7]), row[1:4], row[4:7],
+                                   np.zeros((21, 3)), False))
+    for ev in evs:
+        learner.on_voice(ev)
+    learner.finish()
+    return json.loads((out / "segments.json").read_text()), learner
+
+
+def _recovered(segs: list[dict], kw: dict) -> float | None:
+    """Error (s) of the motion-completed boundary for the deleted keyword `kw`, or None when
+    the run is not the ten segments in order with exactly that one completed from motion."""
+    if [s["label"] for s in segs] != ORDER or [s["cycle"] for s in segs] != [0] * 5 + [1] * 5:
+        return None
+    motion = [s for s in segs if s.get("source") == "motion"]
+    if len(motion) != 1 or (motion[0]["label"], motion[0]["cycle"]) != (kw["label"],
+                                                                         kw["cycle"]):
+        return None
+    return abs(motion[0]["t"] - kw["t"])
+
+
+def _sweep(shared: Path, tmp: Path, seeds: tuple[int, ...]) -> list[float | None]:
+    errors = []
+    for seed in seeds:
+        rec = _record(shared, tmp, seed)
+        run = tmp / f"run{seed}"
+        words = _transcript(rec)
+        assert main(["process", "--source", str(rec), "--voice",
+                     str(rec.with_suffix(".transcript.csv")), "--out", str(run)]) == 0
+        for i, kw in enumerate(_keywords(rec)):
+            segs, _ = _learn(run, _without(words, kw["t"]), tmp / f"l{seed}_{i}")
+            errors.append(_recovered(segs, kw))
+    return errors
+
+
+@pytest.fixture(scope="module")
+def recording(shared, tmp_path_factory) -> Path:
+    return _record(shared, tmp_path_factory.mktemp("fusion"), EVAL_SEEDS[0])
+
+
+@pytest.fixture(scope="module")
+def deleted_grasp_run(recording, tmp_path_factory) -> Path:
+    """`process` with the first grasp deleted from the transcript."""
+    tmp = tmp_path_factory.mktemp("fusion_run")
+    voice = tmp / "voice.csv"
+    rows = _without(_transcript(recording), _keywords(recording)[0]["t"])
+    voice.write_text("t,word\n" + "".join(f"{t:.4f},{w}\n" for t, w in rows))
+    out = tmp / "run"
+    assert main(["process", "--source", str(recording), "--voice", str(voice),
+                 "--out", str(out)]) == 0
+    return out
+
+
+def test_process_completes_a_missing_grasp_from_the_motion(recording, deleted_grasp_run,
+                                                           figures):
+    segs = json.loads((deleted_grasp_run / "segments.json").read_text())
+    err = _recovered(segs, _keywords(recording)[0])
+    assert err is not None, segs
+    figures.record("fusion: process, grasp deleted, boundary error", err, "s", f"<= {LIMIT_S}")
+    assert err <= LIMIT_S
+    notices = json.loads((deleted_grasp_run / "summary.json").read_text())["notices"]
+    assert notices.get("motion_completed") == 1
+    assert "release_without_grasp" not in notices
+
+
+def test_each_deleted_keyword_is_completed(recording, deleted_grasp_run, tmp_path, figures):
+    words = _transcript(recording)
+    errors = [_recovered(_learn(deleted_grasp_run, _without(words, kw["t"]),
+                                tmp_path / str(i))[0], kw)
+              for i, kw in enumerate(_keywords(recording))]
+    assert len(errors) == 4
+    assert all(e is not None for e in errors), errors
+    figures.record("fusion: seed 41, each keyword deleted, worst error", max(errors), "s",
+                   f"<= {LIMIT_S}")
+    assert max(errors) <= LIMIT_S
+
+
+def test_false_release_during_the_move_is_flagged_and_does_not_split(
+        recording, deleted_grasp_run, tmp_path):
+    kws = _keywords(recording)
+    phases = json.loads(recording.with_suffix(".truth.json").read_text())["phases"]
+    move = next(p for p in phases if p["label"] == "move" and p["cycle"] == 0)  # as designed
+    t_false = 0.5 * (move["t_start"] + move["t_end"])
+    words = sorted([*_transcript(recording), (t_false, "release")])
+    segs, learner = _learn(deleted_grasp_run, words, tmp_path / "l")
+    assert [s["label"] for s in segs] == ORDER
+    assert all("source" not in s and "flagged" not in s for s in segs)
+    releases = [s["t"] for s in segs if s["label"] == "release"]
+    assert releases == pytest.approx([k["t"] for k in kws if k["label"] == "release"], abs=1e-3)
+    far = [n for n in learner.notices if n.kind == NoticeKind.FAR_FROM_MOTION]
+    assert far and all(n.t == pytest.approx(t_false) for n in far)
+
+
+def test_fusion_off_keeps_voice_only(recording, deleted_grasp_run, tmp_path):
+    """The same deleted grasp without fusion: the first cycle is lost (what fusion prevents)."""
+    kws = _keywords(recording)
+    segs, learner = _learn(deleted_grasp_run, _without(_transcript(recording), kws[0]["t"]),
+                           tmp_path / "off", fusion="off")
+    assert [s["label"] for s in segs] == ORDER[5:]
+    assert any(n.kind == NoticeKind.RELEASE_WITHOUT_GRASP for n in learner.notices)
+
+
+@pytest.mark.slow
+def test_sweep_of_seeds_and_deleted_keywords(shared, tmp_path, figures):
+    errors = _sweep(shared, tmp_path, EVAL_SEEDS)
+    ok = sum(e is not None and e <= LIMIT_S for e in errors)
+    figures.record("fusion: cases recovered within 0.2 s", ok / len(errors), "",
+                   f">= 0.95 of {len(errors)}")
+    assert ok >= 0.95 * len(errors), errors

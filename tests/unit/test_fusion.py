@@ -1,0 +1,87 @@
+"""Motion fusion's pure rules on a designed speed profile, the segments.json marks, and the
+acknowledgement of accepted events (terminal line, Rerun text log)."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from lfd_daemon.config import RerunConfig
+from lfd_daemon.daemon.ack import Acknowledger, ack_line, earcon
+from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
+from lfd_daemon.messages import Segment, VoiceEvent
+from lfd_daemon.segmentation import fusion as fu
+from lfd_daemon.segmentation.records import segment_record
+
+DT = 1 / 30
+
+
+def _bump(t: np.ndarray, t0: float, T: float, peak: float) -> np.ndarray:
+    """Minimum-jerk speed over [t0, t0 + T] with the given peak."""
+    u = np.clip((t - t0) / T, 0, 1)
+    return peak * 16 * u**2 * (1 - u) ** 2
+
+
+def _cycle() -> tuple[np.ndarray, np.ndarray]:
+    """Rest, reach 0.5-1.7, still 1.7-2.4, move 2.4-3.8 and its approach 3.75-4.4, still
+    4.4-5.2, retreat 5.2-6.3, rest."""
+    t = np.arange(0, 7, DT)
+    v = (_bump(t, 0.5, 1.2, 0.5) + _bump(t, 2.4, 1.4, 0.6) + _bump(t, 3.75, 0.65, 0.1)
+         + _bump(t, 5.2, 1.1, 0.5))
+    return t, v
+
+
+def test_slowdowns_are_the_rests_not_the_dip_between_move_and_position():
+    t, v = _cycle()
+    spans = fu.slowdowns(t, v)
+    starts = spans[:, 0]
+    assert len(spans) == 4  # start rest, grasp, release, end rest: not the dip near 3.8 s
+    assert 1.5 < starts[1] < 1.75 and 4.2 < starts[2] < 4.45
+    assert np.all(spans[:, 2] >= spans[:, 0]) and np.all(spans[:, 3] <= spans[:, 1])
+
+
+def test_missing_words_are_placed_at_the_rests():
+    t, v = _cycle()
+    spans = fu.slowdowns(t, v)
+    g = fu.missing_grasp(spans, 5.0)  # the release heard at 5.0 s, its grasp not
+    assert g is not None and 1.7 <= g <= 1.7 + fu.GRASP_AFTER_S + 0.1
+    r = fu.missing_release(spans, 1.8, t[-1])  # the grasp heard, the release not
+    assert r is not None and 5.2 - fu.RELEASE_BEFORE_S - 0.1 <= r <= 5.2
+    assert fu.near_slowdown(2.0, spans) and not fu.near_slowdown(3.1, spans)
+    assert fu.missing_grasp(spans[2:], 5.0) is None  # no slow-down before the release's own
+
+
+def test_segment_record_marks_only_what_differs():
+    assert segment_record(Segment("grasp", 1.0, 1.0, 0)) == {"label": "grasp", "t": 1.0,
+                                                              "cycle": 0}
+    assert segment_record(Segment("release", 2.0, 2.0, 1, source="motion"))["source"] == "motion"
+    assert segment_record(Segment("grasp", 1.0, 1.0, 0, flagged=True))["flagged"] is True
+
+
+def test_acknowledgement_line_and_earcon():
+    out = io.StringIO()
+    ack = Acknowledger("off", out)
+    ack("grasp", 2.016, "voice")
+    ack("release", 4.9, "motion")
+    assert out.getvalue().splitlines() == [ack_line("grasp", 2.016, "voice"),
+                                           "lfd-daemon: release at t=4.90 s (motion)"]
+    tone = earcon("grasp")
+    assert tone.dtype == np.float32 and 0.05 < len(tone) / 22050 < 0.2
+    assert np.max(np.abs(tone)) <= 0.31 and abs(tone[0]) < 1e-3
+
+
+def test_rerun_text_log_names_the_source(tmp_path):
+    import rerun as rr
+
+    rec = open_recording(tmp_path / "run.rrd")
+    log = RunLogger(rec, RerunConfig())
+    log.log_voice(VoiceEvent("grasp", 1.0, 1.3, 1.0, 0.9, "pocketsphinx"))
+    log.log_segment(Segment("release", 3.0, 3.0, 0, source="motion"))
+    rec.flush()
+    df = rr.dataframe.load_recording(str(tmp_path / "run.rrd"))
+    texts = df.view(index="log_time", contents="/voice/**").select().read_all().column(
+        "/voice/words:Text").to_pylist()
+    flat = [x for v in texts if v for x in (v if isinstance(v, list) else [v])]
+    assert any(x.startswith("grasp (voice:") for x in flat), flat
+    assert any(x.startswith("release (motion:") for x in flat), flat
