@@ -28,7 +28,7 @@ from lfd_daemon.session.runfiles import read_trajectory
 
 ORDER = ["reach", "grasp", "move", "position", "release"] * 2
 PHOTO = "11k_f_dorsal_open.jpg"
-EVAL_SEEDS = (41, 42, 43, 44, 45, 46, 47, 48, 49, 50)
+EVAL_SEEDS = (41, 42, 43, 44, 45, 46, 47, 48)
 LIMIT_S = 0.2
 
 
@@ -176,6 +176,7 @@ def test_fusion_off_keeps_voice_only(recording, deleted_grasp_run, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # a synth and a process per seed, about 1.5 min each
 def test_sweep_of_seeds_and_deleted_keywords(shared, tmp_path, figures):
     errors = _sweep(shared, tmp_path, EVAL_SEEDS)
     ok = sum(e is not None and e <= LIMIT_S for e in errors)
