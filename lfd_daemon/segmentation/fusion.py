@@ -20,14 +20,27 @@ Pure functions on a window's times and speeds; the segmenter calls them.
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
+SMOOTH_S = 0.1  # σ of the Gaussian the positions are smoothed with
 SLOW_FRAC = 0.1  # slow: speed below this × the window's peak speed
 # chosen on the synthetic seed 4 recording only (DECISIONS.md); evaluated on others
 STILL_FRAC = 0.02  # still: below this × the peak
-GRASP_AFTER_S = 0.1  # grasp: this long after the hand comes to rest
-RELEASE_BEFORE_S = 0.15  # release: this long before it sets off
+GRASP_AFTER_S = 0.05  # grasp: this long after the hand comes to rest
+RELEASE_BEFORE_S = 0.05  # release: this long before it sets off
 MIN_DWELL_S = 0.25  # a slow stretch at least this long is a slow-down
 NEAR_S = 0.3  # a keyword this close to a slow-down agrees (a spotter onset's tolerance)
+
+
+def smoothed_speed(t_s: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """|v| of positions (N, 3) smoothed by a Gaussian of `SMOOTH_S` (in samples at the median
+    step), by central differences: non-causal like the RTS smoother, but vectorised, since the
+    check runs in the live loop at every event (RTS over a window costs tens of ms)."""
+    if len(t_s) < 3:
+        return np.zeros(len(t_s))
+    sigma = SMOOTH_S / float(np.median(np.diff(t_s)))
+    smooth = gaussian_filter1d(np.asarray(pos, float), sigma, axis=0, mode="nearest")
+    return np.linalg.norm(np.gradient(smooth, t_s, axis=0), axis=1)
 
 
 def slowdowns(t_s: np.ndarray, speed: np.ndarray) -> np.ndarray:

@@ -145,15 +145,13 @@ class OnlineSegmenter:
                       f"t={t:.3f} s from the hand's slow-down (cycle {self._cycle})")
 
     def _slowdowns(self) -> np.ndarray:
-        """Slow-downs of the RTS-smoothed speed over the tracked states kept."""
-        ts, valid, measured = self._arrays()
+        """Slow-downs of the smoothed speed over the tracked states kept."""
+        ts, valid, _ = self._arrays()
         run = np.flatnonzero(valid)
         if run.size < self.cfg.min_samples:
-            return np.empty((0, 2))
-        _, vel = rts_smooth(ts[run], np.array([self._states[i].pos for i in run]),
-                            measured[run], self.cfg.smooth_accel_std,
-                            self.cfg.smooth_meas_std_m)
-        return fu.slowdowns(ts[run], np.linalg.norm(vel, axis=1))
+            return np.empty((0, 4))
+        pos = np.array([self._states[i].pos for i in run])
+        return fu.slowdowns(ts[run], fu.smoothed_speed(ts[run], pos))
 
     def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False) -> Output:
         if self._held:
