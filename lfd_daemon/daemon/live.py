@@ -39,6 +39,7 @@ import numpy as np
 from lfd_daemon import sdnotify
 from lfd_daemon.config import Config, expand
 from lfd_daemon.contracts import EndedBy, Health, Summary, TeleopFigures
+from lfd_daemon.daemon.ack import Acknowledger
 from lfd_daemon.daemon.node import DaemonNode
 from lfd_daemon.daemon.retention import apply_retention
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
@@ -266,7 +267,8 @@ class LiveRun:
                                hand_template=template, truth_path=src.truth_path,
                                publisher=node,
                                log_frame=lambda *item: self.log_worker.put(item),
-                               library=feed)
+                               library=feed,
+                               acknowledge=Acknowledger(cfg.voice.acknowledge))
         logger.log_static(self.session.T)
         if self.teleop:
             self._push(stack, "send hold", self._hold)

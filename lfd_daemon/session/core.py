@@ -59,6 +59,8 @@ log = logging.getLogger(__name__)
 
 MODES = ("teleop", "learn", "both")
 FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray, np.ndarray], None]
+# an accepted grasp/release, at once: word, its time (s, run clock), source (voice | motion)
+Acknowledge = Callable[[str, float, str], None]
 
 
 class Session:
@@ -69,6 +71,7 @@ class Session:
     `name` is the run's directory as reported when `out` is where it is staged (`process`).
     `library`: the task library this run teaches (--task): each finished cycle goes into it,
     a heard "undo" takes the last one out (the shell opens and closes it).
+    `acknowledge` is told of every accepted event (the daemon's terminal line and earcon).
     """
 
     def __init__(
@@ -77,6 +80,7 @@ class Session:
         publisher: Publisher | None = None, log_frame: FrameLog | None = None,
         name: Path | None = None,
         library: LibraryFeed | None = None,
+        acknowledge: Acknowledge | None = None,
     ) -> None:
         if mode not in MODES:
             raise InputError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
@@ -88,6 +92,8 @@ class Session:
         self._truth_path = truth_path
         self._publisher = publisher
         self._log_frame = logger.log_frame if log_frame is None else log_frame
+        self._acknowledge = acknowledge
+        self._n_acked = 0  # learner segments looked at for motion-completed events
         self.T = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
         self.latency = Latencies()
         self.track = HandTrack(cfg, hand_template)
@@ -132,6 +138,7 @@ class Session:
         self._release(frame.t)
         if self.learner is not None:
             self.learner.on_state(state)
+            self._ack_motion()
             self._publish_learned()
             if self._library is not None:
                 self._library.on_state(state)
@@ -180,8 +187,11 @@ class Session:
             self._teach()  # every cycle released before the word is in the library
             self.learner.notice(self._library.undo(ev.t_start))
             return
+        if self._acknowledge is not None:
+            self._acknowledge(ev.word, ev.t, "voice")
         if self.learner is not None:
             self.learner.on_voice(ev)
+            self._ack_motion()
             self._publish_learned()
         self.width = self.gripper.after(ev.word, self.width)
 
@@ -193,6 +203,16 @@ class Session:
             for n in self._library.on_segment(seg):
                 self.learner.notice(n)
         self._n_taught = len(self.learner.segments)
+
+    def _ack_motion(self) -> None:
+        """The grasps and releases motion fusion completed since the last look."""
+        learner = self.learner
+        if learner is None or self._acknowledge is None:
+            return
+        for seg in learner.segments[self._n_acked:]:
+            if seg.source == "motion":
+                self._acknowledge(seg.label, seg.t_start, "motion")
+        self._n_acked = len(learner.segments)
 
     def _publish_learned(self) -> None:
         """New segments and changed skills → events; the skills queryable's new snapshot."""
@@ -241,6 +261,7 @@ class Session:
             closing.callback(self.close)
             if self.learner is not None:
                 self.learner.finish()
+                self._ack_motion()
                 self._publish_learned()  # what the end of the stream completed
                 self._teach()
         learner = self.learner
