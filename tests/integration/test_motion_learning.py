@@ -15,7 +15,7 @@ import pytest
 
 from lfd_daemon.cli import main
 from lfd_daemon.config import load_config
-from lfd_daemon.session.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
 from lfd_daemon.skills import DmpParams
 from lfd_daemon.skills.motion import TrackRules, from_dict, learn_motion, track_demo
 from lfd_daemon.skills.shape import chord_overshoot, shape_error
@@ -124,12 +124,12 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(demos, tmp_path, cap
     out = tmp_path / "m.json"
     empty = tmp_path / "empty"
     empty.mkdir()
-    (empty / "trajectory.csv").write_text("t,x,y,z,vx,vy,vz,valid\n")
+    (empty / "trajectory.csv").write_text(TRAJECTORY_HEADER + "\n")
     _one_line(capsys, main(["motion", "learn", "s", str(empty), "--out", str(out)]), "empty")
     short = tmp_path / "short"
     short.mkdir()
     rows = read_trajectory(runs[0] / "trajectory.csv")[:5]
-    np.savetxt(short / "trajectory.csv", rows, delimiter=",", header="t,x,y,z,vx,vy,vz,valid",
+    np.savetxt(short / "trajectory.csv", rows, delimiter=",", header=TRAJECTORY_HEADER,
                comments="")
     _one_line(capsys, main(["motion", "learn", "s", str(short), "--out", str(out)]),
               "valid samples")

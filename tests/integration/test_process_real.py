@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lfd_daemon.cli import main
-from lfd_daemon.session.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
 
 VIDEOS = [
     "mps_hand_landmarker_test_video.mp4",
@@ -24,7 +24,7 @@ RGBD = ["hrt1_task_1", "hrt1_task_2", "hrt1_task_3"]  # processed once in confte
 def _check_run_files(out: Path, n_frames: int) -> dict:
     summary = json.loads((out / "summary.json").read_text())
     traj = read_trajectory(out / "trajectory.csv")
-    assert (out / "trajectory.csv").read_text().splitlines()[0] == "t,x,y,z,vx,vy,vz,valid"
+    assert (out / "trajectory.csv").read_text().splitlines()[0] == TRAJECTORY_HEADER
     assert len(traj) == n_frames == summary["frames"]
     assert np.all(np.diff(traj[:, 0]) > 0), "one row per colour frame, in time order"
     valid = traj[:, 7] == 1
