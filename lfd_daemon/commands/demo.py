@@ -74,9 +74,9 @@ def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
     """Sim process + daemon over Zenoh on a fresh loopback port, then `execute` on that sim."""
     from lfd_daemon.daemon.live import RunOptions, run_live
     from lfd_daemon.execution.run import execute
+    from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
     from lfd_daemon.signals import StopSignals
     from lfd_daemon.transport.keys import Keys
-    from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
     endpoint = free_tcp_endpoint()
     zc = dataclasses.replace(cfg.zenoh, listen=endpoint, connect=(endpoint,))

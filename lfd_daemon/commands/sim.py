@@ -34,11 +34,11 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.errors import InputError
     from lfd_daemon.logging_rerun.logger import open_recording
     from lfd_daemon.logging_rerun.robot import RobotLog
+    from lfd_daemon.robot.node import SimNode
     from lfd_daemon.robot.sim import PandaSim
     from lfd_daemon.signals import StopSignals
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
-    from lfd_daemon.transport.sim_node import SimNode
 
     # Zenoh's callback threads take the GIL for every message; at the default 5 ms switch
     # interval a flood of them starves the 1 kHz loop in bursts. Hand the GIL back sooner.

@@ -80,10 +80,10 @@ class _InProcess:
 
 class _OverZenoh:
     def __init__(self, cfg: Config, robot: str | None, config_path: str | None) -> None:
+        from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
         from lfd_daemon.transport.keys import Keys
         from lfd_daemon.transport.link import RobotLink, wait_alive
         from lfd_daemon.transport.session import open_session, session_config
-        from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
         zc = cfg.zenoh if robot is None else dataclasses.replace(cfg.zenoh, robot=robot)
         self.keys = Keys(zc.prefix, zc.robot)

@@ -21,11 +21,11 @@ import zenoh
 
 from lfd_daemon.config import ZenohConfig
 from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport.codec import TARGET_SIZE, encode_target
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 PING, PONG = "lfd/bench/ping", "lfd/bench/pong"
 READY = "lfd-daemon bench echo: ready"

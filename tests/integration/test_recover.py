@@ -9,8 +9,8 @@ import time
 import numpy as np
 
 from lfd_daemon.cli import main
+from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.session.runfiles import read_trajectory
-from lfd_daemon.transport.sim_process import free_tcp_endpoint
 from tests.integration.test_run import DEMO, Daemon, _config
 
 

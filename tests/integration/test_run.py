@@ -21,12 +21,12 @@ import pytest
 from lfd_daemon.cli import main
 from lfd_daemon.config import REPO_ROOT, load_config
 from lfd_daemon.messages import RobotState
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
 from lfd_daemon.transport.codec import decode_state
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import wait_alive
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 SESSION_PREFIX = "lfd-daemon run: session "

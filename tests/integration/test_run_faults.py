@@ -28,13 +28,13 @@ from lfd_daemon.config import REPO_ROOT
 from lfd_daemon.contracts import EndedBy, Summary, from_json
 from lfd_daemon.daemon import live
 from lfd_daemon.messages import Frame, Intrinsics
+from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.session.runfiles import (
     TRAJECTORY_COLUMNS,
     TRAJECTORY_HEADER,
     read_trajectory,
 )
 from lfd_daemon.sources.base import FrameSource
-from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
 K = Intrinsics.from_fov(64, 48, 60.0)
 SESSION_PREFIX = "lfd-daemon run: session "

@@ -20,7 +20,7 @@ from lfd_daemon.cli import main
 from lfd_daemon.config import REPO_ROOT
 from lfd_daemon.daemon import live
 from lfd_daemon.perception.hands import HandDetector
-from lfd_daemon.transport.sim_process import free_tcp_endpoint
+from lfd_daemon.robot.process import free_tcp_endpoint
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 SESSION_PREFIX = "lfd-daemon run: session "

@@ -202,7 +202,7 @@ def test_serve_binds_loopback_by_default(tmp_path):
     import socket
 
     from lfd_daemon.daemon import sinks
-    from lfd_daemon.transport.sim_process import free_tcp_endpoint
+    from lfd_daemon.robot.process import free_tcp_endpoint
 
     port = int(free_tcp_endpoint().rsplit(":", 1)[1])
     rec = sinks.open_sinks(tmp_path / "run.rrd", SinkSpec("serve", str(port)))

@@ -21,11 +21,11 @@ import pytest
 import zenoh
 
 from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport.codec import decode_state, encode_state, encode_target
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 REPO = Path(__file__).resolve().parents[2]
 KEYS = Keys()

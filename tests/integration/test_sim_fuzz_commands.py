@@ -13,11 +13,11 @@ import pytest
 import zenoh
 
 from lfd_daemon.config import RobotConfig, ZenohConfig
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport import codec
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import wait_alive
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 IN_FLIGHT = 64
 

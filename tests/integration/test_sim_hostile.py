@@ -15,11 +15,11 @@ import zenoh
 from lfd_daemon.config import RobotConfig, ZenohConfig
 from lfd_daemon.errors import ProtocolError
 from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport import codec
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 RATE_HZ = 1250.0  # hostile payloads a second, below the sim's shedding rate (2000/s)
 DOWN = (0.0, 1.0, 0.0, 0.0)

@@ -16,10 +16,10 @@ import pytest
 from lfd_daemon.config import ZenohConfig
 from lfd_daemon.errors import ProtocolError
 from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])
 

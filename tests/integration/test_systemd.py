@@ -105,7 +105,7 @@ def test_sim_notifies_ready_pings_the_watchdog_and_says_when_it_stops(tmp_path):
     import socket
     import time
 
-    from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
+    from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
     sock.bind(str(tmp_path / "notify"))

@@ -15,9 +15,9 @@ from unit.library.fits import worst_relative_error
 
 from lfd_daemon.cli import main
 from lfd_daemon.library import TaskLibrary
+from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.skills import load_task
 from lfd_daemon.skills.motion import from_dict
-from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
 LIBRARY_TAUGHT = (21, 22, 23)  # conftest.LIBRARY_TAUGHT
 

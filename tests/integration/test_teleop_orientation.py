@@ -18,11 +18,11 @@ from lfd_daemon import quaternion as qt
 from lfd_daemon.cli import main
 from lfd_daemon.config import load_config
 from lfd_daemon.messages import RobotState
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.session.runfiles import TRAJECTORY_HEADER
 from lfd_daemon.transport.codec import decode_state
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_process import SimProcess, free_tcp_endpoint
 
 from .test_run import T_TELEOP, Daemon, _check_files, _config
 

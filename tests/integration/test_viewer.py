@@ -27,8 +27,8 @@ from lfd_daemon.logging_rerun.status import (
     status_markdown,
 )
 from lfd_daemon.robot.model import load_model
+from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.skills import learn_task, save_task
-from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
 from .rrd_read import assert_robot, blueprint_views, columns, static_values, values
 
@@ -230,8 +230,8 @@ def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, fig
     and tracking error, the status panel, the `both` layout, the skills view, no labels."""
     from lfd_daemon.config import load_config
     from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ
+    from lfd_daemon.robot.process import SimProcess
     from lfd_daemon.session.runfiles import read_trajectory
-    from lfd_daemon.transport.sim_process import SimProcess
 
     from .test_run import DEMO, T_TELEOP, Daemon, _config
 

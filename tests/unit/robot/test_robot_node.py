@@ -10,12 +10,12 @@ import pytest
 
 from lfd_daemon.config import RobotConfig, ZenohConfig
 from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.node import SimNode
+from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.robot.sim import PandaSim
 from lfd_daemon.transport.codec import encode_target
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.session import open_session, session_config
-from lfd_daemon.transport.sim_node import SimNode
-from lfd_daemon.transport.sim_process import free_tcp_endpoint
 
 KEYS = Keys("lfdtest", "panda")
 
