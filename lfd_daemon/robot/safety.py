@@ -26,6 +26,7 @@ from enum import Enum
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.config import RobotConfig
 from lfd_daemon.messages import Target, TargetKind
 
@@ -251,40 +252,6 @@ class ReferenceShaper:
             a_cmd[~capped] = free
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
-def quat_error(q_to: np.ndarray, q_from: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector r with exp(r) ⊗ q_from = q_to (shortest way)."""
-    conj = q_from * np.array([1.0, -1.0, -1.0, -1.0])
-    e = quat_mul(q_to, conj)
-    if e[0] < 0.0:
-        e = -e
-    s = math.sqrt(float(e[1:] @ e[1:]))
-    if s < 1e-12:
-        return 2.0 * e[1:]
-    return e[1:] * (2.0 * math.atan2(s, e[0]) / s)
-
-
-def quat_exp(r: np.ndarray) -> np.ndarray:
-    """The unit quaternion of rotation vector r."""
-    angle = math.sqrt(float(r @ r))
-    if angle < 1e-12:
-        return np.array([1.0, 0.5 * r[0], 0.5 * r[1], 0.5 * r[2]])
-    s = math.sin(0.5 * angle) / angle
-    return np.array([math.cos(0.5 * angle), s * r[0], s * r[1], s * r[2]])
-
-
 class OrientationShaper:
     """The orientation reference: turns towards the target at ≤ ω_max, its angular velocity
     changing at ≤ α_max, slowing within τ (and in time to stop at α_max)."""
@@ -315,7 +282,7 @@ class OrientationShaper:
     def step(self) -> None:
         if self.at_goal:
             return
-        r = quat_error(self.q_goal, self.q)
+        r = np.array(qt.log1(qt.mul1(self.q_goal, qt.conj1(self.q))))  # shortest way to goal
         angle = math.sqrt(float(r @ r))
         if angle < 1e-9:
             self.q[:] = self.q_goal
@@ -327,5 +294,4 @@ class OrientationShaper:
         dw = r * (speed / angle) - self.w
         n = math.sqrt(float(dw @ dw))
         self.w += dw if n <= self.dw_max else dw * (self.dw_max / n)
-        q = quat_mul(quat_exp(self.w * self.dt), self.q)
-        self.q[:] = q / math.sqrt(float(q @ q))
+        self.q[:] = qt.normalized1(qt.mul1(qt.exp1(self.w * self.dt), self.q))

@@ -46,6 +46,7 @@ from lfd_daemon.session.latency import Latencies
 from lfd_daemon.session.learn import TaskLearner
 from lfd_daemon.session.ports import Logger, Publisher
 from lfd_daemon.session.runfiles import (
+    LANDMARK_SPOOL,
     SpooledLandmarks,
     TrajectoryWriter,
     VoiceLog,
@@ -115,7 +116,7 @@ class Session:
         self.t_start = time.monotonic()
         self._traj = TrajectoryWriter(out / "trajectory.csv")
         self._voice = VoiceLog(out / "voice.jsonl")
-        self._landmarks = SpooledLandmarks(out / ".landmarks.spool")
+        self._landmarks = SpooledLandmarks(out / LANDMARK_SPOOL)
         self.learner = TaskLearner(cfg, out, logger, self.T) if self.learn else None
         self._library = library
         self._n_taught = 0  # the learner's segments handed to the library

@@ -18,13 +18,16 @@ from lfd_daemon.contracts import EndedBy, SkillFigures, Summary, TipDepth, to_js
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.messages import DEPTH_SOURCES
-from lfd_daemon.session.runfiles import pack_spool, read_trajectory, spooled_rows
-
-SPOOL = ".landmarks.spool"
+from lfd_daemon.session.runfiles import (
+    LANDMARK_SPOOL,
+    pack_spool,
+    read_trajectory,
+    spooled_rows,
+)
 
 
 def recover(cfg: Config, session: Path) -> Summary:
-    spool = session / SPOOL
+    spool = session / LANDMARK_SPOOL
     if not (session / "trajectory.csv").is_file():
         raise InputError(f"{session}: not a session directory (no trajectory.csv)")
     if (session / "summary.json").exists() and not spool.exists():

@@ -23,6 +23,7 @@ from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import DEPTH_SOURCES, HandObservation, HandState, VoiceEvent
 
 TRAJECTORY_HEADER = "t,x,y,z,vx,vy,vz,valid,qw,qx,qy,qz,wx,wy,wz"
+LANDMARK_SPOOL = ".landmarks.spool"  # landmarks streamed during a run; landmarks.npz at its end
 TRAJECTORY_COLUMNS = len(TRAJECTORY_HEADER.split(","))
 RUN_FILES = ("trajectory.csv", "voice.jsonl", "segments.json", "skills.json", "landmarks.npz",
              "summary.json")

@@ -10,7 +10,7 @@ import numpy as np
 
 from lfd_daemon.cli import main
 from lfd_daemon.robot.process import free_tcp_endpoint
-from lfd_daemon.session.runfiles import read_trajectory
+from lfd_daemon.session.runfiles import LANDMARK_SPOOL, read_trajectory
 from tests.integration.test_run import DEMO, Daemon, _config
 
 
@@ -28,7 +28,7 @@ def test_recover_after_kill_9(tmp_path, capsys, figures):
     summary = json.loads((out / "summary.json").read_text())
     figures.record("recovered_frames", summary["frames"], "frames")
     figures.record("trajectory_rows_after_kill", traj.shape[0], "rows")
-    assert not (out / ".landmarks.spool").exists()
+    assert not (out / LANDMARK_SPOOL).exists()
     assert 20 < summary["frames"] == lm["t"].shape[0] == lm["xyz"].shape[0]
     assert traj.shape[0] - summary["frames"] in (0, 1)  # at most the frame being written
     np.testing.assert_array_equal(lm["t"], traj[: summary["frames"], 0])

@@ -30,6 +30,7 @@ from lfd_daemon.daemon import live
 from lfd_daemon.messages import Frame, Intrinsics
 from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.session.runfiles import (
+    LANDMARK_SPOOL,
     TRAJECTORY_COLUMNS,
     TRAJECTORY_HEADER,
     read_trajectory,
@@ -120,7 +121,7 @@ def _check_files(out: Path, ended_by: EndedBy) -> Summary:
     assert json.loads((out / "segments.json").read_text()) == []
     assert (out / "voice.jsonl").read_text() == ""
     assert (out / "run.rrd").stat().st_size > 0
-    assert not (out / ".landmarks.spool").exists()
+    assert not (out / LANDMARK_SPOOL).exists()
     return summary
 
 

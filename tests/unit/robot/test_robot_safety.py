@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.config import RobotConfig
 from lfd_daemon.messages import Target, TargetKind
 from lfd_daemon.robot.interpolation import HermiteSegment, minimum_jerk
@@ -17,9 +18,6 @@ from lfd_daemon.robot.safety import (
     Verdict,
     check_target,
     clamp_to_box,
-    quat_error,
-    quat_exp,
-    quat_mul,
 )
 
 CFG = RobotConfig()
@@ -237,24 +235,24 @@ def test_hermite_segment_meets_its_ends_and_continues_linearly() -> None:
 def test_orientation_turns_at_most_at_the_angular_speed_and_acceleration_limits() -> None:
     o = OrientationShaper(CFG, DT)
     o.reset(DOWN)
-    goal = quat_mul(quat_exp(np.array([0.0, 0.0, 1.5])), DOWN)  # 1.5 rad about z
+    goal = qt.mul(qt.exp(np.array([0.0, 0.0, 1.5])), DOWN)  # 1.5 rad about z
     o.set_goal(goal)
     angles, w = [], []
     for k in range(5000):
         prev = o.q.copy()
         o.step()
-        r = quat_error(o.q, prev)
+        r = qt.log(qt.mul(o.q, qt.conj(prev)))
         angles.append(float(np.linalg.norm(r)) / DT)
         w.append(o.w.copy())
         if k == 700:  # the goal turns the other way mid-motion
-            goal = quat_mul(quat_exp(np.array([0.3, 0.0, -0.5])), DOWN)
+            goal = qt.mul(qt.exp(np.array([0.3, 0.0, -0.5])), DOWN)
             o.set_goal(goal)
     assert max(angles) <= CFG.max_angular_speed_radps * (1 + 1e-6)
     accel = np.linalg.norm(np.diff(np.array(w), axis=0), axis=1) / DT
     assert accel.max() <= CFG.max_angular_accel_radps2 * (1 + 1e-6)
     assert accel.max() > 0.5 * CFG.max_angular_accel_radps2  # the limit was reached
-    assert np.linalg.norm(quat_error(goal, o.q)) < 1e-6
-    np.testing.assert_allclose(quat_error(goal, DOWN), [0.3, 0.0, -0.5], atol=1e-12)
+    assert np.linalg.norm(qt.log(qt.mul(goal, qt.conj(o.q)))) < 1e-6
+    np.testing.assert_allclose(qt.log(qt.mul(goal, qt.conj(DOWN))), [0.3, 0.0, -0.5], atol=1e-12)
 
 
 def test_a_sequence_jump_beyond_the_bound_is_rejected_and_the_stream_goes_on() -> None:
