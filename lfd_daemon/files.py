@@ -83,12 +83,13 @@ def staged_dir(out: Path, replaces: tuple[str, ...]) -> Iterator[Path]:
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
     except OSError as e:
-        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+        raise InputError(f"cannot write {out}: {e.strerror}") from None
     try:
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp's 0700 would hide the run from other users
         yield tmp
-    except BaseException:
+    except BaseException as e:
         shutil.rmtree(tmp, ignore_errors=True)
+        _name_final(e, tmp, out)
         raise
     if not out.exists():
         os.rename(tmp, out)  # the whole run appears at once
@@ -104,6 +105,37 @@ def staged_dir(out: Path, replaces: tuple[str, ...]) -> Iterator[Path]:
         tmp.rmdir()
     _fsync_dir(out.parent)
     _fsync_dir(out)
+
+
+@contextlib.contextmanager
+def staged_files(directory: Path) -> Iterator[Path]:
+    """A hidden directory inside `directory` to write files into under their final names;
+    when the block succeeds they are renamed into `directory` (replacing any of the same
+    name), when it fails it is removed: for outputs that are files beside others (`X.db3`
+    with its sidecars), where a sibling directory may not be writable."""
+    directory = Path(directory)
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=directory, prefix=".staged.", suffix=".partial"))
+    except OSError as e:
+        raise InputError(f"cannot write {directory}: {e.strerror}") from None
+    try:
+        yield tmp
+    except BaseException as e:
+        shutil.rmtree(tmp, ignore_errors=True)
+        _name_final(e, tmp, directory)
+        raise
+    for name in os.listdir(tmp):
+        os.replace(tmp / name, directory / name)
+    tmp.rmdir()
+    _fsync_dir(directory)
+
+
+def _name_final(e: BaseException, tmp: Path, final: Path) -> None:
+    """An error on a staged file names the file it was to become, not the staging place."""
+    if isinstance(e, OSError) and isinstance(e.filename, str) and e.filename.startswith(
+            f"{tmp}{os.sep}"):
+        e.filename = str(final / os.path.relpath(e.filename, tmp))
 
 
 def _fsync_dir(path: Path) -> None:

@@ -8,8 +8,11 @@ The schema is documented in docs/bundle.md. Readers stream frame by frame; the w
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import math
+import os
+import shutil
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -19,7 +22,7 @@ import cv2
 import numpy as np
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.files import atomic_write_json
+from lfd_daemon.files import atomic_write_json, naming
 from lfd_daemon.messages import Frame, Intrinsics
 from lfd_daemon.sources.base import FrameSource, clip_depth
 from lfd_daemon.sources.imagesize import MAX_SIDE_PX
@@ -28,6 +31,7 @@ FORMAT = "lfd-bundle"
 VERSION = 1
 COLOR, DEPTH, TIMESTAMPS = "color.mp4", "depth.mkv", "timestamps.csv"
 AUDIO, TRANSCRIPT, TRUTH, META = "audio.wav", "transcript.csv", "truth.json", "meta.json"
+FILES = (COLOR, DEPTH, TIMESTAMPS, AUDIO, TRANSCRIPT, TRUTH, META)  # every name a bundle has
 MAX_FRAMES = 10_000_000  # ~93 hours at 30 fps
 MAX_FOCAL_PX = 100_000.0
 MAX_SPAN_S = 1e7  # ~116 days of recording; Rerun's time is int64 ns (~292 years)
@@ -68,14 +72,18 @@ class BundleWriter:
         if self.depth is not None and depth_m is not None:
             raw = np.clip(np.rint(np.nan_to_num(depth_m) / self.depth_scale), 0, 65535)
             self.depth.write(raw.astype(np.uint16))
-        self.stamps.write(f"{self.n},{t!r}\n")
+        with naming(self.out / TIMESTAMPS):
+            self.stamps.write(f"{self.n},{t!r}\n")
         self.n += 1
 
     def close(self, audio_offset_s: float = 0.0) -> None:
         self.color.release()
         if self.depth is not None:
             self.depth.release()
-        self.stamps.close()
+        with naming(self.out / TIMESTAMPS):
+            self.stamps.close()
+        for name in (COLOR, DEPTH) if self.depth is not None else (COLOR,):
+            _check_video(self.out / name, self.n)
         k = self.k
         meta = {
             "format": FORMAT, "version": VERSION, "fps": self.fps,
@@ -94,6 +102,19 @@ class BundleWriter:
     def __exit__(self, exc_type: object, *_: object) -> None:
         if exc_type is None:
             self.close()
+
+
+def _check_video(path: Path, n: int) -> None:
+    """OpenCV's writer drops what it cannot write (a full disk) without a word: the file must
+    open and hold every frame, else OSError."""
+    cap = cv2.VideoCapture(str(path))
+    kept = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+    cap.release()
+    if kept != n:
+        full = shutil.disk_usage(path.parent).free < 1 << 20
+        raise OSError(errno.ENOSPC if full else errno.EIO,
+                      f"{os.strerror(errno.ENOSPC) if full else 'the video writer'} "
+                      f"(kept {kept} of {n} frames)", str(path))
 
 
 def read_meta(root: Path) -> dict[str, Any]:

@@ -22,7 +22,7 @@ import numpy as np
 from lfd_daemon.config import Config
 from lfd_daemon.contracts import RecordSummary
 from lfd_daemon.errors import InputError
-from lfd_daemon.files import atomic_write_json
+from lfd_daemon.files import atomic_write_json, staged_dir, staged_files
 from lfd_daemon.sources.base import FrameSource
 from lfd_daemon.sources.bundle import AUDIO, TRANSCRIPT, BundleWriter, sidecar_meta
 from lfd_daemon.voice.audio import MicSource
@@ -64,18 +64,28 @@ class WavRecorder:
 def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
            duration_s: float | None, stop: threading.Event) -> RecordSummary:
     """Capture `src` into `out` (a directory, or `X.db3`) until it ends, `duration_s` of
-    recording time or `stop`. `mic` is a started microphone (None: no audio)."""
+    recording time or `stop`. `mic` is a started microphone (None: no audio). Everything is
+    written into a staging place and renamed in at the end; a failure leaves nothing."""
     db3 = out.suffix.lower() == ".db3"
-    sidecars = [out.with_suffix(x) for x in (".wav", ".transcript.csv", ".meta.json")]
-    for p in [out, *(sidecars if db3 else [])]:
+    suffixes = (".wav", ".transcript.csv", ".meta.json")
+    for p in [out, *([out.with_suffix(x) for x in suffixes] if db3 else [])]:
         if p.exists():
             raise InputError(f"{p} exists: record never overwrites (choose a new --out)")
-    work = out if db3 else out.with_name(f".{out.name}.part")
-    if not db3:
-        shutil.rmtree(work, ignore_errors=True)
-        work.mkdir(parents=True)
-    audio = (WavRecorder(iter(mic), out.with_suffix(".wav") if db3 else work / AUDIO)
-             if mic is not None else None)
+    try:
+        with staged_files(out.parent) if db3 else staged_dir(out, ()) as stage:
+            return _record(cfg, src, stage / out.name if db3 else stage, mic=mic,
+                           duration_s=duration_s, stop=stop, shown_as=out)
+    finally:
+        if mic is not None:
+            mic.close()
+
+
+def _record(cfg: Config, src: FrameSource, work: Path, *, mic: MicSource | None,
+            duration_s: float | None, stop: threading.Event, shown_as: Path) -> RecordSummary:
+    db3 = work.suffix.lower() == ".db3"
+    audio_path, transcript_path = ((work.with_suffix(".wav"), work.with_suffix(".transcript.csv"))
+                                   if db3 else (work / AUDIO, work / TRANSCRIPT))
+    audio = WavRecorder(iter(mic), audio_path) if mic is not None else None
     first: list[float] = []
     fps = float(getattr(src, "fps", 0.0) or cfg.camera.fps)
 
@@ -94,7 +104,7 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
         if db3:
             from lfd_daemon.sources.rs_writer import write_db3
 
-            n = write_db3(out, frames(), src.intrinsics, fps)
+            n = write_db3(work, frames(), src.intrinsics, fps)
         else:
             writer = BundleWriter(work, fps, src.intrinsics, generator=GENERATOR)
             for t, bgr, depth in frames():
@@ -108,21 +118,14 @@ def record(cfg: Config, src: FrameSource, out: Path, *, mic: MicSource | None,
     if n == 0:
         if writer is not None:
             writer.close()
-            shutil.rmtree(work)
-        else:
-            for p in (out, sidecars[0]):
-                p.unlink(missing_ok=True)
         raise InputError("no frame was recorded (the source gave none)")
     offset = _audio_offset(src, audio, first)
-    _copy_sidecars(src, out.with_suffix(".wav") if db3 else work / AUDIO,
-                   out.with_suffix(".transcript.csv") if db3 else work / TRANSCRIPT,
-                   copy_audio=audio is None)
+    _copy_sidecars(src, audio_path, transcript_path, copy_audio=audio is None)
     if writer is not None:
         writer.close(audio_offset_s=offset)
-        os.replace(work, out)
     else:
-        atomic_write_json(out.with_suffix(".meta.json"), sidecar_meta(offset, GENERATOR))
-    return RecordSummary(path=str(out), frames=n, fps=fps, has_depth=src.has_depth,
+        atomic_write_json(work.with_suffix(".meta.json"), sidecar_meta(offset, GENERATOR))
+    return RecordSummary(path=str(shown_as), frames=n, fps=fps, has_depth=src.has_depth,
                          duration_s=n / fps, wall_s=time.monotonic() - t_wall,
                          audio_s=None if audio is None else audio.samples / FS_HZ,
                          audio_offset_s=offset,
@@ -143,5 +146,8 @@ def _copy_sidecars(src: FrameSource, audio_dst: Path, transcript_dst: Path, *,
                       (src.transcript_path, transcript_dst)):
         if have is not None:
             part = dst.with_name(f".{dst.name}.part")
-            shutil.copyfile(have, part)
+            try:
+                shutil.copyfile(have, part)
+            except OSError as e:  # copyfile names the source whichever side failed
+                raise OSError(e.errno, e.strerror, str(dst)) from None
             os.replace(part, dst)

@@ -5,9 +5,14 @@ The frames go through librealsense's own recorder, so playback exercises the rea
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import os
+import shutil
+import sqlite3
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,10 +80,37 @@ def write_db3(path: Path, frames: Iterable[tuple[float, np.ndarray, np.ndarray |
                 sensor.on_video_frame(f)
             while sink.poll_for_frame():
                 pass
-    finally:
-        for s in (depth_sensor, color_sensor):
-            s.stop()
-            s.close()
+    except BaseException:
+        _close(depth_sensor, color_sensor)
         del recorder
+        tmp.unlink(missing_ok=True)
+        raise
+    _close(depth_sensor, color_sensor)
+    del recorder  # the recorder writes the file's end when it is destroyed
+    try:
+        _check_frames(tmp, n, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
     return n
+
+
+def _check_frames(path: Path, n: int, shown_as: Path) -> None:
+    """The recorder drops what it cannot write (a full disk) without a word: count the colour
+    frames in the bag's SQLite table and raise OSError when any is missing."""
+    with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True)) as db:
+        (kept,) = db.execute(
+            "SELECT COUNT(*) FROM messages JOIN topics ON messages.topic_id = topics.id "
+            "WHERE topics.name LIKE '%/Color_0/image/data%'").fetchone()
+    if kept != n:
+        full = shutil.disk_usage(path.parent).free < 1 << 20
+        raise OSError(errno.ENOSPC if full else errno.EIO,
+                      f"{os.strerror(errno.ENOSPC) if full else 'the RealSense recorder'} "
+                      f"(kept {kept} of {n} frames)", str(shown_as))
+
+
+def _close(*sensors: Any) -> None:
+    for s in sensors:
+        s.stop()
+        s.close()

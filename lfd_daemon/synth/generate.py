@@ -7,6 +7,7 @@ clip of the same seed is a prefix of the longer one.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import wave
@@ -374,7 +375,27 @@ def sidecars(recording: Path) -> dict[str, Path]:
 
 def write(syn: Synthetic, outs: list[Path]) -> list[Path]:
     """Write the recording to each of `outs` (at most one bundle directory and one `.db3`)
-    from one rendering, each with its truth and audio; returns every file written."""
+    from one rendering, each with its truth and audio; returns every file written. All or
+    nothing: everything is written into staging places and renamed in at the end."""
+    from lfd_daemon.files import staged_dir, staged_files
+    from lfd_daemon.sources.bundle import FILES
+
+    with contextlib.ExitStack() as stack:
+        staged = {o: (stack.enter_context(staged_files(o.parent)) / o.name if o.suffix == ".db3"
+                      else stack.enter_context(staged_dir(o, FILES)))
+                  for o in outs}
+        _write(syn, [staged[o] for o in outs])
+    written: list[Path] = []
+    for out in outs:
+        files = sidecars(out)
+        if syn.soundtrack is not None:
+            written += [files["audio"], files["transcript"]] + (
+                [files["meta"]] if "meta" in files else [])
+        written += [out, files["truth"]]
+    return written
+
+
+def _write(syn: Synthetic, outs: list[Path]) -> None:
     from lfd_daemon.files import atomic_write_json
     from lfd_daemon.sources.bundle import BundleWriter, sidecar_meta
     from lfd_daemon.sources.rs_writer import write_db3
@@ -393,7 +414,6 @@ def write(syn: Synthetic, outs: list[Path]) -> list[Path]:
             yield f
 
     if db3:
-        db3[0].parent.mkdir(parents=True, exist_ok=True)
         write_db3(db3[0], frames(), k, fps, depth_scale=DEPTH_SCALE)
     else:
         for _ in frames():
@@ -401,16 +421,11 @@ def write(syn: Synthetic, outs: list[Path]) -> list[Path]:
     offset = 0.0 if syn.soundtrack is None else syn.soundtrack.offset_s
     for b in bundles:
         b.close(audio_offset_s=offset)
-    written: list[Path] = []
     for out in outs:
         files = sidecars(out)
         if syn.soundtrack is not None:
             write_wav(files["audio"], syn.soundtrack.pcm)
             write_transcript(files["transcript"], syn.soundtrack)
-            written += [files["audio"], files["transcript"]]
             if "meta" in files:  # a .db3 keeps the audio clock in X.meta.json
                 atomic_write_json(files["meta"], sidecar_meta(offset, GENERATOR))
-                written.append(files["meta"])
         tr.dump(syn.truth, files["truth"])
-        written += [out, files["truth"]]
-    return written

@@ -119,3 +119,20 @@ def test_run_stops_cleanly_below_min_free(tiny_disk, tmp_path):
     traj, summary = _check_files(session)
     assert summary["ended_by"] == "low disk space"
     assert 0 < traj.shape[0] < 97
+
+
+@pytest.mark.parametrize("name", ["bundle", "rec.db3"])
+def test_synth_and_record_on_a_full_disk_leave_nothing(tiny_disk, shared, tmp_path, name):
+    """All or nothing (issue 12.4): what `synth` and `record` stage goes with the error, with
+    one line naming the file. The writers of OpenCV and pyrealsense2 drop frames they cannot
+    write without a word; a recording without audio had nothing else left to fail on."""
+    photo = shared / "photos" / "11k_f_palmar_open.jpg"
+    silent = tmp_path / "silent"  # the demo without its audio and transcript
+    shutil.copytree(DEMO, silent, ignore=shutil.ignore_patterns("audio.wav", "transcript.csv"))
+    for argv in (["synth", "--photo", str(photo), "--duration", "3", "--no-audio"],
+                 ["record", "--source", str(DEMO)], ["record", "--source", str(silent)]):
+        rc, ours, err = _lfd(*argv, "--out", str(tiny_disk / name))
+        assert rc in (1, 2), (argv, err)
+        assert "Traceback" not in err and len(ours) == 1, err
+        assert "No space left on device" in ours[0] and str(tiny_disk / name) in ours[0], ours
+        assert os.listdir(tiny_disk) == ["ballast"], argv

@@ -299,6 +299,7 @@ def _rss_mb() -> float:
 
 
 @pytest.mark.soak
+@pytest.mark.timeout(900)
 def test_ten_minutes_in_real_time_keep_memory_flat(daemon, capsys, monkeypatch, figures):
     """The demo recording looped for 10 min at its 15 fps, real MediaPipe; RSS after the
     first minute against the end."""

@@ -90,6 +90,33 @@ def test_bundle_round_trip_streams_lossless_depth(tmp_path):
         assert np.array_equal(np.rint(f.depth * 1000), np.rint(depth * 1000))  # FFV1, lossless
 
 
+def test_a_bundle_whose_video_lost_frames_is_an_error_naming_it(tmp_path):
+    """OpenCV's writer drops frames it cannot write (a full disk) silently: `close` counts the
+    frames in the file and refuses the bundle."""
+    w = BundleWriter(tmp_path / "b", FPS, K, generator="test")
+    real = w.color
+
+    class Losing:  # the real writer, but every third frame lost as on a full disk
+        def __init__(self) -> None:
+            self.i = 0
+
+        def write(self, img: np.ndarray) -> None:
+            self.i += 1
+            if self.i % 3:
+                real.write(img)
+
+        def release(self) -> None:
+            real.release()
+
+    w.color = Losing()
+    for t, bgr, depth in _frames(9, seed=4):
+        w.write(t, bgr, depth)
+    with pytest.raises(OSError, match=r"kept 6 of 9 frames") as e:
+        w.close()
+    assert e.value.filename == str(tmp_path / "b" / "color.mp4")
+    assert not (tmp_path / "b" / "meta.json").exists()  # never a bundle that reads as whole
+
+
 def test_images_folder_real_rgbd(shared):
     root = shared / "rgbd" / "hrt1_task_1"
     intr = Intrinsics(554.25, 554.25, 320.5, 240.5, 0, 0)
