@@ -308,7 +308,7 @@ class VoiceConfig:
     vosk_partial_hold_s: float = within(0.1, 0, 10)
     enrollment: str = ""  # `voice enroll` file for engine "enrolled"
     # motion: keywords checked against the hand's slow-downs, a missing one completed; off
-    fusion: Literal["motion", "off"] = "off"  # "motion" breaks the real RGB-D demos (DECISIONS)
+    fusion: Literal["motion", "off"] = "motion"  # "off": the words alone (DECISIONS.md)
     acknowledge: Literal["beep", "off"] = "off"  # beep: a short earcon per accepted event
     # per form or form(n), its n-th pronunciation; 0 = off (chosen on the grid's tuning part)
     pocketsphinx_thresholds: dict[str, float] = field(metadata=_range(0, 1), default_factory=lambda: {  # noqa: E501

@@ -19,9 +19,12 @@ Choices for words out of order or without a track (each one also produces a `Not
 
 With `fusion` (`[voice] fusion = "motion"`, see `fusion.py`) an event is acted on once the
 states have passed its onset by `NEAR_S`, and checked against the hand's slow-downs since the
-last event: one far from all of them is flagged (`far_from_motion`) and, between grasp and
-release (during the move), ignored; a release without a grasp, or a grasp while holding, has
-the missing word completed from the motion (`motion_completed`, `source="motion"`).
+last event: one far from all of them is flagged (`far_from_motion`). During the move a far
+grasp is ignored, and a far release is held back: a later release in the same move replaces it
+(it was a false word; the cycle is not split), and when the move ends without one (a grasp while
+holding, or the stream's end) it is acted on, flagged, unless the motion shows where the release
+was. A release without a grasp, or a grasp while holding, has the missing word completed from
+the motion (`motion_completed`, `source="motion"`).
 """
 
 from __future__ import annotations
@@ -56,6 +59,7 @@ class OnlineSegmenter:
         self._held = False  # between grasp and release
         self._t_phase = -np.inf  # onset that started the current phase (release or grasp)
         self._cycle = 0
+        self._far_release: float | None = None  # a far release held back during the move
         self._tracking = False
         self._truncated = False
 
@@ -90,9 +94,8 @@ class OnlineSegmenter:
         """End of stream: handle the remaining events and report an unfinished cycle."""
         out = self._run(final=True)
         if self._held and self.fusion:  # the last release missed: the stream's end is next
-            t_r = fu.missing_release(self._slowdowns(), self._t_phase, self._t_now)
-            if t_r is not None:
-                out += [self._completed("release", t_r), *self._release(t_r, source="motion")]
+            out += self._end_move(fu.missing_release(self._slowdowns(), self._t_phase,
+                                                     self._t_now))
         if self._held:
             out.append(Notice(NoticeKind.UNFINISHED_CYCLE, self._t_now,
                               f"grasp at t={self._t_phase:.3f} s without release: move and "
@@ -122,6 +125,10 @@ class OnlineSegmenter:
         if not fu.near_slowdown(te, spans):
             far = Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} at t={te:.3f} s is far from "
                          f"any slow-down of the hand")
+            if self._held and word == "release":
+                self._far_release = te
+                return [far, Notice(NoticeKind.FAR_FROM_MOTION, te, f"release during the move "
+                                    f"of cycle {self._cycle}: held back until the move ends")]
             if self._held:
                 return [far, Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} during the move "
                                     f"of cycle {self._cycle}: not acted on")]
@@ -129,16 +136,23 @@ class OnlineSegmenter:
                            else self._release(te))]
         out: Output = []
         if word == "grasp" and self._held:
-            t_r = fu.missing_release(spans, self._t_phase, te)
-            if t_r is not None:
-                out.append(self._completed("release", t_r))
-                out += self._release(t_r, source="motion")
+            out += self._end_move(fu.missing_release(spans, self._t_phase, te))
         elif word == "release" and not self._held:
             t_g = fu.missing_grasp(spans, te)
             if t_g is not None and t_g > self._t_phase:
                 out.append(self._completed("grasp", t_g))
                 out += self._grasp(t_g, source="motion")
         return out + (self._grasp(te) if word == "grasp" else self._release(te))
+
+    def _end_move(self, t_motion: float | None) -> Output:
+        """The move ended without a release near a slow-down: the motion's release, else the
+        far one heard during it (flagged), else nothing."""
+        if t_motion is not None:
+            return [self._completed("release", t_motion), *self._release(t_motion,
+                                                                         source="motion")]
+        if self._far_release is not None:
+            return self._release(self._far_release, flagged=True)
+        return []
 
     def _completed(self, word: str, t: float) -> Notice:
         return Notice(NoticeKind.MOTION_COMPLETED, t, f"{word} not heard: placed at "
@@ -172,9 +186,10 @@ class OnlineSegmenter:
             out += self._continuous(("reach",), ts, measured, run, t_start, te)
         out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
         self._held, self._t_phase, self._truncated = True, te, False
+        self._far_release = None
         return out
 
-    def _release(self, te: float, *, source: str = "voice") -> Output:
+    def _release(self, te: float, *, source: str = "voice", flagged: bool = False) -> Output:
         if not self._held:
             self._t_phase, self._truncated = te, False
             return [Notice(NoticeKind.RELEASE_WITHOUT_GRASP, te, f"release at t={te:.3f} s "
@@ -193,9 +208,10 @@ class OnlineSegmenter:
                               f"no move/position in cycle {self._cycle}"))
         else:
             out += self._continuous(("move", "position"), ts, measured, run, self._t_phase, te)
-        out.append(Segment("release", te, te, self._cycle, source=source))
+        out.append(Segment("release", te, te, self._cycle, source=source, flagged=flagged))
         self._cycle += 1
         self._held, self._t_phase, self._truncated = False, te, False
+        self._far_release = None
         return out
 
     def _continuous(

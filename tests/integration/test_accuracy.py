@@ -31,6 +31,9 @@ CASES = (  # (photo, seed, distance m): every open-hand photo, the distance rang
 )
 FPS = 30
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
+# the first test pays for the session's recordings (~280 s on a quiet 2-core machine: close to
+# the suite's 300 s per test); the tests themselves take seconds
+pytestmark = pytest.mark.timeout(900)
 
 
 def _errors(run: Path, truth) -> tuple[np.ndarray, np.ndarray]:

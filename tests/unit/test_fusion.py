@@ -85,3 +85,43 @@ def test_rerun_text_log_names_the_source(tmp_path):
     flat = [x for v in texts if v for x in (v if isinstance(v, list) else [v])]
     assert any(x.startswith("grasp (voice:") for x in flat), flat
     assert any(x.startswith("release (motion:") for x in flat), flat
+
+
+def _segment(v: np.ndarray, t: np.ndarray, words: list[tuple[float, str]]) -> list:
+    """The online segmenter with fusion over a hand moving along x at speed v, words heard."""
+    from lfd_daemon.config import SegmentationConfig
+    from lfd_daemon.messages import HandState
+    from lfd_daemon.segmentation.online import OnlineSegmenter
+
+    seg = OnlineSegmenter(SegmentationConfig(), fusion=True)
+    x = np.cumsum(v) * DT
+    out = [seg.on_voice(VoiceEvent(w, tw, tw, tw, 1.0, "test")) for tw, w in words]
+    for i, ti in enumerate(t):
+        pos = np.array([x[i], 0.0, 1.0])
+        out.append(seg.on_state(HandState(i, float(ti), True, pos, np.array([v[i], 0, 0]),
+                                          np.zeros((21, 3)), False)))
+    out.append(seg.finish())
+    return [o for batch in out for o in batch]
+
+
+def test_a_release_far_from_motion_is_held_back_and_replaced_by_a_later_one():
+    """A false release in the middle of the move (3.1 s) then the real one at the rest: one
+    cycle, released at the rest; the false one is reported, not acted on."""
+    t, v = _cycle()
+    out = _segment(v, t, [(1.8, "grasp"), (3.1, "release"), (4.6, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
+    assert segs[-1].t_start == 4.6 and not segs[-1].flagged
+    assert any(getattr(o, "kind", None) == "far_from_motion" and o.t == 3.1 for o in out)
+
+
+def test_a_release_far_from_motion_that_stays_the_only_one_ends_the_cycle_flagged():
+    """A hand that never rests (a real 10 fps demonstration's noisy speed): both words are far
+    from any slow-down, and the cycle is still taught, both words flagged."""
+    t = np.arange(0, 5, DT)
+    v = 0.3 + 0.1 * np.sin(2 * np.pi * 3 * t)  # always moving
+    out = _segment(v, t, [(1.5, "grasp"), (4.0, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
+    assert segs[1].flagged and segs[-1].flagged and segs[-1].t_start == 4.0
+    assert not any(getattr(o, "kind", None) == "unfinished_cycle" for o in out)
