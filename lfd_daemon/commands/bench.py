@@ -6,16 +6,14 @@ import argparse
 import importlib
 from pathlib import Path
 
+from lfd_daemon.bench import AREAS
 from lfd_daemon.errors import InputError
-
-AREAS = ("pipeline", "perception", "filtering", "segmentation", "skills", "robot", "transport",
-         "voice")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="run the performance benchmarks", description=__doc__)
     p.add_argument("--json", type=Path, metavar="F", help="also write the figures as JSON")
-    p.add_argument("--only", choices=AREAS, action="append", help="run only these areas")
+    p.add_argument("--only", choices=list(AREAS), action="append", help="run only these areas")
     p.set_defaults(func=run)
 
 
@@ -24,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--json {args.json}: its directory does not exist")
     results: dict[str, dict[str, float]] = {}
     for area in args.only or AREAS:
-        figures = importlib.import_module(f"lfd_daemon.{area}.bench").run_benchmarks()
+        figures = importlib.import_module(f"lfd_daemon.bench.{AREAS[area]}").run_benchmarks()
         results[area] = figures
         for name, value in figures.items():
             print(f"{area:<13} {name:<36} {value:>12.4g}", flush=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from lfd_daemon.voice.bench import run_benchmarks
+from lfd_daemon.bench.spotting import run_benchmarks
 
 
 @pytest.mark.bench

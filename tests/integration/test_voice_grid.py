@@ -152,7 +152,7 @@ def test_enrolled_on_the_evaluation_grid_each_voice(figures) -> None:
 
 def test_enrolled_real_time_factor_and_latency(figures) -> None:
     """CPU time (one core's worth) and keyword-to-event latency of the enrolled engine."""
-    from lfd_daemon.voice.bench import concat, measure
+    from lfd_daemon.bench.spotting import concat, measure
 
     e = enroll(grid.enrollment_takes("en-us", sorted(FORMS)), FORMS, VC.language)
     index = {c: i for i, c in enumerate(grid.cells())}

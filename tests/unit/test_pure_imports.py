@@ -11,18 +11,19 @@ import lfd_daemon
 
 BLOCKED = ("cv2", "mediapipe", "zenoh", "mujoco", "rerun", "pyrealsense2", "sounddevice")
 SHELLS = {  # modules that talk to a device, a viewer, the network or the simulator
-    "lfd_daemon.__main__", "lfd_daemon.calibration.charuco", "lfd_daemon.daemon.live",
-    "lfd_daemon.daemon.node", "lfd_daemon.daemon.sinks", "lfd_daemon.daemon.workers",
-    "lfd_daemon.execution.motion", "lfd_daemon.execution.run", "lfd_daemon.logging_rerun.blueprint",
+    "lfd_daemon.__main__", "lfd_daemon.bench.frame_stages", "lfd_daemon.bench.sim_rate",
+    "lfd_daemon.bench.trackers", "lfd_daemon.bench.zenoh_latency",
+    "lfd_daemon.calibration.charuco", "lfd_daemon.daemon.live", "lfd_daemon.daemon.node",
+    "lfd_daemon.daemon.sinks", "lfd_daemon.daemon.workers", "lfd_daemon.execution.motion",
+    "lfd_daemon.execution.run", "lfd_daemon.logging_rerun.blueprint",
     "lfd_daemon.logging_rerun.logger", "lfd_daemon.logging_rerun.robot",
     "lfd_daemon.logging_rerun.screenshot", "lfd_daemon.logging_rerun.status", "lfd_daemon.offline",
-    "lfd_daemon.perception.bench", "lfd_daemon.perception.hands", "lfd_daemon.pipeline.bench",
-    "lfd_daemon.robot.bench", "lfd_daemon.robot.drive", "lfd_daemon.robot.impedance",
+    "lfd_daemon.perception.hands", "lfd_daemon.robot.drive", "lfd_daemon.robot.impedance",
     "lfd_daemon.robot.model", "lfd_daemon.robot.sim", "lfd_daemon.skills.rerun_log",
     "lfd_daemon.sources.bundle", "lfd_daemon.sources.images", "lfd_daemon.sources.realsense",
     "lfd_daemon.sources.record", "lfd_daemon.sources.video", "lfd_daemon.synth.generate",
-    "lfd_daemon.synth.photo", "lfd_daemon.synth.render", "lfd_daemon.transport.bench",
-    "lfd_daemon.transport.link", "lfd_daemon.transport.session", "lfd_daemon.transport.sim_node",
+    "lfd_daemon.synth.photo", "lfd_daemon.synth.render", "lfd_daemon.transport.link",
+    "lfd_daemon.transport.session", "lfd_daemon.transport.sim_node",
 }
 
 

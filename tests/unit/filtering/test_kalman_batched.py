@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
+from lfd_daemon.bench.filters import batched_ms_per_frame, random_stream
 from lfd_daemon.config import KalmanConfig
-from lfd_daemon.filtering.bench import batched_ms_per_frame, random_stream
 from lfd_daemon.filtering.kalman import HandKalman
 
 N = 21
@@ -187,7 +187,7 @@ def test_batched_step_within_budget(figures) -> None:
 
 @pytest.mark.bench
 def test_kalman_benchmarks(figures) -> None:
-    from lfd_daemon.filtering.bench import run_benchmarks
+    from lfd_daemon.bench.filters import run_benchmarks
 
     result = run_benchmarks()
     for name, value in result.items():

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from lfd_daemon import quaternion as qt
+from lfd_daemon.bench.filters import orientation_ms_per_frame, turning_hand
 from lfd_daemon.config import OrientationConfig
-from lfd_daemon.filtering.bench import orientation_ms_per_frame, turning_hand
 from lfd_daemon.filtering.rotation import HandOrientation, RotationFilter
 
 CFG = OrientationConfig()

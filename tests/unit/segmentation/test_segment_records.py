@@ -35,7 +35,7 @@ def test_records_follow_the_run_file_format() -> None:
 
 @pytest.mark.bench
 def test_segmentation_benchmarks(figures) -> None:
-    from lfd_daemon.segmentation.bench import run_benchmarks
+    from lfd_daemon.bench.segmenter import run_benchmarks
 
     result = run_benchmarks()
     for name, value in result.items():

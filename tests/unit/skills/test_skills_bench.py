@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from lfd_daemon.skills.bench import run_benchmarks
+from lfd_daemon.bench.dmp import run_benchmarks
 
 NAMES = ("fit_300x50", "rollout_move_1p5s_1khz")
 

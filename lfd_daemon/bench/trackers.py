@@ -9,8 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lfd_daemon.bench.frame_stages import K, _median_ms
 from lfd_daemon.config import TrackingConfig
-from lfd_daemon.pipeline.bench import K, _median_ms
 
 CLIP = "slp_pose_test_video.mp4"  # a person waving: both trackers find something
 N_FRAMES = 30

@@ -1,6 +1,6 @@
 """Zenoh latency between two processes on loopback, p50 and p99.
 
-- `zenoh_*`: the transport alone. A child process (`python -m lfd_daemon.transport.bench
+- `zenoh_*`: the transport alone. A child process (`python -m lfd_daemon.bench.zenoh_latency
   ENDPOINT`) echoes every 112-byte target payload; one-way latency is its receive time minus
   the send time (both processes read the same CLOCK_MONOTONIC), round trip is measured here.
 - `target_to_state_*`: the system's figure, from `lfd-daemon sim` in a child process: a
