@@ -126,6 +126,8 @@ class Health:
     segments: int
     skills: dict[str, int]
     robot: TeleopFigures | None
+    queries_answered: int = 0  # `<prefix>/skills/*` queries (the node fills these in)
+    queries_rejected: int = 0
 
 
 @dataclass(frozen=True)

@@ -4,13 +4,17 @@
 - `<prefix>/events/<kind>`: one JSON put per voice event, segment and skill update;
 - `<prefix>/skills/<name>`: queryable; each learned skill as `skills.json` records it. The
   reply comes from a snapshot the loop replaces after each skill update, so Zenoh's thread
-  never reads a model the loop is changing.
+  never reads a model the loop is changing. A query is a bare key: one with a payload,
+  parameters or an attachment is answered with an error reply and counted as rejected
+  (`queries_rejected` in health), never raised in Zenoh's thread.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -36,6 +40,9 @@ class DaemonNode:
         self.keys = keys
         self.session = open_session(session_config(zc, "node"))
         self._skills: dict[str, bytes] = {}
+        self._query_lock = threading.Lock()  # Zenoh may answer queries on several threads
+        self.queries_answered = 0
+        self.queries_rejected = 0
         self._event_pubs: dict[str, zenoh.Publisher] = {}
         self._health_pub = self.session.declare_publisher(keys.health(NODE))
         self._token = self.session.liveliness().declare_token(keys.health(NODE))
@@ -58,6 +65,10 @@ class DaemonNode:
         pub.put(json.dumps(record))
 
     def health(self, health: Health) -> None:
+        """Publish `health` with this node's query counts."""
+        with self._query_lock:
+            health = dataclasses.replace(health, queries_answered=self.queries_answered,
+                                         queries_rejected=self.queries_rejected)
         self._health_pub.put(json.dumps(to_json(health)))
 
     def set_skills(self, skills: dict[str, Any]) -> None:
@@ -65,6 +76,15 @@ class DaemonNode:
         self._skills = {name: json.dumps(d).encode() for name, d in skills.items()}
 
     def _on_skills_query(self, query: zenoh.Query) -> None:
+        reason = _query_fault(query)
+        with self._query_lock:
+            if reason is None:
+                self.queries_answered += 1
+            else:
+                self.queries_rejected += 1
+        if reason is not None:
+            query.reply_err(json.dumps({"error": reason}))
+            return
         for name, payload in self._skills.items():  # a snapshot: the dict is replaced whole
             key = self.keys.skill(name)
             if zenoh.KeyExpr(key).intersects(query.key_expr):
@@ -80,3 +100,14 @@ class DaemonNode:
         self._health_pub.undeclare()
         self._token.undeclare()
         self.session.close()
+
+
+def _query_fault(query: zenoh.Query) -> str | None:
+    """Why a skills query is refused (None: it is a bare key, answered)."""
+    if query.payload is not None and len(query.payload.to_bytes()):
+        return "a skills query takes no payload"
+    if str(query.parameters):
+        return "a skills query takes no parameters"
+    if query.attachment is not None:
+        return "a skills query takes no attachment"
+    return None
