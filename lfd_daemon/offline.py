@@ -1,8 +1,12 @@
 """`lfd-daemon process`: one recording through the session core, as fast as it goes.
 
-The offline shell: frames are decoded in a reader thread (bounded queue, so nothing is
-dropped and memory stays flat) while MediaPipe and the `Session` run here in a plain loop;
-every keyword event of the recording is handed over up front (the session gates them by time).
+The offline shell is a pipeline of threads joined by bounded queues (nothing is dropped and
+memory stays flat): frames are decoded in a reader thread, MediaPipe runs in its own thread,
+the `Session` runs here in a plain loop, and its frame logging (JPEG encoding, depth, points)
+in a thread of its own, so on two cores a frame's decoding, detection and the rest overlap
+and `process` takes little more than MediaPipe alone (`bench --only process`). The session
+sees the frames in order, one at a time, so its files are those of a sequential loop. Every
+keyword event of the recording is handed over up front (the session gates them by time).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TypeVar
 
 from lfd_daemon.config import Config
 from lfd_daemon.contracts import EndedBy, Summary
@@ -23,33 +28,43 @@ from lfd_daemon.files import staged_dir
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
 from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
-from lfd_daemon.messages import Frame, Intrinsics, VoiceEvent
+from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics, Segment, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
-from lfd_daemon.perception.pose import open_detector
+from lfd_daemon.perception.observe import RawHand
+from lfd_daemon.perception.pose import Detector, open_detector
 from lfd_daemon.queues import put_unless_stopped
 from lfd_daemon.session import Session
 from lfd_daemon.session.runfiles import RUN_FILES
+from lfd_daemon.skills import TaskModel
 from lfd_daemon.sources import FrameSource, open_source
 
 _END = object()
 log = logging.getLogger(__name__)
+T = TypeVar("T")
+Detected = tuple[Frame, list[RawHand], float]  # a frame, its hands, MediaPipe's time (s)
 
 
-def _prefetch(frames: Iterator[Frame], depth: int = 4) -> Iterator[Frame]:
-    """Decode in a thread; re-raise its error here so a corrupt file fails cleanly."""
+def _threaded(items: Iterator[T], name: str, depth: int = 4) -> Iterator[T]:
+    """`items` produced in a thread of their own, `depth` ahead; its error re-raised here (a
+    corrupt file fails cleanly). Closing this iterator stops the thread and closes `items`
+    in it, so a chain of these unwinds stage by stage."""
     q: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
 
-    def reader() -> None:
+    def produce() -> None:
         try:
-            for f in frames:
-                if not put_unless_stopped(q, f, stop):
+            for item in items:
+                if not put_unless_stopped(q, item, stop):
                     return
             q.put(_END)
         except BaseException as e:  # handed to the consumer
             q.put(e)
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
 
-    th = threading.Thread(target=reader, name="frame-reader", daemon=True)
+    th = threading.Thread(target=produce, name=name, daemon=True)
     th.start()
     try:
         while True:
@@ -62,6 +77,71 @@ def _prefetch(frames: Iterator[Frame], depth: int = 4) -> Iterator[Frame]:
     finally:
         stop.set()
         th.join(timeout=5.0)  # out of the source's generator before the source closes
+
+
+def _detect(frames: Iterator[Frame], detector: Detector) -> Iterator[Detected]:
+    for frame in frames:
+        t0 = time.perf_counter()
+        hands = detector.detect(frame.rgb())
+        yield frame, hands, time.perf_counter() - t0
+
+
+class _FrameLogThread:
+    """The run's Rerun logger with `log_frame` on a thread of its own, in order and never
+    dropped. Every other call first waits for the frames queued before it, so run.rrd gets
+    what inline logging wrote, in the same order (and a skill model is logged as it is then).
+    The thread's error is raised at the next call."""
+
+    def __init__(self, logger: RunLogger, depth: int = 8) -> None:
+        self._logger = logger
+        self._q: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="rerun-frames", daemon=True)
+        self._thread.start()
+
+    def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
+                  raw_tip: object, hand_quat_wxyz: object = None) -> None:
+        self._check()
+        self._q.put((frame, obs, state, raw_tip, hand_quat_wxyz))
+
+    def log_voice(self, ev: VoiceEvent) -> None:
+        self.drain()
+        self._logger.log_voice(ev)
+
+    def log_segment(self, seg: Segment) -> None:
+        self.drain()
+        self._logger.log_segment(seg)
+
+    def log_skills(self, t: float, task: TaskModel) -> None:
+        self.drain()
+        self._logger.log_skills(t, task)
+
+    def drain(self) -> None:
+        """Wait until every queued frame is logged."""
+        self._q.join()
+        self._check()
+
+    def close(self) -> None:
+        """Log what is queued, then stop the thread (its error is raised by `drain`)."""
+        self._q.put(_END)
+        self._thread.join()
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def _work(self) -> None:
+        while True:
+            item = self._q.get()
+            try:
+                if item is _END:
+                    return
+                if self._error is None:  # after an error, the rest is only taken off
+                    self._logger.log_frame(*item)
+            except BaseException as e:  # raised in the session's thread
+                self._error = e
+            finally:
+                self._q.task_done()
 
 
 class _Progress:
@@ -127,24 +207,26 @@ def process(
         work = stack.enter_context(staged_dir(out, RUN_FILES + ("run.rrd", "demos")))
         rec = open_recording(work / "run.rrd", kind="process")
         stack.callback(rec.flush)  # before the staged files move (callbacks run in reverse)
-        logger = RunLogger(rec, cfg.rerun, kind="process")
+        run_logger = RunLogger(rec, cfg.rerun, kind="process")
+        logger = _FrameLogThread(run_logger)
+        stack.callback(logger.close)  # before rec.flush
         session = Session(cfg, work, logger, source=source, mode="learn",
                           hand_template=template, truth_path=src.truth_path, name=out,
                           library=feed)
-        logger.log_static(session.T)
+        run_logger.log_static(session.T)
         for ev in events:
             session.on_voice(ev)
         progress = _Progress(src.n_frames)
+        detected = _threaded(_detect(_threaded(iter(src), "frame-reader"), detector), "hands")
         try:
             t_prev = time.perf_counter()
-            for frame in _prefetch(iter(src)):
-                t0 = time.perf_counter()
-                session.latency.add("read", t0 - t_prev)
-                hands = detector.detect(frame.rgb())
-                session.on_frame(frame, hands, time.perf_counter() - t0)
+            for frame, hands, hands_s in detected:
+                session.latency.add("read", time.perf_counter() - t_prev)  # waiting for it
+                session.on_frame(frame, hands, hands_s)
                 progress.update(session.frames)
                 t_prev = time.perf_counter()
         except BaseException:
+            detected.close()  # the threads stop before the session's files close
             session.close()
             raise
         finally:
@@ -153,4 +235,5 @@ def process(
             session.close()
             raise InputError(f"{source}: no frames")
         session.release_voice()
+        logger.drain()  # a frame logging error fails the run before its summary is written
         return session.finish(EndedBy.END_OF_SOURCE, frames_read=session.frames)
