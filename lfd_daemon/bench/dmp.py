@@ -1,17 +1,17 @@
 """Skill benchmarks, side by side with movement_primitives (DESIGN.md: medians of 100 runs
 after warm-up). Fit: a 3-D, 300-sample segment with 50 weights, resampling included. Rollout:
 a whole 1.5 s move (goal-velocity DMP) at 1 kHz. `mp_*` are movement_primitives'
-`DMPWithFinalVelocity.imitate` and `.open_loop` on the same data; it is a test dependency, so
-its figures are left out when it is not installed."""
+`DMPWithFinalVelocity.imitate` and `.open_loop` on the same data, each ours' reference; it is
+a test dependency, so its figures are left out when it is not installed."""
 
 from __future__ import annotations
 
-import statistics
 import time
 from collections.abc import Callable
 
 import numpy as np
 
+from lfd_daemon.bench.figures import Figure
 from lfd_daemon.messages import Segment
 from lfd_daemon.skills._learn import DmpParams
 from lfd_daemon.skills._resample import demo_from_segment
@@ -22,15 +22,15 @@ WARMUP = 5
 TAU_S = 1.5
 
 
-def _median_ms(fn: Callable[[], object], runs: int) -> float:
+def _times_ms(fn: Callable[[], object], runs: int) -> list[float]:
     for _ in range(WARMUP):
         fn()
     times = []
     for _ in range(runs):
         t0 = time.perf_counter()
         fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * statistics.median(times)
+        times.append(1e3 * (time.perf_counter() - t0))
+    return times
 
 
 def _segment(n: int, tau: float) -> Segment:
@@ -41,9 +41,9 @@ def _segment(n: int, tau: float) -> Segment:
     return Segment("move", 0.0, tau, 0, t, pos, np.gradient(pos, t, axis=0))
 
 
-def run_benchmarks(runs: int = RUNS) -> dict[str, float]:
-    """Medians (ms) of ours and movement_primitives' fit and rollout, whole and per second
-    of motion, and how many times faster ours is."""
+def run_benchmarks(runs: int = RUNS) -> list[Figure]:
+    """Ours and movement_primitives' fit and rollout (ms), whole and per second of motion;
+    each of ours has mp's as its reference (ratio < 1: ours is faster)."""
     seg = _segment(300, TAU_S)
     params = DmpParams(n_weights=50)
     T = np.eye(4)
@@ -58,8 +58,8 @@ def run_benchmarks(runs: int = RUNS) -> dict[str, float]:
     assert seg.t_s is not None and seg.pos is not None
     start, goal = seg.pos[0], seg.pos[-1] + 0.05
     times = {
-        "fit_300x50": _median_ms(fit, runs),
-        "rollout_move_1p5s_1khz": _median_ms(
+        "fit_300x50": _times_ms(fit, runs),
+        "rollout_move_1p5s_1khz": _times_ms(
             lambda: skill.rollout(start, goal, TAU_S, np.zeros(3), np.array([0.2, 0.0, 0.0])),
             runs),
     }
@@ -70,14 +70,15 @@ def run_benchmarks(runs: int = RUNS) -> dict[str, float]:
     else:
         mp = DMPWithFinalVelocity(n_dims=3, execution_time=TAU_S, dt=0.001, n_weights_per_dim=50)
         t_s, pos = seg.t_s, seg.pos
-        mp_times = {"fit_300x50": _median_ms(lambda: mp.imitate(t_s, pos), runs),
-                    "rollout_move_1p5s_1khz": _median_ms(mp.open_loop, runs)}
-    out: dict[str, float] = {}
+        mp_times = {"fit_300x50": _times_ms(lambda: mp.imitate(t_s, pos), runs),
+                    "rollout_move_1p5s_1khz": _times_ms(mp.open_loop, runs)}
+    out: list[Figure] = []
     for name, ms in times.items():
-        out[f"skills_{name}_ms"] = ms
-        out[f"skills_{name}_ms_per_s"] = ms / TAU_S
-        if name in mp_times:
-            out[f"mp_{name}_ms"] = mp_times[name]
-            out[f"mp_{name}_ms_per_s"] = mp_times[name] / TAU_S
-            out[f"{name}_speedup_vs_mp"] = mp_times[name] / ms
+        for suffix, unit, scale in (("ms", "ms", 1.0), ("ms_per_s", "ms/s", 1.0 / TAU_S)):
+            ref = None
+            if name in mp_times:
+                ref = Figure.of(f"mp_{name}_{suffix}", unit, [t * scale for t in mp_times[name]])
+            out.append(Figure.of(f"skills_{name}_{suffix}", unit, [t * scale for t in ms], ref))
+            if ref is not None:
+                out.append(ref)
     return out

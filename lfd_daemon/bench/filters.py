@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 from lfd_daemon import quaternion as qt
+from lfd_daemon.bench.figures import Figure
 from lfd_daemon.config import KalmanConfig, OrientationConfig
 from lfd_daemon.filtering.kalman import HandKalman
 from lfd_daemon.filtering.rotation import HandOrientation
@@ -34,24 +35,31 @@ def random_stream(
     return ts, truth + stds * rng.standard_normal(truth.shape), stds
 
 
-def _median_ms(step, ts: np.ndarray, zs: np.ndarray, stds: np.ndarray, warmup: int) -> float:
+def _step_ms(step, ts: np.ndarray, zs: np.ndarray, stds: np.ndarray, warmup: int
+             ) -> list[float]:
+    """Wall time of each call of `step` after `warmup` ones (ms)."""
     dts = []
     for k, (t, z, std) in enumerate(zip(ts, zs, stds, strict=True)):
         t0 = time.perf_counter()
         step(t, z, std)
         if k >= warmup:
-            dts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(dts))
+            dts.append(1e3 * (time.perf_counter() - t0))
+    return dts
+
+
+def batched_ms(frames: int = 2000, warmup: int = 100, seed: int = 0) -> list[float]:
+    """Wall time of each `HandKalman.step` over all 21 landmarks (ms)."""
+    ts, zs, stds = random_stream(np.random.default_rng(seed), N_LANDMARKS, frames + warmup)
+    kf = HandKalman(KalmanConfig(), N_LANDMARKS)
+    return _step_ms(kf.step, ts, zs, stds, warmup)
 
 
 def batched_ms_per_frame(frames: int = 2000, warmup: int = 100, seed: int = 0) -> float:
     """Median wall time of one `HandKalman.step` over all 21 landmarks (ms)."""
-    ts, zs, stds = random_stream(np.random.default_rng(seed), N_LANDMARKS, frames + warmup)
-    kf = HandKalman(KalmanConfig(), N_LANDMARKS)
-    return _median_ms(kf.step, ts, zs, stds, warmup)
+    return float(np.median(batched_ms(frames, warmup, seed)))
 
 
-def filterpy_ms_per_frame(frames: int = 500, warmup: int = 20, seed: int = 0) -> float:
+def filterpy_ms(frames: int = 500, warmup: int = 20, seed: int = 0) -> list[float]:
     """The same with 21 separate filterpy filters (the reference the issue quotes)."""
     from filterpy.kalman import KalmanFilter
 
@@ -78,7 +86,7 @@ def filterpy_ms_per_frame(frames: int = 500, warmup: int = 20, seed: int = 0) ->
             f.predict(F=F, Q=Q)
             f.update(z[i], R=np.diag(std[i] ** 2))
 
-    return _median_ms(step, ts[1:], zs[1:], stds[1:], warmup)
+    return _step_ms(step, ts[1:], zs[1:], stds[1:], warmup)
 
 
 def turning_hand(rng: np.random.Generator, frames: int) -> tuple[np.ndarray, np.ndarray,
@@ -95,14 +103,20 @@ def turning_hand(rng: np.random.Generator, frames: int) -> tuple[np.ndarray, np.
     return ts, xyz, truth
 
 
-def orientation_ms_per_frame(frames: int = 2000, warmup: int = 100, seed: int = 0) -> float:
-    """Median wall time of one `HandOrientation.step` (hand frame + filter), in ms."""
+def orientation_ms(frames: int = 2000, warmup: int = 100, seed: int = 0) -> list[float]:
+    """Wall time of each `HandOrientation.step` (hand frame + filter), in ms."""
     ts, xyz, _ = turning_hand(np.random.default_rng(seed), frames + warmup)
     stage = HandOrientation(OrientationConfig())
     labels = np.zeros(len(ts), int)
-    return _median_ms(stage.step, ts, xyz, labels, warmup)
+    return _step_ms(stage.step, ts, xyz, labels, warmup)
 
 
-def run_benchmarks() -> dict[str, float]:
-    return {"kalman_21_ms": batched_ms_per_frame(), "filterpy_21_ms": filterpy_ms_per_frame(),
-            "orientation_ms": orientation_ms_per_frame()}
+def orientation_ms_per_frame(frames: int = 2000, warmup: int = 100, seed: int = 0) -> float:
+    """Median wall time of one `HandOrientation.step` (ms)."""
+    return float(np.median(orientation_ms(frames, warmup, seed)))
+
+
+def run_benchmarks() -> list[Figure]:
+    filterpy = Figure.of("filterpy_21_ms", "ms", filterpy_ms())
+    return [Figure.of("kalman_21_ms", "ms", batched_ms(), filterpy), filterpy,
+            Figure.of("orientation_ms", "ms", orientation_ms())]

@@ -1,4 +1,4 @@
-"""Per-frame cost of each perception stage at 640×480 (medians, ms)."""
+"""Per-frame cost of each perception stage at 640×480 (ms: median and range of the calls)."""
 
 from __future__ import annotations
 
@@ -11,21 +11,23 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lfd_daemon.bench.figures import Figure
 from lfd_daemon.config import load_config
 from lfd_daemon.messages import Intrinsics
 
 K = Intrinsics(554.25, 554.25, 320.5, 240.5, 640, 480)
 
 
-def _median_ms(fn: Callable[[], object], n: int, warmup: int = 3) -> float:
+def timed_ms(name: str, fn: Callable[[], object], n: int, warmup: int = 3) -> Figure:
+    """`fn` called `n` times after `warmup` calls: its wall time per call (ms)."""
     for _ in range(warmup):
         fn()
     ts = []
     for _ in range(n):
         t0 = time.perf_counter()
         fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts) * 1e3)
+        ts.append((time.perf_counter() - t0) * 1e3)
+    return Figure.of(name, "ms", ts)
 
 
 def _frames() -> list[tuple[np.ndarray, np.ndarray]]:
@@ -39,7 +41,7 @@ def _frames() -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def run_benchmarks() -> dict[str, float]:
+def run_benchmarks() -> list[Figure]:
     from lfd_daemon.filtering.kalman import HandKalman
     from lfd_daemon.perception.depth import landmark_depths
     from lfd_daemon.perception.hands import HandDetector
@@ -50,27 +52,28 @@ def run_benchmarks() -> dict[str, float]:
     cfg = load_config()
     frames = _frames()
     if not frames:
-        return {}
+        return []
     det = HandDetector(cfg.tracking)
     rgbs = [f[0][..., ::-1] for f in frames]
     hands = [det.detect(r) for r in rgbs]
     i = iter(range(10**9))
-    res = {"mediapipe_ms": _median_ms(lambda: det.detect(rgbs[next(i) % len(rgbs)]), 30)}
+    res = [timed_ms("mediapipe_ms", lambda: det.detect(rgbs[next(i) % len(rgbs)]), 30)]
     det.close()
     seen = [(h[0], d) for h, (_, d) in zip(hands, frames, strict=True) if h]
     h, depth = seen[0]
-    res["depth_sample_ms"] = _median_ms(lambda: landmark_depths(depth, h.px), 500)
-    res["monocular_ms"] = _median_ms(lambda: monocular_landmarks(h.px, h.world, K, 0.085), 500)
+    res.append(timed_ms("depth_sample_ms", lambda: landmark_depths(depth, h.px), 500))
+    res.append(timed_ms("monocular_ms",
+                        lambda: monocular_landmarks(h.px, h.world, K, 0.085), 500))
     tm = hand_template(h.px, 0.085)
-    res["monocular_template_ms"] = _median_ms(
-        lambda: monocular_landmarks(h.px, h.world, K, 0.085, tm), 500)
+    res.append(timed_ms("monocular_template_ms",
+                        lambda: monocular_landmarks(h.px, h.world, K, 0.085, tm), 500))
     ob = ObservationBuilder(cfg.tracking, cfg.kalman, point_weights("index_tip"))
     t = iter(np.arange(10**6) * 0.033)
-    res["observation_ms"] = _median_ms(lambda: ob.build(0, next(t), [h], depth, K), 500)
+    res.append(timed_ms("observation_ms", lambda: ob.build(0, next(t), [h], depth, K), 500))
     o = ob.build(0, 1e5, [h], depth, K)
     kf = HandKalman(cfg.kalman)
     t2 = iter(np.arange(10**6) * 0.033)
-    res["kalman21_ms"] = _median_ms(lambda: kf.step(next(t2), o.xyz, o.meas_std), 2000)
+    res.append(timed_ms("kalman21_ms", lambda: kf.step(next(t2), o.xyz, o.meas_std), 2000))
     bgr = frames[0][0]
-    res["jpeg_encode_ms"] = _median_ms(lambda: cv2.imencode(".jpg", bgr), 100)
+    res.append(timed_ms("jpeg_encode_ms", lambda: cv2.imencode(".jpg", bgr), 100))
     return res

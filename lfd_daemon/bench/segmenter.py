@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from lfd_daemon.bench.figures import Figure
 from lfd_daemon.config import SegmentationConfig
 from lfd_daemon.messages import HandState, VoiceEvent
 from lfd_daemon.segmentation.online import OnlineSegmenter
@@ -21,7 +22,7 @@ def _states(duration_s: float, fps: float = 30.0) -> list[HandState]:
             for i, (ti, p) in enumerate(zip(t, pos, strict=True))]
 
 
-def run_benchmarks(window_s: float = 4.0) -> dict[str, float]:
+def run_benchmarks(window_s: float = 4.0) -> list[Figure]:
     """Median per-state cost (µs) and the cost of the release that cuts a `window_s` window."""
     states = _states(window_s + 1.0)
     seg = OnlineSegmenter(SegmentationConfig())
@@ -30,12 +31,12 @@ def run_benchmarks(window_s: float = 4.0) -> dict[str, float]:
     for s in states:
         t0 = time.perf_counter()
         seg.on_state(s)
-        per_state.append(time.perf_counter() - t0)
+        per_state.append(1e6 * (time.perf_counter() - t0))
     t0 = time.perf_counter()
     out = seg.on_voice(VoiceEvent("release", 0.5 + window_s, 0.8 + window_s, 0.5 + window_s,
                                   1.0, "bench"))
     release_ms = 1e3 * (time.perf_counter() - t0)
     if [getattr(o, "label", o) for o in out] != ["move", "position", "release"]:
         raise RuntimeError(f"segmentation benchmark cut {out}")
-    return {"segment_state_us": 1e6 * float(np.median(per_state)),
-            f"segment_release_{window_s:g}s_ms": release_ms}
+    return [Figure.of("segment_state_us", "µs", per_state),
+            Figure.of(f"segment_release_{window_s:g}s_ms", "ms", [release_ms])]

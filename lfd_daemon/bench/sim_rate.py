@@ -13,6 +13,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from lfd_daemon.bench.figures import Figure
 from lfd_daemon.config import load_config
 from lfd_daemon.robot.drive import Driver
 from lfd_daemon.robot.sim import PandaSim
@@ -36,7 +37,7 @@ def _one_core() -> Iterator[None]:
         os.sched_setaffinity(0, before)
 
 
-def run_benchmarks() -> dict[str, float]:
+def run_benchmarks() -> list[Figure]:
     cfg = load_config().robot
     sim = PandaSim(cfg)
     quat = np.asarray(cfg.gripper_down_quat_wxyz, dtype=float)
@@ -52,8 +53,6 @@ def run_benchmarks() -> dict[str, float]:
             rates.append(n / (time.perf_counter() - t0))
     tr = drv.move(START + LEG, DURATION_S, quat, settle_s=0.3)
     err = np.linalg.norm(tr.path - tr.x_tcp, axis=1)
-    return {
-        "sim_steps_per_s": float(np.median(rates)),
-        "sim_real_time_factor": float(np.median(rates)) * sim.dt,
-        "tracking_rms_mm": float(np.sqrt(np.mean(err**2)) * 1e3),
-    }
+    return [Figure.of("sim_steps_per_s", "1/s", rates),
+            Figure.of("sim_real_time_factor", "x", [r * sim.dt for r in rates]),
+            Figure.of("tracking_rms_mm", "mm", [float(np.sqrt(np.mean(err**2)) * 1e3)])]

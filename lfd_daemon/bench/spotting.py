@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd_daemon.bench.figures import Figure, single
 from lfd_daemon.config import VoiceConfig, expand, load_config
 from lfd_daemon.voice import grid
 from lfd_daemon.voice.corpus import Corpus, Instance, keyword_corpus, score
@@ -85,7 +86,11 @@ def _vosk_corpus(vc: VoiceConfig) -> Corpus:
     return isolated_words(words, 1.5, 22)
 
 
-def run_benchmarks() -> dict[str, float]:
+def run_benchmarks() -> list[Figure]:
+    return single(spotting_figures())
+
+
+def spotting_figures() -> dict[str, float]:
     vc = load_config().voice
     out: dict[str, float] = {}
     vvc = _vosk_config(vc)

@@ -1,4 +1,4 @@
-"""Per-frame cost of the two trackers on the same real frames (medians, ms)."""
+"""Per-frame cost of the two trackers on the same real frames (ms), Pose beside Hands."""
 
 from __future__ import annotations
 
@@ -9,7 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lfd_daemon.bench.frame_stages import K, _median_ms
+from lfd_daemon.bench.figures import Figure
+from lfd_daemon.bench.frame_stages import K, timed_ms
 from lfd_daemon.config import TrackingConfig
 
 CLIP = "slp_pose_test_video.mp4"  # a person waving: both trackers find something
@@ -36,20 +37,20 @@ def _cycle(fn: Callable[[np.ndarray], object], rgbs: list[np.ndarray]) -> Callab
     return lambda: fn(rgbs[next(it) % len(rgbs)])
 
 
-def run_benchmarks() -> dict[str, float]:
+def run_benchmarks() -> list[Figure]:
     """Each tracker in its video (tracking) mode over the clip's first frames, in order."""
     from lfd_daemon.perception.body import body_depths
     from lfd_daemon.perception.pose import PoseDetector, open_detector
 
     rgbs = _frames()
     if not rgbs:
-        return {}
+        return []
     h, w = rgbs[0].shape[:2]
-    res: dict[str, float] = {}
-    for model, point in (("hands", "index_tip"), ("pose", "palm")):
-        with open_detector(TrackingConfig(model=model, point=point)) as det:
-            res[f"{model}_{w}x{h}_ms"] = _median_ms(_cycle(det.detect, rgbs), 2 * len(rgbs))
-    with PoseDetector(TrackingConfig(model="pose", point="palm")) as pose:
-        body = next(b for b in map(pose.detect_body, rgbs) if b is not None)
-    res["pose_body_depth_ms"] = _median_ms(lambda: body_depths(body, K, 0.38, 0.5), 500)
-    return res
+    with open_detector(TrackingConfig(model="hands", point="index_tip")) as det:
+        hands = timed_ms(f"hands_{w}x{h}_ms", _cycle(det.detect, rgbs), 2 * len(rgbs))
+    with open_detector(TrackingConfig(model="pose", point="palm")) as det:
+        pose = timed_ms(f"pose_{w}x{h}_ms", _cycle(det.detect, rgbs), 2 * len(rgbs))
+    with PoseDetector(TrackingConfig(model="pose", point="palm")) as pd:
+        body = next(b for b in map(pd.detect_body, rgbs) if b is not None)
+    return [hands, pose.beside(hands),
+            timed_ms("pose_body_depth_ms", lambda: body_depths(body, K, 0.38, 0.5), 500)]

@@ -1,10 +1,11 @@
-"""Zenoh latency between two processes on loopback, p50 and p99.
+"""Zenoh latency between two processes on loopback (ms: median, range, and p99).
 
 - `zenoh_*`: the transport alone. A child process (`python -m lfd_daemon.bench.zenoh_latency
   ENDPOINT`) echoes every 112-byte target payload; one-way latency is its receive time minus
   the send time (both processes read the same CLOCK_MONOTONIC), round trip is measured here.
 - `target_to_state_*`: the system's figure, from `lfd-daemon sim` in a child process: a
-  target is sent and timed until a state echoing its sequence number arrives (DESIGN.md).
+  target is sent and timed until a state echoing its sequence number arrives (DESIGN.md);
+  its reference is the transport's round trip.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import time
 import numpy as np
 import zenoh
 
+from lfd_daemon.bench.figures import Figure
 from lfd_daemon.config import ZenohConfig
 from lfd_daemon.messages import Target, TargetKind
 from lfd_daemon.transport.codec import TARGET_SIZE, encode_target
@@ -34,8 +36,10 @@ N_TARGETS = 300
 _STAMP = struct.Struct("<d")  # the echo appends its receive time
 
 
-def _percentiles(ms: list[float]) -> tuple[float, float]:
-    return float(np.percentile(ms, 50)), float(np.percentile(ms, 99))
+def _with_p99(name: str, ms: list[float], reference: Figure | None = None) -> list[Figure]:
+    """`name_ms` (median and range) and `name_p99_ms`."""
+    return [Figure.of(f"{name}_ms", "ms", ms, reference),
+            Figure.of(f"{name}_p99_ms", "ms", [float(np.percentile(ms, 99))] if ms else [])]
 
 
 def _target(seq: int) -> Target:
@@ -44,7 +48,7 @@ def _target(seq: int) -> Target:
                   velocity=np.zeros(3), gripper_width=math.nan)
 
 
-def _zenoh_ping(session: zenoh.Session) -> dict[str, float]:
+def _zenoh_ping(session: zenoh.Session) -> list[Figure]:
     got = threading.Event()
     reply: list[bytes] = []
 
@@ -77,19 +81,17 @@ def _zenoh_ping(session: zenoh.Session) -> dict[str, float]:
         one_way.append((t_recv - t0) * 1e3)
     sub.undeclare()
     pub.undeclare()
-    p50, p99 = _percentiles(rtt)
-    o50, o99 = _percentiles(one_way)
-    return {"zenoh_rtt_p50_ms": p50, "zenoh_rtt_p99_ms": p99, "zenoh_one_way_p50_ms": o50,
-            "zenoh_one_way_p99_ms": o99, "zenoh_lost": float(N_PING - len(rtt))}
+    return [*_with_p99("zenoh_rtt", rtt), *_with_p99("zenoh_one_way", one_way),
+            Figure.of("zenoh_lost", "", [float(N_PING - len(rtt))])]
 
 
-def _target_to_state(endpoint: str) -> dict[str, float]:
+def _target_to_state(endpoint: str, rtt: Figure | None) -> list[Figure]:
     keys = Keys()
     with SimProcess(listen=endpoint) as _sim, open_session(
         session_config(ZenohConfig(connect=(endpoint,)), "node")
     ) as session, RobotLink(session, keys) as link:
         if not wait_alive(session, keys, "sim", timeout_s=10.0):
-            return {}
+            return []
         link.wait_for(lambda s: True, timeout_s=5.0)
         lat = []
         for i in range(1, N_TARGETS + 1):
@@ -98,25 +100,24 @@ def _target_to_state(endpoint: str) -> dict[str, float]:
             _, t1 = link.wait_for(lambda s, i=i: s.last_seq >= i, timeout_s=1.0)
             lat.append((t1 - t0) * 1e3)
             time.sleep(max(0.0, t0 + 0.01 - time.monotonic()))  # 100 Hz
-    p50, p99 = _percentiles(lat)
-    return {"target_to_state_p50_ms": p50, "target_to_state_p99_ms": p99}
+    return _with_p99("target_to_state", lat, rtt)
 
 
-def run_benchmarks() -> dict[str, float]:
+def run_benchmarks() -> list[Figure]:
     endpoint = free_tcp_endpoint()
     child = subprocess.Popen([sys.executable, "-m", __name__, endpoint], stdout=subprocess.PIPE,
                              text=True)
     try:
         line = child.stdout.readline() if child.stdout else ""
         if not line.startswith(READY):
-            return {}
+            return []
         with open_session(session_config(ZenohConfig(connect=(endpoint,)), "node")) as session:
             res = _zenoh_ping(session)
     finally:
         child.terminate()
         child.wait(10.0)
-    res.update(_target_to_state(free_tcp_endpoint()))
-    return res
+    rtt = next((f for f in res if f.name == "zenoh_rtt_ms"), None)
+    return res + _target_to_state(free_tcp_endpoint(), rtt)
 
 
 def _echo(endpoint: str) -> None:

@@ -146,8 +146,9 @@ def test_perception_benchmark_puts_pose_beside_hands(shared, tmp_path, figures):
 
     out = tmp_path / "bench.json"
     assert main(["bench", "--only", "perception", "--json", str(out)]) == 0
-    res = json.loads(out.read_text())["perception"]
-    for key, value in res.items():
-        figures.record(key, value, "ms")
+    res = {e["name"]: e for e in json.loads(out.read_text())["perception"]}
+    for key, e in res.items():
+        figures.record(key, e["median"], e["unit"])
     assert {"hands_540x720_ms", "pose_540x720_ms", "pose_body_depth_ms"} <= set(res)
-    assert all(v > 0 for v in res.values())
+    assert all(0 < e["min"] <= e["median"] <= e["max"] for e in res.values())
+    assert res["pose_540x720_ms"]["reference_name"] == "hands_540x720_ms"

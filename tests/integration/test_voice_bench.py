@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from lfd_daemon.bench.spotting import run_benchmarks
+from lfd_daemon.bench.spotting import spotting_figures
 
 
 @pytest.mark.bench
 @pytest.mark.timeout(3600)
 def test_voice_benchmarks(figures) -> None:
-    out = run_benchmarks()
+    out = spotting_figures()
     for k, v in out.items():
         figures.record(k, v)
     for engine in ("pocketsphinx", "enrolled", "vosk"):

@@ -189,7 +189,9 @@ def test_batched_step_within_budget(figures) -> None:
 def test_kalman_benchmarks(figures) -> None:
     from lfd_daemon.bench.filters import run_benchmarks
 
-    result = run_benchmarks()
-    for name, value in result.items():
-        figures.record(name, value, "ms/frame")
-    assert result["kalman_21_ms"] < result["filterpy_21_ms"]
+    result = {f.name: f for f in run_benchmarks()}
+    for f in result.values():
+        figures.record(f.name, f.median, "ms/frame")
+    kalman = result["kalman_21_ms"]
+    assert kalman.reference_name == "filterpy_21_ms"
+    assert kalman.median < result["filterpy_21_ms"].median and kalman.ratio < 1.0

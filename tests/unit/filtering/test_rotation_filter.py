@@ -116,6 +116,7 @@ def test_orientation_benchmark_through_the_cli(tmp_path, figures) -> None:
 
     out = tmp_path / "bench.json"
     assert main(["bench", "--only", "filtering", "--json", str(out)]) == 0
-    ms = json.loads(out.read_text())["filtering"]["orientation_ms"]
+    ms = next(e["median"] for e in json.loads(out.read_text())["filtering"]
+              if e["name"] == "orientation_ms")
     figures.record("orientation_ms (bench)", ms, "ms/frame", "<= 0.3")
     assert ms <= 0.3

@@ -37,7 +37,7 @@ def test_records_follow_the_run_file_format() -> None:
 def test_segmentation_benchmarks(figures) -> None:
     from lfd_daemon.bench.segmenter import run_benchmarks
 
-    result = run_benchmarks()
-    for name, value in result.items():
-        figures.record(name, value, "ms" if name.endswith("_ms") else "us")
-    assert result["segment_state_us"] < 1000
+    result = {f.name: f for f in run_benchmarks()}
+    for f in result.values():
+        figures.record(f.name, f.median, f.unit)
+    assert result["segment_state_us"].median < 1000
