@@ -12,4 +12,7 @@ AREAS = {
     "robot": "sim_rate",  # sim steps per second
     "transport": "zenoh_latency",  # Zenoh round trip, target → state
     "voice": "spotting",  # keyword spotting real-time factor, latency, grid recall
+    "process": "process_overhead",  # `process` beside a bare MediaPipe loop
+    "live": "live_latency",  # capture → target → arm in a real-time replay
+    "startup": "startup",  # daemon start to its first processed frame
 }

@@ -12,6 +12,10 @@
   keyword spotting (its own thread), Rerun frame logging with its JPEG encoding
   (`LatestWorker`); they hand results in with `call_soon_threadsafe` (frames into a
   latest-wins `LoopSlot`). The session itself only ever runs on the loop.
+- Teleop latency from the stamps the messages carry, into summary.json's `latency`:
+  `capture_to_target` (a target's `t_sent` minus its frame's receipt), `target_to_arm` and
+  `capture_to_arm` (the receipt of the state that echoes the target's sequence number minus
+  each of those).
 - One error path: a stage that fails cancels the group; the session is finished with what it
   has; `run` raises `StageError` naming the stage (exit 1). Signals: `lfd_daemon.signals`.
 """
@@ -70,6 +74,7 @@ DISK_POLL_S = 0.5  # at ~36 MB a minute, 0.3 MB between two looks
 SIM_WAIT_S = 5.0
 STATE_CLOCK_WINDOW_S = 1.0  # the sim's clock against the daemon's: least delay over this
 EARLY_STATES = 100  # robot states kept before the first frame (2.5 s at the view's 40 Hz)
+UNECHOED_TARGETS = 64  # targets whose echo in a state is waited for (2 s at 30 fps)
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
                   "send hold": 1.0, "close zenoh": 3.0, "close robot view": 5.0,
@@ -182,6 +187,12 @@ class LiveRun:
         self._t_state_kept = -math.inf  # sim time of the last state handed to the view
         self._early: collections.deque[RobotState] = collections.deque(maxlen=EARLY_STATES)
         self._target_pos = np.full(3, np.nan)  # the last target sent; NaN while none
+        # latency to the arm (`_arm_latency`): per target sent, not yet echoed by a state, its
+        # frame's capture and its own stamp (monotonic); the echoes' (target → arm, capture →
+        # arm) in seconds, from Zenoh's thread, until the loop adds them to the session's
+        self._unechoed: collections.OrderedDict[int, tuple[float, float]] = (
+            collections.OrderedDict())
+        self._echoed: list[tuple[float, float]] = []
         self._t_target = -math.inf  # monotonic time it was sent
         self._robot_flags: tuple[bool, bool, bool, bool] | None = None
 
@@ -363,9 +374,26 @@ class LiveRun:
                 robot, _ = link.latest()
             except Exception as e:
                 raise StageError("teleop", e) from e
+            if target is not None:
+                self.session.latency.add("capture_to_target", target.t_sent - d.t_recv)
+            self._arm_latency(d.t_recv, target)
             self._robot_status(d.frame.t, target, robot, t0)
             self.session.latency.add("teleop", time.monotonic() - t0)
         self.session.latency.add("frame_age", time.monotonic() - d.t_recv)
+
+    def _arm_latency(self, t_capture: float, target: Target | None) -> None:
+        """Remember the target's stamps until a state echoes its sequence number; the echoes
+        since the last call into the session's latencies (`target_to_arm`, `capture_to_arm`:
+        the echoing state's receipt minus the target's stamp, minus its frame's capture)."""
+        with self._state_lock:
+            if target is not None:
+                self._unechoed[target.seq] = (t_capture, target.t_sent)
+                if len(self._unechoed) > UNECHOED_TARGETS:
+                    self._unechoed.popitem(last=False)
+            echoed, self._echoed = self._echoed, []
+        for to_arm, capture_to_arm in echoed:
+            self.session.latency.add("target_to_arm", to_arm)
+            self.session.latency.add("capture_to_arm", capture_to_arm)
 
     def _robot_state(self, state: RobotState, t_recv: float) -> None:
         """A robot state, on Zenoh's thread, into the robot view (a queue append), one per
@@ -374,6 +402,11 @@ class LiveRun:
         the first frame gives the run clock, the newest are kept for it."""
         with self._state_lock:
             self._sim_to_mono.add(state.t, t_recv - state.t)
+            stamps = self._unechoed.get(state.last_seq)
+            while self._unechoed and next(iter(self._unechoed)) <= state.last_seq:
+                self._unechoed.popitem(last=False)  # echoed, or passed over by a newer one
+            if stamps is not None:
+                self._echoed.append((t_recv - stamps[1], t_recv - stamps[0]))
             if state.t < self._t_state_kept + self.view.pose_period_s - 1e-9:
                 return
             self._t_state_kept = state.t
@@ -492,6 +525,8 @@ class LiveRun:
             log.warning("voice: the spotting thread did not stop")
 
     def _finish(self) -> None:
+        if self.teleop:
+            self._arm_latency(math.nan, None)  # the last echoes
         self.summary = self.session.finish(
             self.ended_by, drops=self._drops(),
             frames_read=0 if self.perception is None else self.perception.frames_read,

@@ -34,3 +34,23 @@ def test_single_values_take_their_unit_from_the_name() -> None:
     assert [f.unit for f in figs] == ["ms", "ms/s", "µs", "x", "%", ""]
     assert all(f.median == f.min == f.max for f in figs)
     assert medians(figs)["a_ms"] == 1.5 and unit_of("startup_s") == "s"
+
+
+def test_the_cli_writes_one_entry_per_figure(tmp_path, capsys) -> None:
+    from lfd_daemon.cli import main
+
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--only", "segmentation", "--json", str(out)]) == 0
+    entries = json.loads(out.read_text())["segmentation"]
+    assert [e["name"] for e in entries] == ["segment_state_us", "segment_release_4s_ms"]
+    assert all(set(e) == KEYS and e["min"] <= e["median"] <= e["max"] for e in entries)
+    assert "segment_state_us" in capsys.readouterr().out
+
+
+def test_the_cli_refuses_a_json_path_in_no_directory(tmp_path, capsys) -> None:
+    from lfd_daemon.cli import main
+
+    assert main(["bench", "--only", "segmentation", "--json",
+                 str(tmp_path / "nope" / "b.json")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("lfd-daemon: error: --json")
