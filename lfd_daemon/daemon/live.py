@@ -362,24 +362,34 @@ class LiveRun:
         self._wake.set()
 
     def _frame(self, d: Detected) -> None:
+        """The frame's target goes out as soon as it is known, before the frame is written,
+        logged and learned from (at a release, learning takes tens of milliseconds)."""
         self._run_clock(d)
-        state, target = self.session.on_frame(d.frame, d.hands, d.detect_s)
+        _, target = self.session.track_frame(d.frame, d.hands, d.detect_s)
         if self.teleop:
             t0 = time.monotonic()
-            link = self.node.link
-            assert link is not None
-            try:
-                if target is not None:
-                    link.send(target)
-                robot, _ = link.latest()
-            except Exception as e:
-                raise StageError("teleop", e) from e
+            robot = self._send(target)
+            teleop_s = time.monotonic() - t0
+        self.session.record_frame()
+        if self.teleop:
+            t1 = time.monotonic()
             if target is not None:
                 self.session.latency.add("capture_to_target", target.t_sent - d.t_recv)
             self._arm_latency(d.t_recv, target)
             self._robot_status(d.frame.t, target, robot, t0)
-            self.session.latency.add("teleop", time.monotonic() - t0)
+            self.session.latency.add("teleop", teleop_s + time.monotonic() - t1)
         self.session.latency.add("frame_age", time.monotonic() - d.t_recv)
+
+    def _send(self, target: Target | None) -> RobotState | None:
+        """Publish the target (if any); the newest robot state."""
+        link = self.node.link
+        assert link is not None
+        try:
+            if target is not None:
+                link.send(target)
+            return link.latest()[0]
+        except Exception as e:
+            raise StageError("teleop", e) from e
 
     def _arm_latency(self, t_capture: float, target: Target | None) -> None:
         """Remember the target's stamps until a state echoes its sequence number; the echoes

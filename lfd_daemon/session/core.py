@@ -1,9 +1,10 @@
 """One run of the pipeline, the same for `process` and `run`: the synchronous core both drive.
 
 Per frame (`on_frame`): MediaPipe's hands (found by the shell, the expensive threaded part)
-→ depth, Kalman, tracked point, hand orientation → Rerun and the run files → the keyword
-events whose word has ended by this frame's time (as it would have been heard live) →
-segmenter and skills → a teleop target. Keyword events (`on_voice`) wait in the session
+→ depth, Kalman, tracked point, hand orientation → the gripper after the keyword events
+whose word has ended by this frame's time (as it would have been heard live) → a teleop
+target (`track_frame`: the daemon sends it here) → Rerun and the run files → those events
+heard → segmenter and skills (`record_frame`). Keyword events (`on_voice`) wait in the session
 until the frames catch up, so a file spotted faster than real time and a transcript read at
 once give the same run.
 `finish` flushes everything and returns the `Summary`.
@@ -18,6 +19,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +38,7 @@ from lfd_daemon.contracts import (
 )
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
-from lfd_daemon.filtering.rotation import HandOrientation
+from lfd_daemon.filtering.rotation import HandOrientation, RotationOutput
 from lfd_daemon.library.feed import UNDO, LibraryFeed
 from lfd_daemon.messages import Frame, HandObservation, HandState, RobotState, Target, VoiceEvent
 from lfd_daemon.perception.observe import RawHand
@@ -61,6 +63,19 @@ MODES = ("teleop", "learn", "both")
 FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray, np.ndarray], None]
 # an accepted grasp/release, at once: word, its time (s, run clock), source (voice | motion)
 Acknowledge = Callable[[str, float, str], None]
+
+
+@dataclass(frozen=True)
+class _Tracked:
+    """A frame between `track_frame` and `record_frame`."""
+
+    frame: Frame
+    obs: HandObservation
+    state: HandState
+    rot: RotationOutput
+    due: list[VoiceEvent]
+    hands_s: float
+    track_s: float
 
 
 class Session:
@@ -119,31 +134,30 @@ class Session:
         self.learner = TaskLearner(cfg, out, logger, self.T) if self.learn else None
         self._library = library
         self._n_taught = 0  # the learner's segments handed to the library
+        self._tracked: _Tracked | None = None  # between track_frame and record_frame
 
     # -- per frame and per event ----------------------------------------------------------
 
     def on_frame(self, frame: Frame, hands: list[RawHand],
                  hands_s: float) -> tuple[HandState, Target | None]:
-        """One detected frame; its state and, when teleoperating, the target to send (None:
-        no track, nothing to send: the robot's deadman holds)."""
+        """One detected frame, whole: `track_frame`, then `record_frame`."""
+        state, target = self.track_frame(frame, hands, hands_s)
+        self.record_frame()
+        return state, target
+
+    def track_frame(self, frame: Frame, hands: list[RawHand],
+                    hands_s: float) -> tuple[HandState, Target | None]:
+        """The frame's hand state and, when teleoperating, the target to send (None: no
+        track, nothing to send: the robot's deadman holds), before anything is written,
+        logged or learned, so the shell can send it at once; `record_frame` completes the
+        frame. The keyword events whose word has ended by the frame set the gripper first."""
         t0 = time.monotonic()
         obs, state = self.track.step(frame.index, frame.t, hands, frame.depth,
                                      frame.intrinsics)
         rot = self.orientation.step(frame.t, obs.xyz if obs.detected else None, obs.handedness)
-        t1 = time.monotonic()
-        self._log_frame(frame, obs, state, self.track.point(obs.xyz), rot.quat_wxyz)
-        self._traj.write(state, rot)
-        self._landmarks.add(obs, self.orientation.measured)
-        t2 = time.monotonic()
-        self._release(frame.t)
-        if self.learner is not None:
-            self.learner.on_state(state)
-            self._ack_motion()
-            self._publish_learned()
-            if self._library is not None:
-                self._library.on_state(state)
-                self._teach()
-        t3 = time.monotonic()
+        due = self._due(frame.t)
+        for ev in due:
+            self.width = self.gripper.after(ev.word, self.width)
         target = None
         if self.teleop:
             target = self.mapper.target(state, self.seq + 1, time.monotonic(), self.width,
@@ -152,7 +166,33 @@ class Session:
                 self.lost_frames += 1
             else:
                 self.seq = target.seq
-        for stage, dt in (("hands", hands_s), ("track", t1 - t0), ("log", t2 - t1)):
+        self._tracked = _Tracked(frame, obs, state, rot, due, hands_s,
+                                 time.monotonic() - t0)
+        return state, target
+
+    def record_frame(self) -> None:
+        """The tracked frame into Rerun and the run files, its keyword events heard, then
+        segmentation and learning."""
+        tr, self._tracked = self._tracked, None
+        if tr is None:
+            raise RuntimeError("record_frame without a tracked frame")
+        frame, obs, state = tr.frame, tr.obs, tr.state
+        t1 = time.monotonic()
+        self._log_frame(frame, obs, state, self.track.point(obs.xyz), tr.rot.quat_wxyz)
+        self._traj.write(state, tr.rot)
+        self._landmarks.add(obs, self.orientation.measured)
+        t2 = time.monotonic()
+        for ev in tr.due:
+            self._heard(ev)
+        if self.learner is not None:
+            self.learner.on_state(state)
+            self._ack_motion()
+            self._publish_learned()
+            if self._library is not None:
+                self._library.on_state(state)
+                self._teach()
+        t3 = time.monotonic()
+        for stage, dt in (("hands", tr.hands_s), ("track", tr.track_s), ("log", t2 - t1)):
             self.latency.add(stage, dt)
         if self.learn:
             self.latency.add("learn", t3 - t2)
@@ -162,7 +202,6 @@ class Session:
         self.valid += state.valid
         if state.valid:
             self._tip_depths.append(float(state.pos[2]))
-        return state, target
 
     def on_voice(self, ev: VoiceEvent) -> None:
         """A keyword event, in any order; it takes effect once a frame reaches its end."""
@@ -170,12 +209,16 @@ class Session:
 
     def release_voice(self) -> None:
         """Every waiting event now: the recording has ended and its audio was all spotted."""
-        self._release(math.inf)
+        for ev in self._due(math.inf):
+            self.width = self.gripper.after(ev.word, self.width)
+            self._heard(ev)
 
-    def _release(self, t: float) -> None:
+    def _due(self, t: float) -> list[VoiceEvent]:
+        """The waiting events whose word has ended by `t`, taken out in order of their end."""
         self._pending.sort(key=lambda e: e.t_end)
-        while self._pending and self._pending[0].t_end <= t:
-            self._heard(self._pending.pop(0))
+        n = next((k for k, e in enumerate(self._pending) if e.t_end > t), len(self._pending))
+        due, self._pending = self._pending[:n], self._pending[n:]
+        return due
 
     def _heard(self, ev: VoiceEvent) -> None:
         self.n_voice += 1
@@ -193,7 +236,6 @@ class Session:
             self.learner.on_voice(ev)
             self._ack_motion()
             self._publish_learned()
-        self.width = self.gripper.after(ev.word, self.width)
 
     def _teach(self) -> None:
         """The learner's new segments into the task library (it adds a cycle at release)."""
