@@ -229,6 +229,12 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
         sub.undeclare()
     assert rc == 0, err
     traj, summary = _check_files(out)
+    # latency from the messages' stamps: target − capture, echoing state − target / capture
+    lat = summary["latency"]
+    for stage in ("capture_to_target", "target_to_arm", "capture_to_arm"):
+        figures.record(f"run_teleop_{stage}_p50", lat[stage]["p50_ms"], "ms")
+    assert 0 < lat["capture_to_target"]["p50_ms"] <= lat["capture_to_target"]["p99_ms"]
+    assert 0 < lat["target_to_arm"]["p50_ms"] <= lat["capture_to_arm"]["p50_ms"]
     tele = summary["teleop"]
     valid = traj[:, 7] == 1
     assert tele["targets_sent"] == int(valid.sum()) > 80
@@ -249,12 +255,6 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
     figures.record("run_teleop_ee_error_p95", float(np.percentile(err_m, 95)) * 1e3, "mm",
                    "< 60")
     figures.record("run_teleop_targets", tele["targets_sent"], "targets")
-    # latency from the messages' stamps: target − capture, echoing state − target / capture
-    lat = summary["latency"]
-    for stage in ("capture_to_target", "target_to_arm", "capture_to_arm"):
-        figures.record(f"run_teleop_{stage}_p50", lat[stage]["p50_ms"], "ms")
-    assert 0 < lat["capture_to_target"]["p50_ms"] <= lat["capture_to_target"]["p99_ms"]
-    assert 0 < lat["target_to_arm"]["p50_ms"] <= lat["capture_to_arm"]["p50_ms"]
     assert np.median(err_m) < 0.02
     assert np.percentile(err_m, 95) < 0.06
     assert {"/world/robot/target", "/world/robot/ee"} <= _entities(out / "run.rrd")
