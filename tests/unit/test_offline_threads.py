@@ -1,0 +1,101 @@
+"""`process`'s thread pipeline: stages in order, errors raised in the consumer, closing
+unwinds every stage's thread, and frame logging off the session's thread keeps the order of
+every logger call (the real path: the process tests and the byte-identity of run files)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from lfd_daemon.offline import _FrameLogThread, _threaded
+
+
+def _alive(prefix: str) -> list[str]:
+    return [t.name for t in threading.enumerate() if t.name.startswith(prefix)]
+
+
+def test_a_chain_of_stages_keeps_the_order_and_raises_the_source_error() -> None:
+    def source():
+        yield from range(50)
+        raise OSError("corrupt frame")
+
+    out = []
+    with pytest.raises(OSError, match="corrupt frame"):
+        for x in _threaded((2 * x for x in _threaded(source(), "t-read")), "t-detect"):
+            out.append(x)
+    assert out == [2 * x for x in range(50)]
+    time.sleep(0.1)
+    assert not _alive("t-")
+
+
+def test_closing_the_chain_stops_every_thread_and_closes_the_source() -> None:
+    closed = threading.Event()
+
+    def endless():
+        try:
+            i = 0
+            while True:
+                yield i
+                i += 1
+        finally:
+            closed.set()
+
+    chain = _threaded((x + 1 for x in _threaded(endless(), "c-read")), "c-detect")
+    assert [next(chain) for _ in range(10)] == list(range(1, 11))
+    chain.close()
+    assert closed.wait(5.0)
+    deadline = time.monotonic() + 5.0
+    while _alive("c-") and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert not _alive("c-")
+
+
+class _Recorder:
+    def __init__(self, fail_at: int | None = None) -> None:
+        self.calls: list[tuple] = []
+        self.fail_at = fail_at
+
+    def log_frame(self, frame, *rest) -> None:
+        time.sleep(0.002)  # slower than the caller: frames queue up
+        if frame == self.fail_at:
+            raise OSError(28, "No space left on device")
+        self.calls.append(("frame", frame))
+
+    def log_voice(self, ev) -> None:
+        self.calls.append(("voice", ev))
+
+    def log_segment(self, seg) -> None:
+        self.calls.append(("segment", seg))
+
+    def log_skills(self, t, task) -> None:
+        self.calls.append(("skills", t))
+
+
+def test_frame_logging_in_its_thread_keeps_the_order_of_every_call() -> None:
+    rec = _Recorder()
+    log = _FrameLogThread(rec)  # type: ignore[arg-type]
+    want = []
+    for i in range(40):
+        log.log_frame(i, None, None, None)
+        want.append(("frame", i))
+        if i % 10 == 9:
+            log.log_voice(f"w{i}")
+            want.append(("voice", f"w{i}"))
+    log.log_skills(1.0, None)  # type: ignore[arg-type]
+    want.append(("skills", 1.0))
+    log.drain()
+    log.close()
+    assert rec.calls == want
+    assert not log._thread.is_alive()
+
+
+def test_a_frame_logging_error_is_raised_in_the_session_thread() -> None:
+    log = _FrameLogThread(_Recorder(fail_at=3))  # type: ignore[arg-type]
+    with pytest.raises(OSError, match="No space"):
+        for i in range(20):
+            log.log_frame(i, None, None, None)
+        log.drain()
+    log.close()
+    assert not log._thread.is_alive()
