@@ -13,6 +13,7 @@ reference is MediaPipe's own time on the same frames. `RUNS` sessions, samples p
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -33,9 +34,10 @@ def _session(endpoint: str, tmp: Path) -> tuple[dict[str, list[float]], int, int
 
     tmp.mkdir()
     cfg_path = tmp / "bench.toml"
-    cfg_path.write_text(f'[zenoh]\nlisten = "{endpoint}"\nconnect = ["{endpoint}"]\n'
-                        f'[paths]\nruns_dir = "{tmp / "runs"}"\n')
-    cfg = load_config(cfg_path)
+    cfg_path.write_text(f'[zenoh]\nlisten = "{endpoint}"\nconnect = ["{endpoint}"]\n')
+    cfg = load_config(cfg_path)  # sessions in `tmp` even when $LFD_RUNS_DIR names another
+    cfg = dataclasses.replace(cfg, paths=dataclasses.replace(cfg.paths,
+                                                             runs_dir=str(tmp / "runs")))
     lr = LiveRun(cfg, RunOptions(str(DEMO), mode="both"), Keys(cfg.zenoh.prefix,
                                                                  cfg.zenoh.robot))
     summary = asyncio.run(lr.main(None))
