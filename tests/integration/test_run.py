@@ -229,6 +229,12 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
         sub.undeclare()
     assert rc == 0, err
     traj, summary = _check_files(out)
+    # latency from the messages' stamps: target − capture, echoing state − target / capture
+    lat = summary["latency"]
+    for stage in ("capture_to_target", "target_to_arm", "capture_to_arm"):
+        figures.record(f"run_teleop_{stage}_p50", lat[stage]["p50_ms"], "ms")
+    assert 0 < lat["capture_to_target"]["p50_ms"] <= lat["capture_to_target"]["p99_ms"]
+    assert 0 < lat["target_to_arm"]["p50_ms"] <= lat["capture_to_arm"]["p50_ms"]
     tele = summary["teleop"]
     valid = traj[:, 7] == 1
     assert tele["targets_sent"] == int(valid.sum()) > 80

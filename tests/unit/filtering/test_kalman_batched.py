@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
+from lfd_daemon.bench.filters import batched_ms_per_frame, random_stream
 from lfd_daemon.config import KalmanConfig
-from lfd_daemon.filtering.bench import batched_ms_per_frame, random_stream
 from lfd_daemon.filtering.kalman import HandKalman
 
 N = 21
@@ -187,9 +187,11 @@ def test_batched_step_within_budget(figures) -> None:
 
 @pytest.mark.bench
 def test_kalman_benchmarks(figures) -> None:
-    from lfd_daemon.filtering.bench import run_benchmarks
+    from lfd_daemon.bench.filters import run_benchmarks
 
-    result = run_benchmarks()
-    for name, value in result.items():
-        figures.record(name, value, "ms/frame")
-    assert result["kalman_21_ms"] < result["filterpy_21_ms"]
+    result = {f.name: f for f in run_benchmarks()}
+    for f in result.values():
+        figures.record(f.name, f.median, "ms/frame")
+    kalman = result["kalman_21_ms"]
+    assert kalman.reference_name == "filterpy_21_ms"
+    assert kalman.median < result["filterpy_21_ms"].median and kalman.ratio < 1.0
