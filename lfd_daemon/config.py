@@ -115,12 +115,22 @@ class OrientationConfig:
 
 @dataclass(frozen=True)
 class TeleopConfig:
-    """How the hand's orientation turns the gripper (teleop.OrientationClutch)."""
+    """How the hand's orientation turns the gripper (teleop.OrientationClutch) and what sets
+    its width (teleop.PinchGripper)."""
 
     # full: every relative turn; yaw: only about the base's z (pick-and-place); off: none
     orientation: Literal["full", "yaw", "off"] = "yaw"
     # deg, the gripper's approach axis at most this far from straight down (beyond: clamped)
     max_tilt_deg: float = within(30.0, 0, 90)
+    # voice: "grasp" closes, "release" opens; pinch: the thumb-index aperture sets the width;
+    # both: the pinch while it is seen, the keywords while it is not
+    gripper: Literal["voice", "pinch", "both"] = "voice"
+    # m, thumb tip → index tip at (and below) which the gripper is closed ...
+    pinch_closed_m: float = within(0.02, 0, 0.2)
+    # ... and at (and above) which it is fully open; linear between
+    pinch_open_m: float = within(0.10, 0, 0.3)
+    # m of width: it moves once the pinch's width has moved this far (no chatter at rest)
+    pinch_hysteresis_m: float = within(0.004, 0, 0.05)
 
 
 @dataclass(frozen=True)
@@ -512,6 +522,9 @@ def _validate(cfg: Config) -> None:
         if f.name != "robot":
             check_ranges(getattr(cfg, f.name), f.name)
     check_robot(cfg.robot)
+    if cfg.teleop.pinch_open_m <= cfg.teleop.pinch_closed_m:
+        raise ConfigError(f"teleop.pinch_open_m {cfg.teleop.pinch_open_m} must be above "
+                          f"teleop.pinch_closed_m {cfg.teleop.pinch_closed_m}")
     cam = cfg.camera
     if cam.intrinsics and (len(cam.intrinsics) != 4 or min(cam.intrinsics[:2]) <= 0
                            or len(cam.intrinsics_size) != 2):

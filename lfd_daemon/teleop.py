@@ -1,4 +1,5 @@
-"""Teleoperation mapping (pure): the filtered hand point and frame in C → a pose target in W.
+"""Teleoperation mapping (pure): the filtered hand point and frame in C → a pose target in W,
+and the gripper width from the keywords or the pinch.
 
 Positions are not clamped here: the sim owns the workspace clamp, the motion limits (angular
 too) and the deadman, so the daemon only maps and stops sending when the track is lost. The
@@ -17,6 +18,7 @@ from lfd_daemon import quaternion as qt
 from lfd_daemon.config import TeleopConfig
 from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, Target, TargetKind
+from lfd_daemon.perception.landmarks import aperture_m
 
 Z = np.array([0.0, 0.0, 1.0])
 
@@ -42,6 +44,72 @@ class Gripper:
         if word == "release":
             return self.open_m
         return current
+
+
+class PinchGripper:
+    """The gripper width from the thumb-index aperture of the filtered hand.
+
+    Linear from `pinch_closed_m` (closed) to `pinch_open_m` (the gripper's full width), so
+    with the defaults (2-10 cm onto 0-8 cm) a millimetre of pinch is a millimetre of gripper.
+    Hysteresis as a play operator: the width held moves only once the mapped width is more
+    than half the band away, and then by what exceeds it, so the filtered landmarks' jitter
+    sends no chatter and a steady pinch gives a steady width; fully closed and fully open
+    are reached exactly. The pinch is seen while the filter tracks the hand from an
+    observation (not coasting) and both tips are known; else `step` gives NaN.
+    """
+
+    def __init__(self, cfg: TeleopConfig, max_width_m: float) -> None:
+        self.closed_m, self.open_m = cfg.pinch_closed_m, cfg.pinch_open_m
+        self.half_band_m = cfg.pinch_hysteresis_m / 2.0
+        self.max_width_m = max_width_m
+        self.held_m = math.nan
+
+    def step(self, state: HandState) -> float:
+        """The width (m) to command for this state, NaN while the pinch is not seen (the
+        held width is kept for when it is seen again)."""
+        a = aperture_m(state.landmarks) if state.valid and not state.coasting else math.nan
+        if not math.isfinite(a):
+            return math.nan
+        frac = (a - self.closed_m) / (self.open_m - self.closed_m)
+        w = min(max(frac, 0.0), 1.0) * self.max_width_m
+        h = self.held_m
+        if w in (0.0, self.max_width_m) or not math.isfinite(h):
+            self.held_m = w
+        elif w > h + self.half_band_m:
+            self.held_m = w - self.half_band_m
+        elif w < h - self.half_band_m:
+            self.held_m = w + self.half_band_m
+        return self.held_m
+
+
+class GripperWidth:
+    """The width sent with each teleop target (`[teleop] gripper`), NaN = unchanged.
+
+    `voice`: the keywords' latch (`Gripper`), as before the pinch existed. `pinch`: the
+    pinch's width while it is seen, unchanged while it is not. `both`: the pinch while it is
+    seen; a keyword heard while it is not closes or opens the gripper until it is seen again.
+    """
+
+    def __init__(self, cfg: TeleopConfig, max_width_m: float) -> None:
+        self.mode = cfg.gripper
+        self.keywords = Gripper(open_m=max_width_m)
+        self.pinch = PinchGripper(cfg, max_width_m)
+        self.width = math.nan  # unchanged until the first keyword (or a seen pinch)
+        self.pinch_seen = False
+
+    def on_state(self, state: HandState) -> float:
+        """The width to send with this state's target."""
+        if self.mode != "voice":
+            w = self.pinch.step(state)
+            if math.isfinite(w):
+                self.width, self.pinch_seen = w, True
+            elif self.pinch_seen:  # just lost: the gripper stays as it is
+                self.width, self.pinch_seen = math.nan, False
+        return self.width
+
+    def on_word(self, word: str) -> None:
+        if self.mode == "voice" or (self.mode == "both" and not self.pinch_seen):
+            self.width = self.keywords.after(word, self.width)
 
 
 @dataclass(frozen=True)

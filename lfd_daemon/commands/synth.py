@@ -42,6 +42,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--turn", action="store_true",
                    help="the hand turns along the path (±60° in the image plane, ±25° tilted "
                         "out of it, in perspective); its orientation goes into the truth")
+    p.add_argument("--pinch", action="store_true",
+                   help="the thumb and index close at each grasp and open after the release "
+                        "(a warp of the photo); the thumb-index aperture goes into the truth")
     p.set_defaults(func=run)
 
 
@@ -109,7 +112,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--photo {args.photo}: no such file")
     hand = cfg.tracking.hand_size_m if args.hand_size is None else args.hand_size
     syn = plan(SynthSpec(args.photo, synth_cfg, hand, args.seed, args.duration,
-                         audio=not args.no_audio, turn=args.turn, path=args.path))
+                         audio=not args.no_audio, turn=args.turn, pinch=args.pinch,
+                         path=args.path))
     if not syn.truth["photo"]["index_tip_visible"]:
         logging.getLogger("lfd-daemon.synth").warning(
             "%s: the index fingertip is hidden in this photo; the truth still follows its "

@@ -39,6 +39,7 @@ from lfd_daemon.perception.landmarks import (
     MIDDLE_MCP,
     NAMES,
     WRIST,
+    aperture_m,
 )
 from lfd_daemon.skills import TaskModel
 from lfd_daemon.skills.rerun_log import log_skills
@@ -204,6 +205,9 @@ class RunLogger:
             rec.log(paths.TIP_FILTERED, rr.Points3D(state.pos[None], radii=0.008,
                                                     colors=(255, 80, 0)))
             rec.log(paths.HAND_SPEED, rr.Scalars(float(np.linalg.norm(state.vel))))
+            aperture = aperture_m(state.landmarks)
+            if np.isfinite(aperture):
+                rec.log(paths.HAND_APERTURE, rr.Scalars(aperture))
         else:
             rec.log(paths.TIP_FILTERED, rr.Clear(recursive=False))
 

@@ -13,6 +13,7 @@ TIP_RAW = "world/camera/hand/tip/raw"
 TIP_FILTERED = "world/camera/hand/tip/filtered"
 HAND_FRAME = "world/camera/hand/frame"  # the filtered hand orientation, a triad on the palm
 HAND_SPEED = "hand/speed"
+HAND_APERTURE = "hand/aperture"  # filtered thumb tip → index tip (m): the pinch
 HAND_LOST = "hand/lost"  # a marker per frame without a hand
 VOICE_WORDS = "voice/words"
 SEGMENTS = "segments"

@@ -42,3 +42,9 @@ def point_weights(point: str) -> np.ndarray:
     for i, v in _POINTS[point].items():
         w[i] = v
     return w
+
+
+def aperture_m(landmarks: np.ndarray) -> float:
+    """Thumb tip → index tip distance (m) of (21, 3) landmarks: the pinch's opening; NaN when
+    either tip is missing."""
+    return float(np.linalg.norm(landmarks[THUMB_TIP] - landmarks[INDEX_TIP]))

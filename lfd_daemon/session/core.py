@@ -53,7 +53,7 @@ from lfd_daemon.session.runfiles import (
 )
 from lfd_daemon.session.track import HandTrack
 from lfd_daemon.skills.store import task_to_dict
-from lfd_daemon.teleop import Gripper, OrientationClutch, TeleopMapper
+from lfd_daemon.teleop import GripperWidth, OrientationClutch, TeleopMapper
 
 log = logging.getLogger(__name__)
 
@@ -100,8 +100,7 @@ class Session:
         self.orientation = HandOrientation(cfg.orientation)
         self.mapper = TeleopMapper(self.T, np.asarray(cfg.robot.gripper_down_quat_wxyz, float))
         self.clutch = OrientationClutch(cfg.teleop, self.T, self.mapper.quat_wxyz)
-        self.gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
-        self.width = math.nan  # unchanged until the first keyword
+        self.gripper = GripperWidth(cfg.teleop, cfg.robot.gripper_max_width_m)
         self.seq = 0  # targets sent
         self.lost_frames = 0  # teleop: frames without a track, so without a target
         self.frames = self.detected = self.valid = 0
@@ -146,7 +145,8 @@ class Session:
         t3 = time.monotonic()
         target = None
         if self.teleop:
-            target = self.mapper.target(state, self.seq + 1, time.monotonic(), self.width,
+            target = self.mapper.target(state, self.seq + 1, time.monotonic(),
+                                        self.gripper.on_state(state),
                                         self.clutch.step(rot))
             if target is None:
                 self.lost_frames += 1
@@ -193,7 +193,7 @@ class Session:
             self.learner.on_voice(ev)
             self._ack_motion()
             self._publish_learned()
-        self.width = self.gripper.after(ev.word, self.width)
+        self.gripper.on_word(ev.word)
 
     def _teach(self) -> None:
         """The learner's new segments into the task library (it adds a cycle at release)."""

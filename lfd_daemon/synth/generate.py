@@ -26,6 +26,15 @@ from lfd_daemon.synth import path as pth
 from lfd_daemon.synth import truth as tr
 from lfd_daemon.synth.audio import Soundtrack, make_soundtrack
 from lfd_daemon.synth.photo import INDEX_TIP, HandCutout, load_cutout
+from lfd_daemon.synth.pinch import (
+    CLOSED_GAP,
+    FLEX_RAD,
+    PinchSchedule,
+    PinchWarp,
+    pinch_warp,
+    pinched_landmarks,
+    sample_schedule,
+)
 from lfd_daemon.synth.render import (
     HandPose,
     apply_map,
@@ -42,6 +51,7 @@ GENERATOR = "lfd-daemon synth"
 HAND_SIZE_DEFINITION = "wrist (landmark 0) to middle-finger MCP (landmark 9), metres"
 HAND_FRAME_DEFINITION = ("lfd_daemon.perception.orientation.hand_frames: x wrist → middle MCP, "
                          "z the palm normal, y = z × x; hand frame → camera frame C")
+APERTURE_DEFINITION = "|landmarks_xyz[4] - landmarks_xyz[8]|: thumb tip to index tip, metres, C"
 _TRIES = 60
 DEPTH_SCALE = 0.001  # millimetres, as RealSense z16
 
@@ -55,6 +65,7 @@ class SynthSpec:
     duration_s: float | None = None  # clip the recording to its first seconds
     audio: bool = True
     turn: bool = False  # the hand turns (±60° in the image, ±25° out of it); orientation truth
+    pinch: bool = False  # thumb and index close at each grasp, open after release; aperture truth
     path: str = "pick-place"  # or a free-form motion: s | c | line (path.py)
 
 
@@ -72,6 +83,7 @@ class Synthetic:
     _bg: tuple[np.ndarray, np.ndarray]
     _episodes: tuple[pth.Episode, ...]
     _frame_seed: np.random.SeedSequence
+    _pinch: tuple[PinchWarp, np.ndarray] | None = None  # the warp, openness per frame
 
     def frames(self) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
         """(t, colour BGR uint8, depth float32 metres) per frame, drawn as they are asked for."""
@@ -87,7 +99,8 @@ class Synthetic:
         quats = _plane_quats(self._plan, self.t)
         for i, t in enumerate(self.t):
             pose = HandPose(tips[i], float(rolls[i]), self._plan.tilt_rad, quats[i])
-            r = render(self._cut, self.intrinsics, *self._bg, pose, rng,
+            cut = self._cut if self._pinch is None else self._pinch[0].at(self._pinch[1][i])
+            r = render(cut, self.intrinsics, *self._bg, pose, rng,
                        hand_size_m=self.spec.hand_size_m, noise_mm=self.spec.cfg.depth_noise_mm,
                        visible=not masks["no_hand"][i], depth_offset_px=tuple(offsets[i]),
                        tip_dropout=bool(masks["dropout"][i]))
@@ -116,9 +129,11 @@ def plan(spec: SynthSpec) -> Synthetic:
         raise InputError("fps must be positive and the image at least 64×64")
     if not 0.3 <= cfg.distance_m <= 3.0:
         raise InputError(f"--distance {cfg.distance_m} m: expected 0.3 to 3 m")
-    # spawn(6)[:5] equals spawn(5): the turn's stream leaves every other one as it was
-    s_cam, s_scene, s_path, s_frames, s_audio, s_turn = np.random.SeedSequence(
-        spec.seed).spawn(6)
+    if spec.pinch and spec.path != "pick-place":
+        raise InputError("--pinch closes the hand at each grasp: it needs --path pick-place")
+    # spawn(7)[:5] equals spawn(5): the turn's and the pinch's streams leave every other one
+    s_cam, s_scene, s_path, s_frames, s_audio, s_turn, s_pinch = np.random.SeedSequence(
+        spec.seed).spawn(7)
     k = intrinsics_for(cfg, np.random.default_rng(s_cam))
     spread = pth.DEPTH_SPREAD * cfg.distance_m + 0.03  # picks and places, plus the lift
     z_near, z_far = cfg.distance_m - spread, cfg.distance_m + spread
@@ -148,9 +163,12 @@ def plan(spec: SynthSpec) -> Synthetic:
                 continue
             cand = pth.build_plan(kp, scene.up, r_path)
         t = pth.frame_times(cand, cfg.fps)
-        if turn is not None:
+        if spec.pinch:
+            openness = _schedule(cand, np.random.default_rng(s_pinch)).openness(t)
+        if turn is not None or spec.pinch:
             cand = dataclasses.replace(cand, turn=turn)
-            fits = _inside(k, _landmarks(cut, k, cand, t, spec.hand_size_m)[0])
+            lm = _pinched(cut, openness) if spec.pinch else None
+            fits = _inside(k, _landmarks(cut, k, cand, t, spec.hand_size_m, lm)[0])
         else:
             fits = pth.fits(k, pth.position(cand, t), pth.roll_rad(cand, t), offsets_m)
         if fits:
@@ -186,8 +204,23 @@ def plan(spec: SynthSpec) -> Synthetic:
         onsets = [w.t_start for w in sound.words if w.keyword]
     else:
         onsets = [ts for _, ts in keywords]
-    truth = _truth(spec, k, scene, cut, motion, t, episodes, sound, onsets)
-    return Synthetic(spec, k, t, truth, sound, cut, motion, bg, episodes, s_frames)
+    pinch = None
+    if spec.pinch:
+        pinch = (pinch_warp(cut), _schedule(motion, np.random.default_rng(s_pinch)).openness(t))
+    truth = _truth(spec, k, scene, cut, motion, t, episodes, sound, onsets,
+                   None if pinch is None else pinch[1])
+    return Synthetic(spec, k, t, truth, sound, cut, motion, bg, episodes, s_frames, pinch)
+
+
+def _schedule(motion: pth.Plan, rng: np.random.Generator) -> PinchSchedule:
+    reach = [(p.t_start, p.t_end) for p in motion.phases if p.label == "reach"]
+    return sample_schedule(reach, motion.grasp_t, motion.release_t, rng)
+
+
+def _pinched(cut: HandCutout, openness: np.ndarray) -> np.ndarray:
+    """(N, 21, 2) cut-out landmarks of the pinching hand per frame."""
+    return np.stack([pinched_landmarks(cut.landmarks_px, float(s), cut.hand_px)
+                     for s in openness])
 
 
 def _plane_quats(motion: pth.Plan, t: np.ndarray) -> list[np.ndarray | None]:
@@ -212,16 +245,20 @@ def hand_frame_truth(cut: HandCutout, quats: np.ndarray) -> np.ndarray:
 
 
 def _landmarks(cut: HandCutout, k: Intrinsics, motion: pth.Plan, t: np.ndarray,
-               hand_size_m: float) -> tuple[np.ndarray, np.ndarray]:
+               hand_size_m: float, cut_px: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Image pixels and C positions (N, 21, ...) of the landmarks; `cut_px` (N, 21, 2) are
+    per-frame cut-out landmarks (a pinching hand), else the photo's."""
     tips = pth.position(motion, t)
     rolls = pth.roll_rad(motion, t)
     quats = _plane_quats(motion, t)
     px = np.empty((len(t), 21, 2))
     xyz = np.empty((len(t), 21, 3))
     for i in range(len(t)):
-        M = (similarity(cut, k, tips[i], float(rolls[i]), hand_size_m) if quats[i] is None
-             else homography(cut, k, tips[i], quats[i], hand_size_m))
-        p = apply_map(M, cut.landmarks_px)
+        c = cut if cut_px is None else dataclasses.replace(cut, landmarks_px=cut_px[i])
+        M = (similarity(c, k, tips[i], float(rolls[i]), hand_size_m) if quats[i] is None
+             else homography(c, k, tips[i], quats[i], hand_size_m))
+        p = apply_map(M, c.landmarks_px)
         pose = HandPose(tips[i], float(rolls[i]), motion.tilt_rad, quats[i])
         z = surface_depth(p, k, pose, p)
         px[i] = p
@@ -253,9 +290,10 @@ def _segments(motion: pth.Plan, t: np.ndarray, onsets: list[float]) -> tuple[lis
 
 def _truth(spec: SynthSpec, k: Intrinsics, scene: Scene, cut: HandCutout, motion: pth.Plan,
            t: np.ndarray, episodes: tuple[pth.Episode, ...], sound: Soundtrack | None,
-           onsets: list[float]) -> dict[str, Any]:
+           onsets: list[float], openness: np.ndarray | None = None) -> dict[str, Any]:
     cfg = spec.cfg
-    px, xyz = _landmarks(cut, k, motion, t, spec.hand_size_m)
+    lm = None if openness is None else _pinched(cut, openness)
+    px, xyz = _landmarks(cut, k, motion, t, spec.hand_size_m, lm)
     masks = pth.episode_masks(episodes, len(t))
     segments, rule = _segments(motion, t, onsets)
 
@@ -316,6 +354,18 @@ def _truth(spec: SynthSpec, k: Intrinsics, scene: Scene, cut: HandCutout, motion
         }
         d["frames"]["hand_quat_wxyz"] = tr.rounded(
             quat.continuous(hand_frame_truth(cut, pth.turn_quats(turn, t))), 9)
+    if openness is not None:
+        d["pinch"] = {
+            "aperture": APERTURE_DEFINITION,
+            "warp": ("lfd_daemon.synth.pinch: index flexed (MCP, PIP, DIP by flex_rad × (1 - "
+                     "openness), foreshortened in the photo plane), thumb swung about its CMC "
+                     "to closed_gap hand sizes short of the index tip; depth stays the flat "
+                     "hand's"),
+            "flex_rad": [float(v) for v in FLEX_RAD],
+            "closed_gap_hand_sizes": CLOSED_GAP,
+        }
+        d["frames"]["openness"] = tr.rounded(openness, 6)
+        d["frames"]["aperture_m"] = tr.rounded(np.linalg.norm(xyz[:, 4] - xyz[:, 8], axis=1), 6)
     if motion.curve is not None:
         d["motion"] = _motion_truth(motion.curve)
     return d

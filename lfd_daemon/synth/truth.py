@@ -1,9 +1,9 @@
 """`truth.json` of a synthetic recording: what the scene really was, frame by frame.
 
 Schema (docs/bundle.md, "truth.json"): per-frame times, the tracked point (index tip, landmark
-8) in camera frame C and in pixels, all 21 landmarks, the hand-visible flag, and for a turning
-hand its frame's orientation; the artefact
-episodes; keyword onsets and ends; the designed phases and the segments as the segmenter
+8) in camera frame C and in pixels, all 21 landmarks, the hand-visible flag, for a turning
+hand its frame's orientation, for a pinching hand its openness and thumb-index aperture; the
+artefact episodes; keyword onsets and ends; the designed phases and the segments as the segmenter
 defines them on the noise-free path; and what made it (photo, seed, hand size, intrinsics).
 `load_truth` reads it back as arrays, for the accuracy tests.
 """
@@ -69,6 +69,7 @@ class Truth:
     seed: int
     meta: dict[str, Any]  # everything else in the file (scene, generator, ...)
     hand_quat: np.ndarray | None = None  # (N, 4) wxyz hand frame → C (`synth --turn` only)
+    aperture_m: np.ndarray | None = None  # (N,) thumb tip → index tip (`synth --pinch` only)
 
 
 def truth_path(recording: str | Path) -> Path:
@@ -137,6 +138,7 @@ def _truth_from(d: dict) -> Truth:
         meta={key: v for key, v in d.items() if key not in known},
         hand_quat=(np.asarray(fr["hand_quat_wxyz"], float).reshape(n, 4)
                    if "hand_quat_wxyz" in fr else None),
+        aperture_m=np.asarray(fr["aperture_m"], float) if "aperture_m" in fr else None,
     )
 
 

@@ -118,3 +118,16 @@ def test_an_out_of_range_setting_is_one_line_and_exit_2(tmp_path, capsys) -> Non
     assert rc == 2 and len(err) == 1
     assert err[0] == ("lfd-daemon: error: skills.n_samples = 100000000000: must be in "
                       "[2, 10000]")
+
+
+@pytest.mark.parametrize("toml, message", [
+    ('[teleop]\ngripper = "hand"\n', "teleop.gripper"),
+    ("[teleop]\npinch_open_m = 0.02\n", "teleop.pinch_open_m 0.02 must be above"),
+    ("[teleop]\npinch_hysteresis_m = 1.0\n", "teleop.pinch_hysteresis_m = 1.0: must be in"),
+])
+def test_teleop_pinch_settings_are_checked(tmp_path, toml, message) -> None:
+    path = tmp_path / "c.toml"
+    path.write_text(toml)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+    assert load_config(None).teleop.gripper == "voice"  # today's behaviour by default

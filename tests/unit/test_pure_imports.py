@@ -21,7 +21,8 @@ SHELLS = {  # modules that talk to a device, a viewer, the network or the simula
     "lfd_daemon.robot.model", "lfd_daemon.robot.sim", "lfd_daemon.skills.rerun_log",
     "lfd_daemon.sources.bundle", "lfd_daemon.sources.images", "lfd_daemon.sources.realsense",
     "lfd_daemon.sources.record", "lfd_daemon.sources.video", "lfd_daemon.synth.generate",
-    "lfd_daemon.synth.photo", "lfd_daemon.synth.render", "lfd_daemon.transport.bench",
+    "lfd_daemon.synth.photo", "lfd_daemon.synth.pinch", "lfd_daemon.synth.render",
+    "lfd_daemon.transport.bench",
     "lfd_daemon.transport.link", "lfd_daemon.transport.session", "lfd_daemon.transport.sim_node",
 }
 

@@ -1,17 +1,26 @@
 """The teleop mapping: C → W with T_base_camera, targets only while tracked, gripper latch,
-the relative orientation (clutch, yaw/full/off, tilt limit)."""
+the relative orientation (clutch, yaw/full/off, tilt limit), the pinch's width (voice, pinch,
+both)."""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+import pytest
 
 from lfd_daemon import quaternion as qt
 from lfd_daemon.config import TeleopConfig, load_config
 from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, TargetKind
-from lfd_daemon.teleop import Gripper, OrientationClutch, TeleopMapper, to_base
+from lfd_daemon.teleop import (
+    Gripper,
+    GripperWidth,
+    OrientationClutch,
+    PinchGripper,
+    TeleopMapper,
+    to_base,
+)
 from lfd_daemon.transport.codec import decode_target, encode_target
 
 T = np.asarray(load_config(None).calibration.T_base_camera, dtype=float)
@@ -131,3 +140,69 @@ def test_a_lost_track_declutches_and_rearms_at_the_last_command():
     assert qt.angle(c.step(_rot(_about(Z, -20))), held) < 1e-9  # re-armed: no jump
     yaw, _ = _yaw_tilt_deg(c.step(_rot(_about(Z, 0))))
     assert abs(yaw - 70) < 1e-6  # 50° then 20° more since re-arming
+
+
+def _pinch(aperture_m: float, valid: bool = True, coasting: bool = False) -> HandState:
+    """A hand whose thumb tip (4) and index tip (8) are `aperture_m` apart along a skew line."""
+    lm = np.zeros((21, 3))
+    lm[4] = [0.01, -0.02, 0.6]
+    lm[8] = lm[4] + aperture_m * np.array([2.0, 1.0, -2.0]) / 3.0
+    return HandState(3, 0.5, valid, lm[8], np.zeros(3), lm, coasting)
+
+
+def test_pinch_maps_the_aperture_linearly_onto_the_width():
+    cfg = TeleopConfig(gripper="pinch", pinch_hysteresis_m=0.0)
+    p = PinchGripper(cfg, 0.08)
+    assert p.step(_pinch(0.06)) == pytest.approx(0.04)  # 2-10 cm onto 0-8 cm: slope 1
+    assert p.step(_pinch(0.035)) == pytest.approx(0.015)
+    assert p.step(_pinch(0.01)) == 0.0 and p.step(_pinch(0.2)) == 0.08  # clipped at the ends
+
+
+def test_pinch_hysteresis_holds_through_jitter_and_follows_a_move():
+    p = PinchGripper(TeleopConfig(gripper="pinch", pinch_hysteresis_m=0.004), 0.08)
+    held = p.step(_pinch(0.06))
+    rng = np.random.default_rng(3)
+    for a in 0.06 + rng.uniform(-0.0019, 0.0019, 50):  # jitter inside the band: no change
+        assert p.step(_pinch(float(a))) == held
+    assert p.step(_pinch(0.07)) == pytest.approx(0.05 - 0.002)  # a move: lags by half the band
+    assert p.step(_pinch(0.0685)) == pytest.approx(0.048)  # back inside the band: held
+    assert p.step(_pinch(0.0)) == 0.0  # closed exactly, not half a band short
+    assert p.step(_pinch(0.0215)) == 0.0
+
+
+def test_pinch_unseen_without_a_track_or_while_coasting():
+    p = PinchGripper(TeleopConfig(gripper="pinch"), 0.08)
+    assert math.isnan(p.step(_pinch(0.06, valid=False)))
+    assert math.isnan(p.step(_pinch(0.06, coasting=True)))
+    lm = _pinch(0.06)
+    lm.landmarks[4] = np.nan  # a hand from Pose: no fingers
+    assert math.isnan(p.step(lm))
+
+
+def test_voice_mode_ignores_the_pinch():
+    g = GripperWidth(TeleopConfig(), 0.08)  # the default: today's behaviour
+    assert math.isnan(g.on_state(_pinch(0.06)))
+    g.on_word("grasp")
+    assert g.on_state(_pinch(0.09)) == 0.0
+
+
+def test_pinch_mode_ignores_keywords_and_keeps_the_width_when_unseen():
+    g = GripperWidth(TeleopConfig(gripper="pinch", pinch_hysteresis_m=0.0), 0.08)
+    assert g.on_state(_pinch(0.06)) == pytest.approx(0.04)
+    g.on_word("release")
+    assert g.on_state(_pinch(0.05)) == pytest.approx(0.03)
+    assert math.isnan(g.on_state(_pinch(0.05, valid=False)))  # lost: unchanged
+    g.on_word("release")
+    assert math.isnan(g.on_state(_pinch(0.05, valid=False)))
+
+
+def test_both_mode_keywords_act_only_while_the_pinch_is_unseen():
+    g = GripperWidth(TeleopConfig(gripper="both", pinch_hysteresis_m=0.0), 0.08)
+    assert g.on_state(_pinch(0.06)) == pytest.approx(0.04)
+    g.on_word("grasp")  # heard while the pinch is seen: the pinch rules
+    assert g.on_state(_pinch(0.06)) == pytest.approx(0.04)
+    assert math.isnan(g.on_state(_pinch(0.06, valid=False)))  # lost: unchanged ...
+    g.on_word("grasp")  # ... until a keyword closes it
+    assert g.on_state(_pinch(0.06, valid=False)) == 0.0
+    assert g.on_state(_pinch(0.06, coasting=True)) == 0.0
+    assert g.on_state(_pinch(0.07)) == pytest.approx(0.05)  # seen again: the pinch again
