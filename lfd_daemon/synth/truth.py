@@ -70,6 +70,7 @@ class Truth:
     meta: dict[str, Any]  # everything else in the file (scene, generator, ...)
     hand_quat: np.ndarray | None = None  # (N, 4) wxyz hand frame → C (`synth --turn` only)
     aperture_m: np.ndarray | None = None  # (N,) thumb tip → index tip (`synth --pinch` only)
+    openness: np.ndarray | None = None  # (N,) 1 the photo's open hand, 0 pinched (`--pinch`)
 
 
 def truth_path(recording: str | Path) -> Path:
@@ -139,6 +140,7 @@ def _truth_from(d: dict) -> Truth:
         hand_quat=(np.asarray(fr["hand_quat_wxyz"], float).reshape(n, 4)
                    if "hand_quat_wxyz" in fr else None),
         aperture_m=np.asarray(fr["aperture_m"], float) if "aperture_m" in fr else None,
+        openness=np.asarray(fr["openness"], float) if "openness" in fr else None,
     )
 
 

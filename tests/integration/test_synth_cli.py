@@ -59,6 +59,8 @@ def test_missing_photo_and_bad_options_exit_2(shared, tmp_path, capsys):
     _one_line_error(capsys, rc, "at most one")
     rc = main(["synth", "--photo", photo, "--out", str(tmp_path / "b"), "--distance", "-1"])
     _one_line_error(capsys, rc, "--distance")
+    rc = main(["synth", "--photo", photo, "--out", str(tmp_path / "b"), "--pinch", "--path", "s"])
+    _one_line_error(capsys, rc, "--pinch", "pick-place")
 
 
 def _depth_frames(bundle) -> list[np.ndarray]:

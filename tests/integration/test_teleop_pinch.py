@@ -52,7 +52,12 @@ def _width(cfg, aperture_m: np.ndarray) -> np.ndarray:
 
 def test_pinch_width_follows_the_truth_aperture(pinching, tmp_path, figures):
     truth = load_truth(pinching)
-    assert truth.aperture_m is not None
+    assert truth.aperture_m is not None and truth.openness is not None
+    lm_t = truth.landmarks_xyz
+    np.testing.assert_allclose(truth.aperture_m, np.linalg.norm(lm_t[:, 4] - lm_t[:, 8], axis=1),
+                               atol=3e-6)  # the aperture is that of the landmarks
+    grasp = [s["t"] for s in truth.segments if s["label"] == "grasp"]
+    assert grasp and truth.openness[np.searchsorted(truth.t, grasp[0])] < 0.05  # closed by then
     ep = free_tcp_endpoint()
     cfg_path = _config(tmp_path, ep, T_TELEOP)
     cfg_path.write_text(cfg_path.read_text() + '[teleop]\ngripper = "pinch"\n')
