@@ -50,6 +50,8 @@ def test_pinch_aperture_against_truth(shared, tmp_path, figures):
                        float(np.median(np.abs(err[seen]))), "mm")
         figures.record(f"pinch {name}: aperture error p95 |e|",
                        float(np.percentile(np.abs(err[seen]), 95)), "mm")
+        figures.record(f"pinch {name}: closed-hand truth aperture median",
+                       float(np.median(truth.aperture_m[closed])) * 1000, "mm")
         figures.record(f"pinch {name}: closed-hand error median (signed)",
                        float(np.median(err[closed])), "mm")
         assert seen.mean() >= 0.9
