@@ -27,8 +27,10 @@ from lfd_daemon.synth import truth as tr
 from lfd_daemon.synth.audio import Soundtrack, make_soundtrack
 from lfd_daemon.synth.photo import INDEX_TIP, HandCutout, load_cutout
 from lfd_daemon.synth.pinch import (
+    ABDUCT_RAD,
     CLOSED_GAP,
     FLEX_RAD,
+    MAX_STRETCH,
     PinchSchedule,
     PinchWarp,
     pinch_warp,
@@ -357,11 +359,14 @@ def _truth(spec: SynthSpec, k: Intrinsics, scene: Scene, cut: HandCutout, motion
     if openness is not None:
         d["pinch"] = {
             "aperture": APERTURE_DEFINITION,
-            "warp": ("lfd_daemon.synth.pinch: index flexed (MCP, PIP, DIP by flex_rad × (1 - "
-                     "openness), foreshortened in the photo plane), thumb swung about its CMC "
-                     "to closed_gap hand sizes short of the index tip; depth stays the flat "
-                     "hand's"),
+            "warp": ("lfd_daemon.synth.pinch: index flexed by flex_rad (MCP, PIP, DIP) × (1 - "
+                     "openness), foreshortened in the photo plane, and turned abduct_rad × (1 - "
+                     "openness) towards the thumb; thumb turned about its CMC and lengthened (at "
+                     "most max_stretch) towards closed_gap hand sizes beside the closed index "
+                     "tip; depth stays the flat hand's"),
             "flex_rad": [float(v) for v in FLEX_RAD],
+            "abduct_rad": ABDUCT_RAD,
+            "max_stretch": MAX_STRETCH,
             "closed_gap_hand_sizes": CLOSED_GAP,
         }
         d["frames"]["openness"] = tr.rounded(openness, 6)

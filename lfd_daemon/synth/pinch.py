@@ -2,9 +2,12 @@
 
 There is no photo of a pinching hand, so the open one is bent: the index finger flexes (each
 phalanx turns out of the photo's plane by `FLEX_RAD`·(1 − s) more than the one before, so in
-the picture it shortens by the cosine towards its knuckle) and the thumb swings about its
-CMC (landmark 1) and shortens towards the flexed index tip, stopping `CLOSED_GAP` hand sizes
-short of it. `s` in [0, 1] is the hand's openness: 1 is the photo itself.
+the picture it shortens by the cosine towards its knuckle) and turns `ABDUCT_RAD`·(1 − s)
+towards the thumb; the thumb swings about its CMC (landmark 1) and lengthens (at most
+`MAX_STRETCH`) towards a point `CLOSED_GAP` hand sizes beside the flexed index tip, on the
+thumb's side: just short of touching, where MediaPipe still sees the thumb tip's outline (a
+touching one it reads about 1 cm wide; DECISIONS.md). `s` in [0, 1] is the hand's openness:
+1 is the photo itself.
 
 The picture follows its landmarks piecewise-rigidly: every pixel of the cut-out belongs
 softly (Gaussian in the distance to each bone, normalised) to the bones of the hand; the
