@@ -56,7 +56,7 @@ from lfd_daemon.session.runfiles import (
 )
 from lfd_daemon.session.track import HandTrack
 from lfd_daemon.skills.store import task_to_dict
-from lfd_daemon.teleop import Gripper, OrientationClutch, TeleopMapper
+from lfd_daemon.teleop import GripperWidth, OrientationClutch, TeleopMapper
 
 log = logging.getLogger(__name__)
 
@@ -116,8 +116,7 @@ class Session:
         self.orientation = HandOrientation(cfg.orientation)
         self.mapper = TeleopMapper(self.T, np.asarray(cfg.robot.gripper_down_quat_wxyz, float))
         self.clutch = OrientationClutch(cfg.teleop, self.T, self.mapper.quat_wxyz)
-        self.gripper = Gripper(open_m=cfg.robot.gripper_max_width_m)
-        self.width = math.nan  # unchanged until the first keyword
+        self.gripper = GripperWidth(cfg.teleop, cfg.robot.gripper_max_width_m)
         self.seq = 0  # targets sent
         self.lost_frames = 0  # teleop: frames without a track, so without a target
         self.frames = self.detected = self.valid = 0
@@ -158,10 +157,11 @@ class Session:
         rot = self.orientation.step(frame.t, obs.xyz if obs.detected else None, obs.handedness)
         due = self._due(frame.t)
         for ev in due:
-            self.width = self.gripper.after(ev.word, self.width)
+            self.gripper.on_word(ev.word)
         target = None
         if self.teleop:
-            target = self.mapper.target(state, self.seq + 1, time.monotonic(), self.width,
+            target = self.mapper.target(state, self.seq + 1, time.monotonic(),
+                                        self.gripper.on_state(state),
                                         self.clutch.step(rot))
             if target is None:
                 self.lost_frames += 1
@@ -211,7 +211,7 @@ class Session:
     def release_voice(self) -> None:
         """Every waiting event now: the recording has ended and its audio was all spotted."""
         for ev in self._due(math.inf):
-            self.width = self.gripper.after(ev.word, self.width)
+            self.gripper.on_word(ev.word)
             self._heard(ev)
 
     def _due(self, t: float) -> list[VoiceEvent]:
