@@ -6,14 +6,25 @@ the skill's rollout from the start to the goal, and holds the goal. A goal farth
 demonstrations' scales the speeds up with the shape; the rollout is then slowed (a DMP's
 duration scales its speed by 1/τ and its acceleration by 1/τ²) until its peaks are within
 `MOTION_LIMIT_FRACTION` of the limits, so the sim's reference limiter never has to cut it.
-The robot connection, the target stream and the files are `execution.run`'s: robot.csv,
-summary.json, run.rrd.
+The robot connection and the files are `execution.run`'s: robot.csv, summary.json, run.rrd.
+
+Paced (over Zenoh), the targets are streamed on the robot's clock, not the sender's: each
+state the robot reports (its time τ) releases the targets due by τ plus the round trip measured
+on the robot's clock, each stamped with its plan time. The sim (like a real arm's interpolator)
+reaches a target when it arrives, so feeding the known delay forward makes it reach p(t) at
+robot time t; a sim starved of CPU slows the robot clock, and the plan waits for it instead of
+running away (on a loaded machine the wall-paced stream tracked at 26-78 mm RMS, DECISIONS.md).
+robot.csv pairs each target with the TCP the robot reported for that same time (interpolated
+between its states), so the tracking error is the commanded path at t against the TCP at t.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
+import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import rerun as rr
@@ -25,13 +36,18 @@ from lfd_daemon.execution.run import ROBOT_HEADER, _InProcess, _OverZenoh, _Robo
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.messages import Target
 from lfd_daemon.skills.skill import Rollout, Skill
 from lfd_daemon.synth.path import min_jerk
+
+if TYPE_CHECKING:
+    from lfd_daemon.transport.link import RobotLink
 
 HOLD_S = 0.5
 APPROACH_LIMIT_FRACTION = 0.5  # of the robot's speed and acceleration limits
 MIN_APPROACH_S = 0.5
 MOTION_LIMIT_FRACTION = 0.9
+STATE_TIMEOUT_S = 1.0  # no new state this long: the robot is gone
 _PLAN = PlanConfig()
 
 
@@ -87,6 +103,69 @@ def plan_motion(skill: Skill, at: np.ndarray, start: np.ndarray, goal: np.ndarra
                 np.concatenate(labels))
 
 
+def due(t_plan: np.ndarray, tau_s: float, lead_s: float) -> int:
+    """How many of the (sorted) plan times are due at robot plan time `tau_s`: those the
+    robot should reach before a target sent now arrives."""
+    return int(np.searchsorted(t_plan, tau_s + lead_s, side="right"))
+
+
+def at_times(t_s: np.ndarray, t_samples: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """`values` (n, k) sampled at the increasing `t_samples`, linearly interpolated at `t_s`
+    (held beyond the ends)."""
+    return np.stack([np.interp(t_s, t_samples, values[:, j]) for j in range(values.shape[1])], 1)
+
+
+@dataclasses.dataclass(frozen=True)
+class Streamed:
+    """What the robot reported while a stream ran, its time counted from the plan's start."""
+
+    t_s: np.ndarray  # (n,) robot time − plan start
+    ee: np.ndarray  # (n, 3)
+    gripper_width_m: np.ndarray  # (n,)
+    tau: np.ndarray  # (n, 7)
+    lead_s: float  # the round trip fed forward at the end
+
+
+def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, str]],
+                          warmup_s: float) -> Streamed:
+    """Send `targets` (plan time, target, phase) as the robot's reported time reaches them
+    less the round trip, then follow the robot to the last plan time.
+
+    The round trip is the robot time from the state that released a target to the state
+    that echoes it (the sim echoes on arrival), least seen while the targets up to `warmup_s`
+    (the approach, which ends at rest, so the change of lead is no jump) go out undelayed; then
+    it is fixed: the robot's interpolator places every target by the earliest arrival seen, so
+    a lead that shrank later would leave the path early."""
+    t_plan = np.array([t for t, _, _ in targets])
+    state, _ = link.latest()
+    origin = state.t  # robot time of plan time 0
+    stamp0 = time.monotonic() - origin  # t_sent: the plan time on a steady sender clock
+    lead, rtt, sent, pending = 0.0, np.inf, 0, []  # pending: (seq, robot time it was released)
+    ts, ee, width, tau = [], [], [], []
+    while True:
+        tau_s = state.t - origin
+        ts.append(tau_s)
+        ee.append(state.ee_position)
+        width.append(state.gripper_width)
+        tau.append(state.tau)
+        while pending and state.last_seq >= pending[0][0]:
+            rtt = min(rtt, state.t - pending.pop(0)[1])
+        if tau_s >= t_plan[-1]:
+            break
+        if tau_s >= warmup_s and lead == 0.0 and np.isfinite(rtt):
+            lead, pending = rtt, []
+        n = due(t_plan, tau_s, lead)
+        for i in range(sent, n):
+            t, target, _ = targets[i]
+            link.send(dataclasses.replace(target, t_sent=stamp0 + origin + t))
+            if lead == 0.0:
+                pending.append((target.seq, state.t))
+        sent = max(sent, n)
+        last = state.t
+        state, _ = link.wait_for(lambda s, last=last: s.t > last, STATE_TIMEOUT_S)
+    return Streamed(np.array(ts), np.array(ee), np.array(width), np.array(tau), lead)
+
+
 def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarray, out: Path,
                    *, fast: bool = False, robot: str | None = None,
                    config_path: str | None = None) -> dict:
@@ -108,25 +187,38 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
     quat = np.asarray(r.gripper_down_quat_wxyz, dtype=float)
     bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
     rec = open_recording(out / "run.rrd")
-    rows: list[list] = []
-    tau_ratio = 0.0
     try:
         at = bot.reset(np.asarray(r.object_pos_m, float))
         plan = plan_motion(skill, at, start, goal, r.max_speed_mps, r.max_accel_mps2)
-        for t, target, phase in _targets(plan, quat, 0.0):
-            s = bot.send(target, t)
-            tau_ratio = max(tau_ratio, float(np.max(np.abs(s.tau) / tau_max)))
-            rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
-            rec.set_time("time", duration=t)
+        targets = _targets(plan, quat, 0.0)
+        t = np.array([x[0] for x in targets])
+        lead_s = None
+        if fast:
+            states = [bot.send(target, tt) for tt, target, _ in targets]
+            ee = np.array([s.ee_position for s in states])
+            width = np.array([s.gripper_width for s in states])
+            tau = np.array([s.tau for s in states])
+        else:
+            got = stream_on_robot_clock(bot.link, targets,
+                                        float(plan.t[plan.phase == "approach"][-1]))
+            ee = at_times(t, got.t_s, got.ee)
+            width = at_times(t, got.t_s, got.gripper_width_m[:, None])[:, 0]
+            tau = got.tau
+            lead_s = got.lead_s
+        tau_ratio = float(np.max(np.abs(tau) / tau_max))
+        for i, (tt, target, _) in enumerate(targets):
+            rec.set_time("time", duration=tt)
             rec.log(f"{paths.ROBOT}/target", rr.Points3D([target.position], radii=0.006,
                                                           colors=(255, 140, 0)))
-            rec.log(f"{paths.ROBOT}/ee", rr.Points3D([s.ee_position], radii=0.006,
+            rec.log(f"{paths.ROBOT}/ee", rr.Points3D([ee[i]], radii=0.006,
                                                       colors=(0, 160, 255)))
             rec.log(f"{paths.ROBOT}/tracking_error",
-                    rr.Scalars(float(np.linalg.norm(target.position - s.ee_position))))
+                    rr.Scalars(float(np.linalg.norm(target.position - ee[i]))))
     finally:
         bot.close()
         rec.flush()
+    rows = [[tt, *target.position, *ee[i], width[i], phase]
+            for i, (tt, target, phase) in enumerate(targets)]
     with open(out / "robot.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(ROBOT_HEADER)
@@ -143,6 +235,7 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
         "tracking_error_max_m": float(err[motion].max()),
         "end_error_m": float(np.linalg.norm(arr[-1, 3:] - goal)),
         "peak_torque_fraction": tau_ratio,
+        "lead_s": lead_s,  # the round trip fed forward (paced only)
     }
     atomic_write_json(out / "summary.json", summary)
     return summary

@@ -143,6 +143,39 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(demos, tmp_path, cap
     assert not out.exists()
 
 
+def test_execute_motion_paced_over_zenoh_tracks_it_on_the_robots_clock(demos, tmp_path, figures):
+    """The default: a sim process started for the run, the targets over Zenoh on its clock.
+    robot.csv's TCP is the robot's at each target's time, so the RMS is the path at t against
+    the TCP at t (recomputed here from the file)."""
+    import csv
+
+    _, _, _, out = demos
+    ex = tmp_path / "ex"
+    goal = GOALS["longer and turned"]
+    assert main(["execute", str(out), "--motion", "s", "--start", ",".join(map(str, START)),
+                 "--goal", ",".join(map(str, goal)), "--out", str(ex)]) == 0
+    s = json.loads((ex / "summary.json").read_text())
+    with open(ex / "robot.csv") as f:
+        rows = list(csv.DictReader(f))
+    m = np.array([r["phase"] == "motion" for r in rows])
+    xyz = [np.array([[float(r[f"{k}_{a}"]) for a in "xyz"] for r in rows]) for k in ("target",
+                                                                                    "ee")]
+    err = np.linalg.norm(xyz[0] - xyz[1], axis=1)[m]
+    assert np.sqrt(np.mean(err**2)) == pytest.approx(s["tracking_error_rms_m"], rel=1e-9)
+    speed = np.linalg.norm(np.diff(xyz[0][m], axis=0), axis=1).max() / 0.01
+    figures.record("execute --motion paced: peak commanded speed", speed, "m/s", "<= 0.9")
+    figures.record("execute --motion paced: tracking RMS", 1e3 * s["tracking_error_rms_m"], "mm",
+                   "<= 5")
+    figures.record("execute --motion paced: end error", 1e3 * s["end_error_m"], "mm", "<= 5")
+    figures.record("execute --motion paced: lead fed forward", 1e3 * s["lead_s"], "ms", "")
+    figures.record("execute --motion paced: peak torque", 100 * s["peak_torque_fraction"],
+                   "% of limit", "< 100")
+    assert speed > 0.5  # a fast S: a lag of one 10 ms target period would cost ≥ 5 mm
+    assert 0.0 < s["lead_s"] < 0.05
+    assert s["tracking_error_rms_m"] <= 0.005 and s["end_error_m"] <= 0.005
+    assert s["peak_torque_fraction"] < 0.99
+
+
 def test_execute_motion_on_the_sim_tracks_it_and_ends_at_the_goal(demos, tmp_path, figures,
                                                                   capsys):
     import csv

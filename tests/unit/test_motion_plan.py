@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lfd_daemon.execution.motion import HOLD_S, approach_duration, plan_motion
+from lfd_daemon.execution.motion import HOLD_S, approach_duration, at_times, due, plan_motion
 from lfd_daemon.skills import DmpParams
 from lfd_daemon.skills._resample import Demo
 from lfd_daemon.skills.motion import learn_motion
@@ -66,3 +66,19 @@ def test_a_far_goal_is_slowed_to_the_limits_with_its_shape():
     a = np.linalg.norm(np.gradient(ro.vel, ro.t_s, axis=0), axis=1).max()
     assert v <= MOTION_LIMIT_FRACTION * 1.01 and a <= MOTION_LIMIT_FRACTION * 4.0 * 1.05
     assert shape_error(ro.pos, fast.pos) < 5e-3  # slower, the same path
+
+
+def test_a_target_is_due_once_the_robot_is_within_the_lead_of_its_time():
+    t = np.arange(5) * 0.01  # 0, 10, ... 40 ms
+    assert due(t, -0.001, 0.0) == 0
+    assert due(t, 0.0, 0.0) == 1
+    assert due(t, 0.017, 0.004) == 3  # 20 ms is reached before a target sent now arrives
+    assert due(t, 0.015, 0.004) == 2
+    assert due(t, 1.0, 0.004) == 5
+
+
+def test_the_tcp_at_a_plan_time_is_interpolated_between_the_robot_states():
+    ts = np.array([0.0, 0.004, 0.008])
+    ee = np.array([[0.0, 0.0, 0.0], [0.004, 0.0, 1.0], [0.008, 0.0, 1.0]])
+    got = at_times(np.array([-0.1, 0.002, 0.006, 0.5]), ts, ee)
+    np.testing.assert_allclose(got, [[0, 0, 0], [0.002, 0, 0.5], [0.006, 0, 1], [0.008, 0, 1]])
