@@ -37,7 +37,7 @@ import numpy as np
 
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write, atomic_write_text
-from lfd_daemon.library.quality import GateBounds, Quality, score, verdict
+from lfd_daemon.library.quality import GateBounds, Quality, largest_jump_m, score, verdict
 from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment
 from lfd_daemon.skills import (
     DMP_SKILLS,
@@ -85,6 +85,10 @@ class Frames:
     def fraction_valid(self, t_start: float, t_end: float) -> float:
         inside = (self.t >= t_start) & (self.t <= t_end)
         return float(self.valid[inside].mean()) if inside.any() else 0.0
+
+    def largest_jump_m(self, t_start: float, t_end: float) -> float:
+        inside = (self.t >= t_start) & (self.t <= t_end)
+        return largest_jump_m(self.t[inside], self.pos[inside], self.vel[inside])
 
 
 @dataclass(frozen=True, eq=False)
@@ -258,7 +262,8 @@ class TaskLibrary:
             lo, hi = cycle.spans.get(label, (np.nan, np.nan))
             absorbed = [e.cycle.segments[label] for e in self.entries
                         if e.learned and label in e.cycle.segments]
-            quality[label] = score(demo, absorbed, cycle.frames.fraction_valid(lo, hi))
+            quality[label] = score(demo, absorbed, cycle.frames.fraction_valid(lo, hi),
+                                   cycle.frames.largest_jump_m(lo, hi))
         reason = verdict(quality, self.bounds)
         stats = {label: demo_statistics(d, DMP_SKILLS[label], self.params)
                  for label, d in cycle.segments.items()}

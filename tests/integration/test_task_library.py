@@ -16,8 +16,9 @@ import pytest
 from unit.library.fits import held_out_rmse, worst_relative_error
 
 from lfd_daemon.cli import main
-from lfd_daemon.library import TaskLibrary
+from lfd_daemon.library import Cycle, Frames, TaskLibrary
 from lfd_daemon.library.runs import read_run
+from lfd_daemon.messages import MTM_LABELS
 from lfd_daemon.skills import DMP_SKILLS, Demo, Skill, load_task
 from lfd_daemon.skills._resample import resample_hermite
 
@@ -195,3 +196,78 @@ def test_bad_input_is_one_line_and_changes_nothing(library_runs, tmp_path, capsy
         refused("undo", "pick", match="is locked by process")
         refused("add", "pick", str(library_runs[TAUGHT[1]]), match="is locked by process")
     assert tasks(root, "undo", "pick") == 0
+
+
+@pytest.fixture(scope="module")
+def two_cycles(shared, tmp_path_factory) -> tuple[Path, Path]:
+    """One seeded two-cycle recording `process`ed with `--task pick`: the run and the library
+    root. Evaluation set: seed 41 on 11k_m_dorsal_open.jpg (the gate's onset and jump rules
+    were looked at on seeds 31-34 with 11k_f_dorsal_open.jpg)."""
+    rec = tmp_path_factory.mktemp("two_rec") / "s41.db3"
+    assert main(["synth", "--photo", str(shared / "photos" / "11k_m_dorsal_open.jpg"),
+                 "--out", str(rec), "--seed", "41", "--cycles", "2"]) == 0
+    run, root = tmp_path_factory.mktemp("two_run"), tmp_path_factory.mktemp("two_lib")
+    assert main(["process", "--source", str(rec), "--voice",
+                 str(rec.with_suffix(".transcript.csv")), "--out", str(run), "--task", "pick",
+                 "--task-root", str(root)]) == 0
+    return run, root
+
+
+def test_a_two_cycle_recording_is_absorbed_whole(two_cycles, capsys, figures):
+    run, root = two_cycles
+    segs = json.loads((run / "segments.json").read_text())
+    assert sorted((s["cycle"], s["label"]) for s in segs) == sorted(
+        itertools.product((0, 1), MTM_LABELS))  # all ten segments
+    lib = TaskLibrary.read(root, "pick")
+    second = lib.entries[1]
+    for label, q in second.quality.items():
+        figures.record(f"second cycle {label}: shape", q.shape, "spans", "<= 0.25")
+        figures.record(f"second cycle {label}: duration ratio", q.duration_ratio, "",
+                       "0.67-1.5")
+        figures.record(f"second cycle {label}: jump", 100 * q.jump_m, "cm", "<= 3")
+    assert [e.status for e in lib.entries] == ["absorbed", "absorbed"], second.reason
+    assert {k: sk.count for k, sk in lib.task().skills.items()} == dict.fromkeys(DMP_SKILLS, 2)
+    capsys.readouterr()
+    assert tasks(root, "show", "pick") == 0
+    assert "held back" not in capsys.readouterr().out
+
+
+def jumped(c: Cycle, label: str, by_m: float) -> Cycle:
+    """The cycle as if its track had followed something `by_m` sideways for the middle third
+    of `label` (the segment's resampled path and the camera frames alike), then come back."""
+    d = c.segments[label]
+    chord = d.pos[-1] - d.pos[0]
+    side = by_m * np.cross(chord, [0.0, 0.0, 1.0]) / np.linalg.norm(np.cross(chord, [0, 0, 1]))
+    T = d.duration_s
+    pos = d.pos + np.where(((d.t_s > T / 3) & (d.t_s < 2 * T / 3))[:, None], side, 0.0)
+    lo = c.spans[label][0]
+    f = c.frames
+    fpos = f.pos + np.where(((f.t > lo + T / 3) & (f.t < lo + 2 * T / 3))[:, None], side, 0.0)
+    return dataclasses.replace(
+        c, session=f"{c.session} (jumped)", segments={**c.segments, label: Demo(
+            d.label, d.t_s, pos, d.vel, d.acc)}, frames=Frames(f.t, fpos, f.vel, f.valid))
+
+
+def test_a_cut_move_and_a_jumped_track_are_held_back_with_a_reason(two_cycles, tmp_path,
+                                                                   capsys, figures):
+    run, root0 = two_cycles
+    root = tmp_path / "lib"
+    shutil.copytree(root0, root)
+    normal = read_run(run)[1][1]
+    with TaskLibrary.open(root, "pick") as lib:
+        cut = lib.add_cycle(dataclasses.replace(
+            normal, session=f"{normal.session} (cut)",
+            segments={**normal.segments, "move": cut_at_half(normal.segments["move"])}))
+        jump = lib.add_cycle(jumped(normal, "move", 0.10))
+        lib.save()
+    q = jump.quality["move"]
+    figures.record("jumped move (10 cm, a third): shape", q.shape, "spans", "<= 0.25 passes")
+    figures.record("jumped move (10 cm, a third): jump", 100 * q.jump_m, "cm", "<= 3 passes")
+    assert cut.status == "held" and cut.reason.startswith("move:"), cut.reason
+    assert jump.status == "held" and "move: the track jumped" in jump.reason, jump.reason
+    assert "reach" not in jump.reason and "position" not in jump.reason
+    capsys.readouterr()
+    assert tasks(root, "show", "pick") == 0
+    out = capsys.readouterr().out
+    assert f"held back: {cut.reason}" in out and f"held back: {jump.reason}" in out
+    assert TaskLibrary.read(root, "pick").task().skills["move"].count == 2

@@ -76,8 +76,8 @@ def test_spoken_undo_drops_the_cycle_just_taught(synthetic, tmp_path, capsys):
                  str(root)]) == 0
     capsys.readouterr()
     summary = json.loads((out / "summary.json").read_text())
-    n = summary["notices"]  # the second cycle's reach starts at the first's release: held
-    assert n.get("library_absorbed", 0) + n.get("library_held", 0) == 2, n
+    n = summary["notices"]  # the second (its reach from the first's release) like the first
+    assert n.get("library_absorbed") == 2 and "library_held" not in n, n
     assert summary["notices"].get("library_undone") == 1, summary["notices"]
     assert "unknown_word" not in summary["notices"]  # "undo" never reached the segmenter
     lib = TaskLibrary.read(root, "pick")

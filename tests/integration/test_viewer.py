@@ -4,6 +4,7 @@ from real run files with Rerun's own readers."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -301,3 +302,51 @@ def test_a_failure_in_the_robot_logging_thread_reaches_the_caller(tmp_path):
     assert isinstance(view.error, ValueError)  # 3 joint angles for a 7-joint arm
     with pytest.raises(ValueError):
         view.close()
+
+
+@pytest.mark.parametrize("mode", ["teleop", "learn"])
+def test_a_live_teleop_or_learn_session_file_has_its_kinds_layout(mode, tmp_path, figures):
+    """`run --mode teleop` (a real sim process over Zenoh on loopback) and `run --mode learn`
+    (no robot) on the demo recording, each read back alone: the arm's links with geometry and
+    per-frame poses where the kind has a robot (none where it has not), the status document
+    of that mode, that kind's layout, the landmark labels hidden."""
+    from lfd_daemon.session.runfiles import read_trajectory
+    from lfd_daemon.transport.sim_process import SimProcess
+
+    from .test_run import DEMO, T_TELEOP, Daemon, _config
+
+    ep = free_tcp_endpoint()
+    cfg = _config(tmp_path, ep, T_TELEOP)
+    robot = mode == "teleop"
+    with SimProcess(listen=ep, config=cfg) if robot else contextlib.nullcontext():
+        d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", mode)
+        out = d.session()
+        rc, err = d.wait()
+    assert rc == 0, err
+    rrd = out / "run.rrd"
+    t_frames = read_trajectory(out / "trajectory.csv")[:, 0]
+    views = {(c, n) for c, n, _ in blueprint_views(rrd)}
+    _, text = values(rrd, "/status", "Text")
+    assert text and text[0].startswith(f"## {mode}"), text[:1]
+    doc = "".join(text)
+    for entity in ("/world/camera/image/landmarks2d", "/world/camera/hand/landmarks3d"):
+        _, shown = values(rrd, entity, "ShowLabels")
+        assert shown and not any(shown), entity  # names only on hover
+    if robot:
+        times = assert_robot(rrd, t_frames[-1])
+        t_hand = times["/world/robot/links/hand"]
+        figures.record("run teleop: hand pose rate",
+                       (t_hand.size - 1) / (t_hand[-1] - t_hand[0]), "Hz", ">= 30")
+        _, hand = values(rrd, "/world/robot/links/hand", "Translation3D")
+        assert np.ptp(np.array(hand), axis=0).max() > 0.05  # the arm moved with the hand
+        assert views == HAND_VIEWS | {("3D", "world: hand, camera, robot"),
+                                      ("TimeSeries", "tracking error (m)")}
+        for part in ("armed **yes**", "following **yes**", "tracking error"):
+            assert part in doc, part
+    else:
+        assert not any(p.startswith("/world/robot") for p in columns(rrd))
+        assert views == HAND_VIEWS | {("3D", "world: hand and camera")}
+        assert "**last segment:** release" in doc and "| reach | 1 |" in doc
+        for name in ("reach", "move", "position"):  # the skills view beside the hand
+            for part in ("demos", "rollouts"):
+                assert static_values(rrd, f"/world/skills/{name}/{part}", "LineStrip3D"), name

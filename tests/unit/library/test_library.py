@@ -14,7 +14,14 @@ from fits import worst_relative_error
 
 from lfd_daemon.errors import InputError
 from lfd_daemon.library import Cycle, Frames, TaskLibrary
-from lfd_daemon.library.quality import GateBounds, Quality, failures, score
+from lfd_daemon.library.quality import (
+    GateBounds,
+    Quality,
+    failures,
+    largest_jump_m,
+    movement,
+    score,
+)
 from lfd_daemon.messages import Segment
 from lfd_daemon.skills import DMP_SKILLS, DmpParams, TaskModel, demo_from_segment, load_task
 
@@ -153,10 +160,10 @@ def test_gate_holds_a_cut_move_and_a_jumped_track_absorbs_a_normal_one(tmp_path)
 def test_quality_figures():
     rng = np.random.default_rng(5)
     a, b = leg("reach", rng), leg("reach", rng)
-    q = score(b, [a], 0.9)
+    q = score(b, [a], 0.9, 0.0)
     assert 0.0 < q.shape < 0.1 and 0.9 < q.duration_ratio < 1.1
     assert failures("reach", q, GateBounds()) == []
-    assert score(a, [a], 1.0).shape == 0.0
+    assert score(a, [a], 1.0, 0.0).shape == 0.0
     slow = Quality(1.0, 0.0, 1.6)
     assert "1.60 times" in failures("reach", slow, GateBounds())[0]
 
@@ -347,3 +354,43 @@ def test_the_feed_with_dropped_frames_and_nothing_to_undo(tmp_path):
         assert kinds == ["library_absorbed"]
         assert lib.entries[0].cycle.source is None
     assert TaskLibrary.read(tmp_path, "pick").entries[0].cycle.source is None
+
+
+def test_a_reach_that_starts_with_a_retreat_and_a_pause_is_scored_from_its_last_onset():
+    rng = np.random.default_rng(7)
+    a, b = leg("reach", rng), leg("reach", rng)
+    # b as a second cycle's reach: from the last place, out and back up, a pause, then b
+    t_ret = np.linspace(0.0, 1.0, 40)
+    s = t_ret**3 * (10 - 15 * t_ret + 6 * t_ret**2)
+    place = b.pos[0] + [0.15, 0.2, -0.1]
+    ret = place + np.outer(s, b.pos[0] - place)
+    ret_v = np.gradient(ret, t_ret, axis=0)
+    t = np.r_[t_ret, 1.0 + np.linspace(0.02, 0.4, 20), 1.4 + b.t_s[1:]]
+    pos = np.vstack([ret, np.tile(b.pos[0], (20, 1)), b.pos[1:]])
+    vel = np.vstack([ret_v, np.zeros((20, 3)), b.vel[1:]])
+    long = demo_from_segment(Segment("reach", 0.0, t[-1], 0, t, pos, vel), np.eye(4),
+                             PARAMS.n_samples)
+    m = movement(long)
+    assert abs(m.duration_s - movement(b).duration_s) < 0.03 and np.allclose(m.pos[-1], b.pos[-1])
+    q = score(long, [a], 1.0, 0.0)
+    assert q.shape < 0.1 and 0.9 < q.duration_ratio < 1.1, q
+    assert failures("reach", q, GateBounds()) == []
+    assert movement(a).duration_s > 0.85 * a.duration_s  # from rest: all but its slow start
+
+
+def test_a_jump_away_and_back_is_measured_a_single_catch_up_is_not():
+    t = np.arange(60) / 30.0
+    pos = np.column_stack([0.3 * t, np.zeros(60), np.zeros(60)])
+    vel = np.tile([0.3, 0.0, 0.0], (60, 1))
+    assert largest_jump_m(t, pos, vel) < 1e-9
+    caught_up = pos.copy()
+    caught_up[30:] += [0.0, 0.05, 0.0]  # one step (coasting drifted, the track snapped back)
+    assert largest_jump_m(t, caught_up, vel) < 1e-9
+    jumped = pos.copy()
+    jumped[20:40] += [0.0, 0.1, 0.0]  # followed something 10 cm away for a third, then back
+    assert abs(largest_jump_m(t, jumped, vel) - 0.1) < 1e-9
+    gap = jumped.copy()
+    gap[19:21] = np.nan  # a step across invalid frames is not one
+    assert largest_jump_m(t, gap, vel) < 1e-9  # the way out fell in a gap: one step left
+    q = Quality(1.0, 0.05, 1.0, 0.1)
+    assert "jumped 10.0 cm away and back" in failures("move", q, GateBounds())[0]
