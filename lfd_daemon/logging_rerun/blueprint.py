@@ -4,7 +4,8 @@ opens on what that run has and no panel is empty:
 - `process`, `learn`: camera with skeleton overlay, 3-D hand and camera in the world, the
   skills (demonstrations with their rollouts), hand speed with segment markers, status and
   voice log;
-- `teleop`, `both`: the same with the robot in the 3-D view and its tracking error;
+- `teleop`, `both`: the same with the robot in the 3-D view and its tracking error (`teleop`
+  learns nothing: no skills view);
 - `execute`, `sim`: the robot and object large, joint torques, tracking error, gripper width
   (apart: millimetres beside centimetres), status (the phase) — no camera, no voice.
 
@@ -40,7 +41,7 @@ def _world(name: str, *, robot: bool) -> rrb.Spatial3DView:
                              line_grid=rrb.archetypes.LineGrid3D(visible=True, spacing=0.1))
 
 
-def _hand_panels(robot: bool) -> list[rrb.Container | rrb.View]:
+def _hand_panels(robot: bool, skills: bool) -> list[rrb.Container | rrb.View]:
     speed = rrb.TimeSeriesView(name="hand speed (m/s) and segments", origin="/",
                                contents=[paths.HAND_SPEED, paths.HAND_LOST,
                                          f"{paths.SEGMENTS}/**"])
@@ -48,15 +49,18 @@ def _hand_panels(robot: bool) -> list[rrb.Container | rrb.View]:
     if robot:
         right.insert(1, rrb.TimeSeriesView(name="tracking error (m)", origin="/",
                                            contents=[paths.TRACKING_ERROR]))
+    world: rrb.Container | rrb.View = _world(
+        "world: hand, camera, robot" if robot else "world: hand and camera", robot=robot)
+    if skills:
+        world = rrb.Vertical(
+            world,
+            rrb.Spatial3DView(name="skills: demonstrations and rollouts (W)",
+                              origin=paths.WORLD, contents=[f"+ {paths.WORLD}/{paths.SKILLS}/**"]),
+            row_shares=[3, 2])
     return [
         rrb.Vertical(rrb.Spatial2DView(name="camera", origin=paths.IMAGE), speed,
                      row_shares=[3, 2]),
-        rrb.Vertical(
-            _world("world: hand, camera, robot" if robot else "world: hand and camera",
-                   robot=robot),
-            rrb.Spatial3DView(name="skills: demonstrations and rollouts (W)",
-                              origin=paths.WORLD, contents=[f"+ {paths.WORLD}/{paths.SKILLS}/**"]),
-            row_shares=[3, 2]),
+        world,
         rrb.Vertical(*right),
     ]
 
@@ -64,7 +68,7 @@ def _hand_panels(robot: bool) -> list[rrb.Container | rrb.View]:
 def blueprint_for(kind: str) -> rrb.Blueprint:
     """The layout of a run of `kind` (one of `KINDS`)."""
     if kind in ("process", "learn", "teleop", "both"):
-        root = rrb.Horizontal(*_hand_panels(kind in ("teleop", "both")),
+        root = rrb.Horizontal(*_hand_panels(kind in ("teleop", "both"), kind != "teleop"),
                               column_shares=[2, 3, 1.3])
     elif kind in ("execute", "sim"):
         plots = rrb.Vertical(

@@ -339,9 +339,12 @@ def test_a_live_teleop_or_learn_session_file_has_its_kinds_layout(mode, tmp_path
                        (t_hand.size - 1) / (t_hand[-1] - t_hand[0]), "Hz", ">= 30")
         _, hand = values(rrd, "/world/robot/links/hand", "Translation3D")
         assert np.ptp(np.array(hand), axis=0).max() > 0.05  # the arm moved with the hand
-        assert views == HAND_VIEWS | {("3D", "world: hand, camera, robot"),
-                                      ("TimeSeries", "tracking error (m)")}
-        for part in ("armed **yes**", "following **yes**", "tracking error"):
+        # teleop learns nothing: no skills view (it would be empty)
+        assert views == HAND_VIEWS - {("3D", "skills: demonstrations and rollouts (W)")} | {
+            ("3D", "world: hand, camera, robot"), ("TimeSeries", "tracking error (m)")}
+        assert not any(p.startswith("/world/skills") for p in columns(rrd))
+        for part in ("armed **yes**", "following **yes**", "holding no", "deadman no",
+                     "tracking error"):
             assert part in doc, part
     else:
         assert not any(p.startswith("/world/robot") for p in columns(rrd))
