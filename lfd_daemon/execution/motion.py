@@ -6,7 +6,8 @@ the skill's rollout from the start to the goal, and holds the goal. A goal farth
 demonstrations' scales the speeds up with the shape; the rollout is then slowed (a DMP's
 duration scales its speed by 1/τ and its acceleration by 1/τ²) until its peaks are within
 `MOTION_LIMIT_FRACTION` of the limits, so the sim's reference limiter never has to cut it.
-The robot connection and the files are `execution.run`'s: robot.csv, summary.json, run.rrd.
+The robot connection and the files are `execution.run`'s: robot.csv, summary.json, run.rrd
+(the execute layout: the arm, its torques, tracking error, gripper and the status).
 
 Paced (over Zenoh), the targets are streamed on the robot's clock, not the sender's: each
 state the robot reports (its time τ) releases the targets due by τ plus the round trip measured
@@ -27,15 +28,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import rerun as rr
 
 from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, _sample
 from lfd_daemon.execution.run import ROBOT_HEADER, _InProcess, _OverZenoh, _Robot, _targets
 from lfd_daemon.files import atomic_write_json
-from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.logging_rerun.robot import RobotLog, state_sample
+from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLog
 from lfd_daemon.messages import Target
 from lfd_daemon.skills.skill import Rollout, Skill
 from lfd_daemon.synth.path import min_jerk
@@ -127,7 +128,7 @@ class Streamed:
 
 
 def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, str]],
-                          warmup_s: float) -> Streamed:
+                          warmup_s: float, view: RobotLog | None = None) -> Streamed:
     """Send `targets` (plan time, target, phase) as the robot's reported time reaches them
     less the round trip, then follow the robot to the last plan time.
 
@@ -135,8 +136,10 @@ def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, st
     that echoes it (the sim echoes on arrival), least seen while the targets up to `warmup_s`
     (the approach, which ends at rest, so the change of lead is no jump) go out undelayed; then
     it is fixed: the robot's interpolator places every target by the earliest arrival seen, so
-    a lead that shrank later would leave the path early."""
+    a lead that shrank later would leave the path early. `view` gets every state seen, with
+    the commanded path at its time."""
     t_plan = np.array([t for t, _, _ in targets])
+    path = np.array([x.position for _, x, _ in targets])
     state, _ = link.latest()
     origin = state.t  # robot time of plan time 0
     stamp0 = time.monotonic() - origin  # t_sent: the plan time on a steady sender clock
@@ -148,6 +151,8 @@ def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, st
         ee.append(state.ee_position)
         width.append(state.gripper_width)
         tau.append(state.tau)
+        if view is not None:
+            view.add(state_sample(state, tau_s, at_times(np.array([tau_s]), t_plan, path)[0]))
         while pending and state.last_seq >= pending[0][0]:
             rtt = min(rtt, state.t - pending.pop(0)[1])
         if tau_s >= t_plan[-1]:
@@ -186,8 +191,10 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
     tau_max = index_model(load_model()).tau_max
     quat = np.asarray(r.gripper_down_quat_wxyz, dtype=float)
     bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
-    rec = open_recording(out / "run.rrd")
+    rec = open_recording(out / "run.rrd", kind="execute")
+    status = StatusLog(rec, SessionStatus("execute"))
     try:
+        bot.view = view = RobotLog(rec).start()  # the arm, target and tracking error
         at = bot.reset(np.asarray(r.object_pos_m, float))
         plan = plan_motion(skill, at, start, goal, r.max_speed_mps, r.max_accel_mps2)
         targets = _targets(plan, quat, 0.0)
@@ -200,22 +207,20 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
             tau = np.array([s.tau for s in states])
         else:
             got = stream_on_robot_clock(bot.link, targets,
-                                        float(plan.t[plan.phase == "approach"][-1]))
+                                        float(plan.t[plan.phase == "approach"][-1]), view)
             ee = at_times(t, got.t_s, got.ee)
             width = at_times(t, got.t_s, got.gripper_width_m[:, None])[:, 0]
             tau = got.tau
             lead_s = got.lead_s
         tau_ratio = float(np.max(np.abs(tau) / tau_max))
-        for i, (tt, target, _) in enumerate(targets):
-            rec.set_time("time", duration=tt)
-            rec.log(f"{paths.ROBOT}/target", rr.Points3D([target.position], radii=0.006,
-                                                          colors=(255, 140, 0)))
-            rec.log(f"{paths.ROBOT}/ee", rr.Points3D([ee[i]], radii=0.006,
-                                                      colors=(0, 160, 255)))
-            rec.log(f"{paths.ROBOT}/tracking_error",
-                    rr.Scalars(float(np.linalg.norm(target.position - ee[i]))))
+        for i, (tt, target, phase) in enumerate(targets):  # the stream never stops: no hold
+            status.set(tt, phase=phase, drops=view.dropped, robot=RobotStatus(
+                armed=True, holding=False, following=True, gripper_width_m=float(width[i]),
+                tracking_error_m=float(np.linalg.norm(target.position - ee[i]))))
     finally:
         bot.close()
+        if bot.view is not None:
+            bot.view.close()
         rec.flush()
     rows = [[tt, *target.position, *ee[i], width[i], phase]
             for i, (tt, target, phase) in enumerate(targets)]

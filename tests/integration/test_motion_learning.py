@@ -20,6 +20,9 @@ from lfd_daemon.skills import DmpParams
 from lfd_daemon.skills.motion import TrackRules, from_dict, learn_motion, track_demo
 from lfd_daemon.skills.shape import chord_overshoot, shape_error
 
+from .rrd_read import assert_robot, blueprint_views, values
+from .test_viewer import EXECUTE_VIEWS
+
 SEEDS = (101, 102, 103, 104)
 PHOTO = "11k_m_dorsal_open.jpg"
 START = np.array([0.35, -0.2, 0.2])
@@ -174,6 +177,14 @@ def test_execute_motion_paced_over_zenoh_tracks_it_on_the_robots_clock(demos, tm
     assert 0.0 < s["lead_s"] < 0.05
     assert s["tracking_error_rms_m"] <= 0.005 and s["end_error_m"] <= 0.005
     assert s["peak_torque_fraction"] < 0.99
+    # the file, read back: the arm at >= 30 Hz, the execute layout, the status with the phases
+    rrd = ex / "run.rrd"
+    assert_robot(rrd, float(rows[-1]["t"]) - 0.05)
+    assert {(c, n) for c, n, _ in blueprint_views(rrd)} == EXECUTE_VIEWS
+    _, text = values(rrd, "/status", "Text")
+    doc = "".join(text)
+    assert text[0].startswith("## execute") and "holding no" in doc
+    assert all(f"**phase:** {p}" in doc for p in ("approach", "motion", "hold"))
 
 
 def test_execute_motion_on_the_sim_tracks_it_and_ends_at_the_goal(demos, tmp_path, figures,
