@@ -142,7 +142,7 @@ def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, st
     path = np.array([x.position for _, x, _ in targets])
     state, _ = link.latest()
     origin = state.t  # robot time of plan time 0
-    stamp0 = time.monotonic() - origin  # t_sent: the plan time on a steady sender clock
+    stamp0 = time.monotonic()  # t_sent = stamp0 + plan time: a steady sender clock
     lead, rtt, sent, pending = 0.0, np.inf, 0, []  # pending: (seq, robot time it was released)
     ts, ee, width, tau = [], [], [], []
     while True:
@@ -162,7 +162,7 @@ def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, st
         n = due(t_plan, tau_s, lead)
         for i in range(sent, n):
             t, target, _ = targets[i]
-            link.send(dataclasses.replace(target, t_sent=stamp0 + origin + t))
+            link.send(dataclasses.replace(target, t_sent=stamp0 + t))
             if lead == 0.0:
                 pending.append((target.seq, state.t))
         sent = max(sent, n)
