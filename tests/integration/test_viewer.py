@@ -310,8 +310,8 @@ def test_a_live_teleop_or_learn_session_file_has_its_kinds_layout(mode, tmp_path
     (no robot) on the demo recording, each read back alone: the arm's links with geometry and
     per-frame poses where the kind has a robot (none where it has not), the status document
     of that mode, that kind's layout, the landmark labels hidden."""
+    from lfd_daemon.robot.process import SimProcess
     from lfd_daemon.session.runfiles import read_trajectory
-    from lfd_daemon.transport.sim_process import SimProcess
 
     from .test_run import DEMO, T_TELEOP, Daemon, _config
 
