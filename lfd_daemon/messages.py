@@ -142,7 +142,9 @@ class Segment:
     """One MTM motion. Discrete ones (grasp, release) have t_start == t_end and no samples.
 
     Continuous ones carry their samples in camera frame C: times, RTS-smoothed position and
-    velocity, so skills learn from the same data the segmenter cut.
+    velocity, so skills learn from the same data the segmenter cut; and, once the session
+    attached them (`session.learn`), the filtered hand orientation (wxyz) and angular velocity
+    at those times, in C.
     """
 
     label: MtmLabel
@@ -154,6 +156,8 @@ class Segment:
     vel: np.ndarray | None = None  # (N, 3) m/s
     source: Literal["voice", "motion"] = "voice"  # grasp/release: heard, or completed by fusion
     flagged: bool = False  # grasp/release heard far from any slow-down of the hand
+    quat: np.ndarray | None = None  # (N, 4) hand orientation in C, wxyz; None: not tracked
+    angvel: np.ndarray | None = None  # (N, 3) rad/s in C
 
     @property
     def discrete(self) -> bool:

@@ -105,7 +105,7 @@
 
     <body name="object" pos="0.5 0 0.02">
       <freejoint name="object"/>
-      <geom name="object" type="box" size="0.02 0.02 0.02" mass="0.1" condim="4"
+      <geom name="object" type="box" size="0.04 0.02 0.02" mass="0.1" condim="4"
         friction="1 0.01 0.001" rgba="0.8 0.2 0.2 1"/>
     </body>
 

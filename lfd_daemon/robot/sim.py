@@ -25,7 +25,7 @@ from lfd_daemon.robot.safety import (
     clamp_to_box,
 )
 
-OBJECT_HALF_SIZE_M = 0.02
+OBJECT_HALF_SIZE_M = 0.02  # the box's narrow side and height (panda.xml); its length is twice
 OBJECT_REACH_MARGIN_M = 0.1  # an object may lie this far beyond the workspace's x, y
 MAX_TARGET_GAP_S = 0.1  # targets further apart start a new stream
 OFFSET_LEAK = 1e-3  # s per s: the sender-clock offset may grow this fast (drift, stalls)
@@ -88,8 +88,10 @@ class PandaSim:
         return not self._tracking
 
     # -- commands ----------------------------------------------------------------------------
-    def reset(self, object_pos: np.ndarray | None = None) -> None:
-        """Home pose, gripper open, the object on the table at object_pos (xy, or xyz)."""
+    def reset(self, object_pos: np.ndarray | None = None, object_yaw_rad: float = 0.0) -> None:
+        """Home pose, gripper open, the object on the table at object_pos (xy, or xyz), turned
+        about the vertical by object_yaw_rad (0: its long side along base x, so the fingers
+        of the gripper pointing down at yaw 0 close across its narrow side)."""
         m, d, idx, cfg = self.m, self.d, self.idx, self.cfg
         mujoco.mj_resetData(m, d)
         d.qpos[idx.arm_qpos] = cfg.home_q
@@ -106,9 +108,12 @@ class PandaSim:
             raise ValueError(f"object position {pos.round(3).tolist()} m must be on the table "
                              f"within {OBJECT_REACH_MARGIN_M:g} m of the workspace: "
                              f"{lo.round(3).tolist()} .. {hi.round(3).tolist()}")
+        yaw = float(object_yaw_rad)
+        if not (math.isfinite(yaw) and abs(yaw) <= 2 * math.pi):
+            raise ValueError(f"object yaw {yaw!r} rad must be a finite angle within ±2π")
         o = idx.object_qpos
         d.qpos[o : o + 3] = pos
-        d.qpos[o + 3 : o + 7] = (1.0, 0.0, 0.0, 0.0)
+        d.qpos[o + 3 : o + 7] = (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2))
         self._park_payload()
         mujoco.mj_forward(m, d)
         self.x_tcp[:] = d.site_xpos[idx.tcp_site]
@@ -265,6 +270,11 @@ class PandaSim:
     def object_position(self) -> np.ndarray:
         o = self.idx.object_qpos
         return self.d.qpos[o : o + 3].copy()
+
+    def object_pose(self) -> np.ndarray:
+        """(7,) the object's position and orientation (wxyz)."""
+        o = self.idx.object_qpos
+        return self.d.qpos[o : o + 7].copy()
 
 
 def check_config(cfg: RobotConfig, idx: PandaIndex) -> None:

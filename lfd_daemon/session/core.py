@@ -137,7 +137,7 @@ class Session:
         t2 = time.monotonic()
         self._release(frame.t)
         if self.learner is not None:
-            self.learner.on_state(state)
+            self.learner.on_state(state, rot)
             self._ack_motion()
             self._publish_learned()
             if self._library is not None:

@@ -2,11 +2,13 @@
 
 The segmenter is pure; this streams what it emits into the run files (`segments.json`
 rewritten atomically per segment, `skills.json` saved after every release), logs it, and feeds
-each finished continuous segment to its skill.
+each finished continuous segment to its skill, with the filtered hand orientation at its
+samples' times attached (the segmenter cuts on positions only).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections import Counter
 from pathlib import Path
@@ -16,6 +18,7 @@ import numpy as np
 from lfd_daemon.config import Config
 from lfd_daemon.contracts import SkillFigures
 from lfd_daemon.files import atomic_write_json
+from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment, VoiceEvent
 from lfd_daemon.segmentation import OnlineSegmenter
 from lfd_daemon.segmentation.records import segment_record
@@ -31,6 +34,37 @@ def _finite_or_none(x: float | None) -> float | None:
 
 
 _INFO = (NoticeKind.SKILL_UPDATED, NoticeKind.LIBRARY_ABSORBED)
+HISTORY_MAX = 12_000  # orientation samples kept: 2 min at 100 fps, the longest segment
+
+
+class OrientationHistory:
+    """The hand orientation per frame since the last segment ended, looked up by frame time."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.rows: list[np.ndarray] = []  # (7,) quat, angvel in C; NaN: no track
+
+    def add(self, t: float, rot: RotationOutput) -> None:
+        if len(self.t) >= HISTORY_MAX:
+            del self.t[: HISTORY_MAX // 2], self.rows[: HISTORY_MAX // 2]
+        self.t.append(t)
+        self.rows.append(np.concatenate([rot.quat_wxyz, rot.angvel_radps]))
+
+    def attach(self, seg: Segment) -> Segment:
+        """`seg` with the orientation at its sample times (NaN rows where none was kept)."""
+        if seg.t_s is None or not self.t:
+            return seg
+        t, ts = np.asarray(self.t), np.asarray(seg.t_s)
+        j = np.searchsorted(t, ts)
+        lo, hi = np.clip(j - 1, 0, len(t) - 1), np.clip(j, 0, len(t) - 1)
+        i = np.where(np.abs(t[lo] - ts) <= np.abs(t[hi] - ts), lo, hi)
+        rows = np.asarray(self.rows)[i]
+        rows[np.abs(t[i] - ts) > 1e-6] = np.nan  # not a frame time
+        return dataclasses.replace(seg, quat=rows[:, :4], angvel=rows[:, 4:])
+
+    def drop_before(self, t_end: float) -> None:
+        k = int(np.searchsorted(np.asarray(self.t), t_end))
+        del self.t[:k], self.rows[:k]
 
 
 class TaskLearner:
@@ -43,8 +77,12 @@ class TaskLearner:
         self.notices: list[Notice] = []
         self._saved = False
         self._skills_changed = False  # since the skills view was last logged
+        self.history = OrientationHistory()
 
-    def on_state(self, state: HandState) -> None:
+    def on_state(self, state: HandState, rot: RotationOutput | None = None) -> None:
+        """`rot`: the hand orientation of the same frame (None: not tracked)."""
+        if rot is not None:
+            self.history.add(state.t, rot)
         self._handle(self.segmenter.on_state(state))
 
     def on_voice(self, ev: VoiceEvent) -> None:
@@ -55,6 +93,7 @@ class TaskLearner:
             if isinstance(o, Notice):
                 self.notice(o)
                 continue
+            o = self.history.attach(o)
             self.segments.append(o)
             self.logger.log_segment(o)
             atomic_write_json(self.out / "segments.json",
@@ -64,6 +103,8 @@ class TaskLearner:
                 self.notice(n)
             self._skills_changed |= o.discrete or any(
                 n.kind == NoticeKind.SKILL_UPDATED for n in notices)
+            if not o.discrete:
+                self.history.drop_before(o.t_end)
             if o.label == "release":
                 self._log_skills(o.t_end)
             if o.label == "release" and any(s.count for s in self.task.skills.values()):

@@ -4,14 +4,19 @@ Every demonstration is resampled onto the same number of samples evenly spaced i
 phase), starting at t = 0, so that a long demonstration does not outweigh a short one in the
 accumulated statistics. Positions are cubic-Hermite interpolated with the segment's own
 (RTS-smoothed) velocities; accelerations are the gradient of the resampled velocities.
+The hand's orientation, when the segment has one, is slerped onto the same grid
+(`orientation.orientation_demo`); gaps in its track are held from the nearest tracked sample,
+and a segment without any is a constant orientation (it adds no orientation forces).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Segment
 
@@ -32,10 +37,19 @@ class Demo:
     pos: np.ndarray  # (M, 3) m
     vel: np.ndarray  # (M, 3) m/s
     acc: np.ndarray  # (M, 3) m/s²
+    quat: np.ndarray | None = None  # (M, 4) hand orientation in W, wxyz; None: constant
+    angvel: np.ndarray | None = None  # (M, 3) rad/s, W
 
     @property
     def duration_s(self) -> float:
         return float(self.t_s[-1])
+
+    def orientation(self) -> tuple[np.ndarray, np.ndarray]:
+        """(M, 4) orientations and (M, 3) angular velocities; identity at rest if untracked."""
+        if self.quat is None or self.angvel is None:
+            n = len(self.t_s)
+            return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.zeros((n, 3))
+        return self.quat, self.angvel
 
 
 def to_base(T_base_cam: np.ndarray, pos: np.ndarray, vel: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -66,6 +80,7 @@ def demo_from_segment(
         raise SegmentRejected(f"{what}: t_s, pos, vel shapes {t.shape}, {pos.shape}, {vel.shape}")
     keep = np.isfinite(t) & np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1)
     t, pos, vel = t[keep], pos[keep], vel[keep]
+    quat, angvel = _orientation(seg, keep)
     dropped = int((~keep).sum())
     note = f" after dropping {dropped} non-finite samples" if dropped else ""
     if len(t) < min_samples:
@@ -81,7 +96,39 @@ def demo_from_segment(
     t = t - t[0]
     grid = np.linspace(0.0, duration, n_samples)
     pos_r, vel_r = resample_hermite(t, pos, vel, grid)
-    return Demo(seg.label, grid, pos_r, vel_r, np.gradient(vel_r, grid, axis=0))
+    demo = Demo(seg.label, grid, pos_r, vel_r, np.gradient(vel_r, grid, axis=0))
+    if quat is None or angvel is None:
+        return demo
+    from lfd_daemon.skills.orientation import orientation_demo  # it imports _learn, this
+
+    q_bc = qt.from_matrix(np.asarray(T_base_cam, dtype=float)[:3, :3])
+    R = qt.to_matrix(q_bc)
+    o = orientation_demo(t, qt.mul(q_bc, quat), n_samples, angvel @ R.T)
+    return dataclasses.replace(demo, quat=o.quat, angvel=o.angvel)
+
+
+def _orientation(seg: Segment, keep: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The segment's orientation rows that `keep` keeps, untracked rows held (at rest) from
+    the nearest tracked one; None when it has none at all."""
+    if seg.quat is None or seg.angvel is None:
+        return None, None
+    q = np.asarray(seg.quat, dtype=float)
+    w = np.asarray(seg.angvel, dtype=float)
+    if q.shape != (len(keep), 4) or w.shape != (len(keep), 3):
+        raise SegmentRejected(f"{seg.label} segment at t={seg.t_start:.3f}s: orientation "
+                              f"shapes {q.shape}, {w.shape} for {len(keep)} samples")
+    q, w = q[keep], w[keep]
+    ok = np.isfinite(q).all(axis=1) & np.isfinite(w).all(axis=1)
+    ok &= np.abs(np.linalg.norm(np.where(ok[:, None], q, 0.0), axis=1) - 1.0) < 1e-3
+    if not ok.any():
+        return None, None
+    idx = np.flatnonzero(ok)
+    near = idx[np.clip(np.searchsorted(idx, np.arange(len(q))), 0, len(idx) - 1)]
+    prev = idx[np.clip(np.searchsorted(idx, np.arange(len(q)), side="right") - 1, 0,
+                       len(idx) - 1)]
+    src = np.where(np.abs(prev - np.arange(len(q))) <= np.abs(near - np.arange(len(q))),
+                   prev, near)
+    return qt.normalize(q[src]), np.where(ok[:, None], w, 0.0)  # a held one is at rest
 
 
 def resample_hermite(

@@ -12,21 +12,50 @@ vector (twice Ude's quaternion logarithm) and f the forcing term of `_basis`. As
 movement_primitives, f is not scaled by the start → goal rotation (Ude's D_o = I): a scale
 per axis of that rotation vector vanishes wherever the demonstration turned little about it.
 
-Several demonstrations: forces are accumulated in each demonstration's start frame (R0ᵀ f),
-and a rollout turns them into the new start's frame, so the learned orientation change is
-carried relative to wherever the new motion starts; the least-squares sufficient statistics
-are the position part's (`Statistics`, `ridge_weights`), so absorbing a demonstration never
-revisits the old ones.
+Several demonstrations: forces are accumulated in each demonstration's start yaw frame
+(Rz(ψ0)ᵀ f, ψ0 the start's `yaw`), and a rollout turns them by the new start's yaw, so the
+learned orientation change is carried relative to the heading the new motion starts at,
+while "up" stays up: a hand frame and the gripper's differ by a fixed rotation, which leaves
+the DMP's base-frame rotations unchanged (g ⊗ q̄ is the same for q ⊗ C), but turning by a
+whole start frame would map a turn about the vertical onto a tilt. The least-squares
+sufficient statistics are the position part's (`Statistics`, `ridge_weights`; on the same
+grid even the same A), so absorbing a demonstration never revisits the old ones.
+
+Yaw: the twist about base z of q ⊗ q̄_ref, the reference `DOWN` being the gripper pointing
+down and a palm facing down with the fingers along base x (the hand frame of
+`perception.orientation`); so it is defined for any orientation but a palm facing up, where
+the absolute twist of q itself (the frame's z down) would be singular.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from lfd_daemon import quaternion as qt
 from lfd_daemon.skills._learn import DmpParams, Statistics, ridge_weights
+
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # the yaw reference: x along base x, z down
+Z = np.array([0.0, 0.0, 1.0])
+
+
+def yaw(q: np.ndarray) -> np.ndarray:
+    """Heading (rad, in (−π, π]) of orientations (..., 4): the twist about base z of
+    q ⊗ q̄_DOWN."""
+    return qt.swing_twist(qt.mul(q, qt.conj(DOWN)), Z)[0]
+
+
+def with_yaw(yaw_rad: np.ndarray | float) -> np.ndarray:
+    """`DOWN` turned about base z by yaw_rad: (..., 4)."""
+    return qt.mul(qt.exp(np.multiply.outer(yaw_rad, Z)), DOWN)
+
+
+def yaw_frame(q: np.ndarray) -> np.ndarray:
+    """Rz(yaw(q)) (3, 3): the frame the forces of a motion starting at q are learned in."""
+    c, s = np.cos(float(yaw(q))), np.sin(float(yaw(q)))
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,22 +123,24 @@ def target_forces(demo: OrientationDemo, z: np.ndarray, alpha_y: float,
 
 
 def demo_statistics(demo: OrientationDemo, params: DmpParams) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi^T Phi, Phi^T F) of one demonstration, forces in its start frame."""
+    """(Phi^T Phi, Phi^T F) of one demonstration, forces in its start yaw frame."""
     z, Phi = params.design(demo.t_s / demo.duration_s)
-    F = target_forces(demo, z, params.alpha_y, params.beta_y) @ qt.to_matrix(demo.quat[0])
+    F = target_forces(demo, z, params.alpha_y, params.beta_y) @ yaw_frame(demo.quat[0])
     return Phi.T @ Phi, Phi.T @ F
 
 
 def rollout(weights: np.ndarray, params: DmpParams, start: np.ndarray, goal: np.ndarray,
             duration_s: float, run_s: float | None = None) -> OrientationRollout:
     """Orientations from `start` to `goal` (wxyz, base frame) over `duration_s`, Euler steps
-    of `params.dt_s` up to `run_s` (default the duration), starting at rest."""
-    dt, tau = params.dt_s, float(duration_s)
+    of at most `params.dt_s` that divide the duration (the position rollout's grid) up to
+    `run_s` (default the duration), starting at rest."""
+    tau = float(duration_s)
+    dt = tau / max(1, math.ceil(tau / params.dt_s - 1e-9))
     n = int(round((tau if run_s is None else run_s) / dt))
     t = np.arange(n + 1) * dt
     z, Phi = params.design(t / tau)
     q0 = qt.normalize(start)
-    f = (Phi @ weights) @ qt.to_matrix(q0).T  # forcing term in the base frame, (n+1, 3)
+    f = (Phi @ weights) @ yaw_frame(q0).T  # forcing term in the base frame, (n+1, 3)
     g = [float(v) for v in qt.normalize(goal)]
     if np.dot(g, q0) < 0.0:
         g = [-v for v in g]
@@ -147,7 +178,7 @@ class OrientationDmp:
 
     @property
     def weights(self) -> np.ndarray:
-        """(n_weights, 3) forcing-term weights, in a start frame."""
+        """(n_weights, 3) forcing-term weights, in a start yaw frame."""
         return ridge_weights(self.stats, self.params.ridge)
 
     def rollout(self, start: np.ndarray, goal: np.ndarray, duration_s: float,

@@ -3,6 +3,8 @@
 A rollout maps the canonical shape onto the new start -> goal by the same similarity that
 took each demonstration into its canonical frame, then steps the transformation system at
 `dt_s` (forcing term precomputed on the whole phase grid, Euler steps in block closed form).
+Beside it, on the same canonical system and grid, a quaternion DMP of the hand's orientation
+(`orientation`), learned from the same demonstrations into the same kind of statistics.
 """
 
 from __future__ import annotations
@@ -18,6 +20,13 @@ from lfd_daemon.skills._integrate import euler_linear
 from lfd_daemon.skills._learn import DmpParams, Statistics, demo_statistics, ridge_weights
 from lfd_daemon.skills._resample import Demo
 from lfd_daemon.skills._transform import Variant, rollout_input
+from lfd_daemon.skills.orientation import (
+    OrientationDmp,
+    OrientationRollout,
+    orientation_demo,
+    yaw,
+)
+from lfd_daemon.skills.orientation import demo_statistics as orientation_demo_statistics
 
 SETTLE_POS_M = 1e-3  # DESIGN.md, Skills: settled when |y - g| < 1 mm and |y'| < 1 mm/s
 SETTLE_VEL_MPS = 1e-3
@@ -34,11 +43,20 @@ class DemoRecord:
     start_velocity: np.ndarray
     goal_velocity: np.ndarray
     duration_s: float
+    start_quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
+    goal_quat: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))
 
     @classmethod
     def of(cls, demo: Demo, index: int) -> DemoRecord:
         p, v = demo.pos, demo.vel  # copies: a record must not alias the stored demonstration
-        return cls(index, p[0].copy(), p[-1].copy(), v[0].copy(), v[-1].copy(), demo.duration_s)
+        q = demo.orientation()[0]
+        return cls(index, p[0].copy(), p[-1].copy(), v[0].copy(), v[-1].copy(), demo.duration_s,
+                   q[0].copy(), q[-1].copy())
+
+    @property
+    def yaw_change(self) -> float:
+        """The hand's turn about the vertical from start to goal (rad, in (−π, π])."""
+        return _wrap(float(yaw(self.goal_quat)) - float(yaw(self.start_quat)))
 
     def canonical_velocities(self) -> tuple[np.ndarray, np.ndarray]:
         """tau * velocity in the canonical frame: dimensionless, so it transfers."""
@@ -63,10 +81,12 @@ class Skill:
     params: DmpParams
     stats: Statistics = field(init=False)
     records: list[DemoRecord] = field(default_factory=list)
+    orientation: OrientationDmp = field(init=False)
     _weights: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.stats = Statistics.empty(self.params.n_weights)
+        self.orientation = OrientationDmp(self.params)
 
     @property
     def count(self) -> int:
@@ -81,13 +101,33 @@ class Skill:
 
     def absorb(self, demo: Demo, index: int) -> None:
         A, b = demo_statistics(demo, self.variant, self.params)
-        self.set_state(self.stats.plus(A, b), [*self.records, DemoRecord.of(demo, index)])
+        self.set_state(self.stats.plus(A, b), [*self.records, DemoRecord.of(demo, index)],
+                       self.orientation.stats.b + orientation_statistics(demo, self.params))
 
-    def set_state(self, stats: Statistics, records: list[DemoRecord]) -> None:
+    def set_state(self, stats: Statistics, records: list[DemoRecord],
+                  orientation_b: np.ndarray | None = None) -> None:
+        """`orientation_b`: the orientation part's Phi^T F (its Phi^T Phi is `stats.A`, the
+        same grid); None: the demonstrations turned the hand by nothing (an old file)."""
+        b = np.zeros_like(stats.b) if orientation_b is None else orientation_b
         self.stats, self.records, self._weights = stats, records, None
+        self.orientation.stats = Statistics(stats.A, b, stats.count)
 
     def reset(self) -> None:
         self.set_state(Statistics.empty(self.params.n_weights), [])
+
+    def yaw_change(self) -> float:
+        """The mean turn about the vertical of the demonstrations, start to goal (rad)."""
+        if not self.records:
+            raise InputError(f"skill {self.name!r} has not absorbed any demonstration")
+        return float(np.mean([r.yaw_change for r in self.records]))
+
+    def rollout_orientation(self, start_quat: np.ndarray, goal_quat: np.ndarray,
+                            duration_s: float | None = None,
+                            run_s: float | None = None) -> OrientationRollout:
+        """The orientation part from `start_quat` to `goal_quat` (wxyz, W) on the grid of
+        `rollout` with the same duration (default the demonstrations' mean)."""
+        tau = self.defaults()[0] if duration_s is None else float(duration_s)
+        return self.orientation.rollout(start_quat, goal_quat, tau, run_s)
 
     def defaults(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Mean duration and mean dimensionless (tau v) start and goal velocities."""
@@ -157,3 +197,14 @@ class Skill:
             fit = np.column_stack([np.interp(demo.t_s, ro.t_s, ro.pos[:, d]) for d in range(3)])
             sq.append(np.sum((fit - demo.pos) ** 2, axis=1))
         return float(np.sqrt(np.mean(np.concatenate(sq)))) if sq else float("nan")
+
+
+def orientation_statistics(demo: Demo, params: DmpParams) -> np.ndarray:
+    """Phi^T F of a demonstration's orientation (its Phi^T Phi is the position part's)."""
+    q, w = demo.orientation()
+    return orientation_demo_statistics(orientation_demo(demo.t_s, q, len(demo.t_s), w),
+                                       params)[1]
+
+
+def _wrap(a: float) -> float:
+    return math.remainder(a, 2.0 * math.pi)

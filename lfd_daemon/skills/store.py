@@ -1,5 +1,10 @@
 """`skills.json` and the demonstrations beside it (`demos/NNN.npz`): write atomically, read
-back strictly. Floats are written by `json` with repr, so they round-trip exactly."""
+back strictly. Floats are written by `json` with repr, so they round-trip exactly.
+
+Version 2 adds each skill's orientation part (its Phi^T F; Phi^T Phi is the position part's)
+and each demonstration's start and goal orientation. A version 1 file still loads: its
+demonstrations count as not turning the hand (identity orientation, no orientation forces),
+so its skills keep the gripper pointing down at the yaws `execute` is given."""
 
 from __future__ import annotations
 
@@ -22,13 +27,20 @@ from lfd_daemon.skills._resample import Demo
 from lfd_daemon.skills.skill import DemoRecord
 from lfd_daemon.skills.task import GRIPPER_SKILLS, Demonstration, TaskModel
 
-VERSION = 1
+VERSION = 2
+READS = (1, 2)  # version 1: no orientation
 SEGMENT_LIMITS = ("min_duration_s", "min_samples")  # DmpParams fields stored apart
 CANONICAL_FRAME = (
     "per demonstration: origin at its start, x along start->goal, y = normalise(up x x), "
     "z = x × y, up = base z (base x when start->goal is within 10 deg of z), scaled by "
     "|goal-start|; when |goal-start| < 0.02 m: base axes, scale 0.02 m. Weights and "
     "statistics are in this frame; velocities in 'demos' are in the base frame (m/s)."
+)
+ORIENTATION_FRAME = (
+    "quaternion DMP (Ude et al. 2014) on the same canonical system; quaternions wxyz in the "
+    "base frame; forces in the start's yaw frame Rz(yaw(start)), yaw = twist about base z of "
+    "q * conj([0, 1, 0, 0]) (gripper down; palm down, fingers along base x); "
+    "'orientation.b' is Phi^T F, its Phi^T Phi is 'statistics.A'."
 )
 
 
@@ -50,10 +62,13 @@ def task_to_dict(task: TaskModel) -> dict[str, Any]:
             "count": sk.count,
             "weights": _arr(sk.weights) if sk.count else None,
             "statistics": {"A": _arr(sk.stats.A), "b": _arr(sk.stats.b)},
+            "orientation": {"weights": _arr(sk.orientation.weights) if sk.count else None,
+                            "b": _arr(sk.orientation.stats.b)},
             "demos": [
                 {"demo": r.demo, "start": _arr(r.start), "goal": _arr(r.goal),
                  "start_velocity": _arr(r.start_velocity), "goal_velocity": _arr(r.goal_velocity),
-                 "duration_s": r.duration_s}
+                 "duration_s": r.duration_s, "start_quat": _arr(r.start_quat),
+                 "goal_quat": _arr(r.goal_quat)}
                 for r in sk.records
             ],
         }
@@ -62,6 +77,7 @@ def task_to_dict(task: TaskModel) -> dict[str, Any]:
         "frame": "base",
         "T_base_camera": _arr(task.T_base_cam),
         "canonical_frame": CANONICAL_FRAME,
+        "orientation_frame": ORIENTATION_FRAME,
         "dmp": {k: v for k, v in dataclasses.asdict(task.params).items()
                 if k not in SEGMENT_LIMITS},
         "segment_limits": {k: getattr(task.params, k) for k in SEGMENT_LIMITS},
@@ -84,6 +100,8 @@ def save_task(task: TaskModel, path: str | os.PathLike[str]) -> None:
         for label, demo in d.segments.items():
             arrays.update({f"{label}_t_s": demo.t_s, f"{label}_pos": demo.pos,
                            f"{label}_vel": demo.vel, f"{label}_acc": demo.acc})
+            if demo.quat is not None and demo.angvel is not None:
+                arrays.update({f"{label}_quat": demo.quat, f"{label}_angvel": demo.angvel})
         buf = io.BytesIO()
         np.savez(buf, **arrays)
         atomic_write(path.parent / _demo_name(d.index), lambda f, b=buf: f.write(b.getvalue()))
@@ -102,9 +120,9 @@ def load_task(path: str | os.PathLike[str]) -> TaskModel:
         raise InputError(f"cannot read skills file {path}: {e}") from None
     if not isinstance(data, dict):
         raise InputError(f"skills file {path} is malformed: not a JSON object")
-    if data.get("version") != VERSION or data.get("frame") != "base":
+    if data.get("version") not in READS or data.get("frame") != "base":
         raise InputError(f"unsupported skills file {path}: version {data.get('version')!r}, "
-                         f"frame {data.get('frame')!r} (expected {VERSION}, 'base')")
+                         f"frame {data.get('frame')!r} (expected one of {READS}, 'base')")
     try:
         return _task_from_dict(data, path.parent)
     except InputError:
@@ -121,6 +139,7 @@ MAX_SPEED_MPS = 10.0  # |start_velocity|, |goal_velocity|
 MAX_DEMO_DURATION_S = 120.0  # one segment; a rollout of it at dt_s ≥ 1e-4 is ≤ 1.2 M steps
 MAX_COUNT = 100_000  # demonstrations absorbed by one skill
 MAX_FORCE = 1e6  # |target forcing term| per sample in the canonical frame, bounds |b|
+MAX_QUAT_NORM_ERROR = 1e-6  # a stored orientation is a unit quaternion to this
 
 
 def params_from_dict(d: dict[str, Any], limits: dict[str, Any]) -> DmpParams:
@@ -190,6 +209,7 @@ def _finite(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
 
 def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
     params = params_from_dict(data["dmp"], data["segment_limits"])
+    turned = data["version"] >= 2  # version 1 has no orientation
     T = check_transform(data["T_base_camera"], "T_base_camera")
     task = TaskModel(params, T)
     nw = params.n_weights
@@ -209,13 +229,20 @@ def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
                                 MAX_SPEED_MPS, "m/s"),
                        _bounded(r["goal_velocity"], (3,), f"{name}.goal_velocity",
                                 MAX_SPEED_MPS, "m/s"),
-                       _duration(r["duration_s"], f"{name}.duration_s"))
+                       _duration(r["duration_s"], f"{name}.duration_s"),
+                       *((_unit(r["start_quat"], f"{name}.start_quat"),
+                          _unit(r["goal_quat"], f"{name}.goal_quat")) if turned else ()))
             for r in entry["demos"]
         ]
         if _count(entry["count"], f"{name}.count") != len(records):
             raise ValueError(f"{name}: count {entry['count']!r} does not match its "
                              f"{len(records)} demonstrations")
-        task.skills[name].set_state(_statistics(A, b, len(records), params, name), records)
+        stats = _statistics(A, b, len(records), params, name)
+        bq = None
+        if turned:
+            bq = _finite(entry["orientation"]["b"], (nw, 3), f"{name}.orientation.b")
+            _statistics(A, bq, len(records), params, f"{name}.orientation")
+        task.skills[name].set_state(stats, records, bq)
     for d in data["demonstrations"]:
         index = int(d["index"])
         if d["file"] != _demo_name(index):
@@ -223,6 +250,13 @@ def _task_from_dict(data: dict[str, Any], folder: Path) -> TaskModel:
                              f"expected {_demo_name(index)!r}")
         task.demos.append(_load_demo(folder / d["file"], index, int(d["cycle"])))
     return task
+
+
+def _unit(x: Any, what: str) -> np.ndarray:
+    q = _finite(x, (4,), what)
+    if abs(float(np.linalg.norm(q)) - 1.0) > MAX_QUAT_NORM_ERROR:
+        raise ConfigError(f"{what} = {q.tolist()}: not a unit quaternion (w, x, y, z)")
+    return q / np.linalg.norm(q)
 
 
 def _duration(x: Any, what: str) -> float:
@@ -244,7 +278,9 @@ def _load_demo(path: Path, index: int, cycle: int) -> Demonstration:
             label = key[: -len("_t_s")]
             t = _finite(arrays[key], arrays[key].shape[:1], f"{path.name}: {key}")
             n = (len(t), 3)
+            turned = {k: _finite(arrays[f"{label}_{k}"], (len(t), d), f"{path.name}: {label}_{k}")
+                      for k, d in (("quat", 4), ("angvel", 3)) if f"{label}_{k}" in arrays}
             demo.segments[label] = Demo(
                 label, t, *(_finite(arrays[f"{label}_{k}"], n, f"{path.name}: {label}_{k}")
-                            for k in ("pos", "vel", "acc")))
+                            for k in ("pos", "vel", "acc")), **turned)
     return demo

@@ -16,12 +16,16 @@ from dmp_synth import profile
 from lfd_daemon import quaternion as qt
 from lfd_daemon.skills import DmpParams
 from lfd_daemon.skills.orientation import (
+    DOWN,
     OrientationDemo,
     OrientationDmp,
     angular_velocity,
     demo_statistics,
     orientation_demo,
     target_forces,
+    with_yaw,
+    yaw,
+    yaw_frame,
 )
 
 mp_dmp = pytest.importorskip("movement_primitives.dmp")
@@ -102,22 +106,36 @@ def test_a_new_goal_orientation_is_reached(figures):
     assert worst_T < 10  # on its way at T already
 
 
-def test_the_learned_turn_is_carried_into_a_new_start_frame():
-    """A demonstration from another start orientation, the same turn in its own frame, gives
-    the same statistics: what is learned is the change relative to the start."""
+def test_the_learned_turn_is_carried_into_a_new_start_yaw():
+    """A demonstration from a start turned about the vertical, the same turn in its own yaw
+    frame, gives the same statistics: what is learned is the change relative to the start's
+    heading (a turn about the vertical stays one, and a tilt stays a tilt)."""
     tau, params = 1.0, DmpParams()
-    other = qt.exp(np.array([-1.0, 0.4, 2.0]))
-    R = qt.to_matrix(qt.mul(other, qt.conj(Q_START)))  # maps the first start onto the other
-    t, q1 = turning(Q_START, TURN, tau, 150)
-    _, q2 = turning(other, R @ TURN, tau, 150, R @ BUMP)
-    s1 = demo_statistics(orientation_demo(t, q1, params.n_samples), params)
-    s2 = demo_statistics(orientation_demo(t, q2, params.n_samples), params)
-    assert np.allclose(s1[1], s2[1], rtol=0, atol=1e-9 * np.abs(s1[1]).max())
-    dmp = OrientationDmp(params)
-    dmp.absorb(orientation_demo(t, q1, params.n_samples))
-    out = dmp.rollout(q2[0], q2[-1], tau)
-    idx = np.round(t / params.dt_s).astype(int)
-    assert _deg(out.quat[idx], q2).max() < 1.0
+    for heading in (1.9, -2.6):
+        turn_z = qt.exp(np.array([0.0, 0.0, heading]))
+        other = qt.mul(turn_z, Q_START)
+        R = qt.to_matrix(turn_z)  # maps the first start onto the other
+        t, q1 = turning(Q_START, TURN, tau, 150)
+        _, q2 = turning(other, R @ TURN, tau, 150, R @ BUMP)
+        assert abs(np.angle(np.exp(1j * (yaw(other) - yaw(Q_START) - heading)))) < 1e-9
+        s1 = demo_statistics(orientation_demo(t, q1, params.n_samples), params)
+        s2 = demo_statistics(orientation_demo(t, q2, params.n_samples), params)
+        assert np.allclose(s1[1], s2[1], rtol=0, atol=1e-9 * np.abs(s1[1]).max())
+        dmp = OrientationDmp(params)
+        dmp.absorb(orientation_demo(t, q1, params.n_samples))
+        out = dmp.rollout(q2[0], q2[-1], tau)
+        idx = np.round(t / params.dt_s).astype(int)
+        assert _deg(out.quat[idx], q2).max() < 1.0
+
+
+def test_yaw_is_the_heading_against_gripper_down():
+    for psi in (-3.0, -1.2, 0.0, 0.4, 2.9):
+        q = with_yaw(psi)
+        assert abs(float(yaw(q)) - psi) < 1e-9
+        assert abs(float(yaw(-q)) - psi) < 1e-9  # either sign
+        tilted = qt.mul(q, qt.exp(np.array([0.3, -0.2, 0.0])))  # tilted in its own frame
+        assert abs(float(yaw(tilted)) - psi) < 0.05
+    assert np.allclose(with_yaw(0.0), DOWN)
 
 
 def test_incremental_equals_batch(figures):
@@ -135,7 +153,7 @@ def test_incremental_equals_batch(figures):
         z, Phi = params.design(demo.t_s / demo.duration_s)
         Phis.append(Phi)
         Fs.append(target_forces(demo, z, params.alpha_y, params.beta_y)
-                  @ qt.to_matrix(demo.quat[0]))
+                  @ yaw_frame(demo.quat[0]))
         Phi_all, F_all = np.vstack(Phis), np.vstack(Fs)
         batch = np.linalg.solve(Phi_all.T @ Phi_all + params.ridge * np.eye(params.n_weights),
                                 Phi_all.T @ F_all)
