@@ -144,6 +144,10 @@ class ExecuteSummary:
     object_final_position: list[float]
     object_error_m: float
     tracking_error_rms_m: float
+    pick_yaw_deg: float = 0.0  # the object's yaw at the pick, as given
+    place_yaw_deg: float = 0.0  # its yaw at the place: given, or the pick's plus the learned turn
+    object_final_yaw_deg: float | None = None  # None: the robot reports no object orientation
+    object_yaw_error_deg: float | None = None  # mod 180° (the box's symmetry)
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """`lfd-daemon execute`: reproduce the learned task on the simulated Panda at a new pick and
-place (robot base frame W, metres), or with --motion NAME a motion skill (`motion learn`) from
---start to --goal."""
+place (robot base frame W, metres; an optional yaw in degrees about base z: the box lies so at
+the pick and is set down so at the place), or with --motion NAME a motion skill (`motion
+learn`) from --start to --goal."""
 
 from __future__ import annotations
 
@@ -17,8 +18,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        description=__doc__)
     p.add_argument("skills", type=Path, help="skills.json written by process or run; with "
                                              "--motion the file of `motion learn`")
-    p.add_argument("--pick", metavar="X,Y,Z", help="pick point in W (m)")
-    p.add_argument("--place", metavar="X,Y,Z", help="place point in W (m)")
+    p.add_argument("--pick", metavar="X,Y,Z[,YAW_DEG]",
+                   help="pick point in W (m) and the box's yaw there (degrees, default 0)")
+    p.add_argument("--place", metavar="X,Y,Z[,YAW_DEG]",
+                   help="place point in W (m) and the box's yaw there (degrees; default: "
+                        "the pick yaw turned as the demonstrations turned)")
     p.add_argument("--motion", metavar="NAME", help="run the motion skill NAME instead")
     p.add_argument("--start", metavar="X,Y,Z", help="--motion: its start in W (m)")
     p.add_argument("--goal", metavar="X,Y,Z", help="--motion: its goal in W (m)")
@@ -30,7 +34,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lfd_daemon.commands.rollout import parse_xyz
+    from lfd_daemon.commands.rollout import parse_pose
     from lfd_daemon.config import load_config
     from lfd_daemon.execution.run import execute
 
@@ -40,12 +44,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("execute wants --pick and --place (or --motion NAME with --start "
                          "and --goal)")
     cfg = load_config(args.config)
-    pick, place = np.array(parse_xyz("pick", args.pick)), np.array(parse_xyz("place", args.place))
-    s = execute(cfg, args.skills, pick, place, args.out, fast=args.fast, robot=args.robot,
-                config_path=args.config)
+    (pick, pick_yaw), (place, place_yaw) = parse_pose("pick", args.pick), parse_pose(
+        "place", args.place)
+    s = execute(cfg, args.skills, np.array(pick), np.array(place), args.out, fast=args.fast,
+                robot=args.robot, config_path=args.config, pick_yaw_deg=pick_yaw or 0.0,
+                place_yaw_deg=place_yaw)
+    yaw = ("" if s.object_yaw_error_deg is None
+           else f" and {s.object_yaw_error_deg:.1f}° from the place yaw")
     print(f"gripper closed {_mm(s.close_error_m)} from the pick point, opened "
           f"{_mm(s.open_error_m)} from the place point; object "
-          f"{_mm(s.object_error_m)} from the place point → {args.out}")
+          f"{_mm(s.object_error_m)} from the place point{yaw} → {args.out}")
     return 0
 
 

@@ -3,6 +3,7 @@
 Over Zenoh, paced to the wall clock, on a running sim (found by its liveliness token) or on
 one started for the run; with `fast`, on a `PandaSim` stepped in lock-step in this process
 (an unpaced sim over Zenoh would outrun the targets and trip its deadman; DECISIONS.md).
+The object lies at the pick yaw; the gripper turns about the vertical as the plan says.
 Writes `robot.csv`, `summary.json` and `run.rrd`.
 """
 
@@ -12,16 +13,18 @@ import contextlib
 import csv
 import dataclasses
 import logging
+import math
 import time
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.config import Config
 from lfd_daemon.contracts import ExecuteSummary, to_json
 from lfd_daemon.errors import DeviceError, InputError
-from lfd_daemon.execution.plan import Plan, PlanConfig, plan_task
+from lfd_daemon.execution.plan import Plan, PlanConfig, place_yaw, plan_task
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun.logger import open_recording
 from lfd_daemon.logging_rerun.robot import RobotLog, log_camera, sim_sample, state_sample
@@ -43,9 +46,10 @@ class _Robot(Protocol):
 
     view: RobotLog | None
 
-    def reset(self, object_pos: np.ndarray) -> np.ndarray: ...
+    def reset(self, object_pos: np.ndarray, object_yaw_rad: float = 0.0) -> np.ndarray: ...
     def send(self, target: Target, t_plan: float) -> RobotState: ...
     def object_position(self) -> np.ndarray: ...
+    def object_pose(self) -> np.ndarray: ...
     def close(self) -> None: ...
 
 
@@ -57,8 +61,8 @@ class _InProcess:
         self.t0 = 0.0
         self.view: RobotLog | None = None
 
-    def reset(self, object_pos: np.ndarray) -> np.ndarray:
-        self.sim.reset(object_pos=object_pos)
+    def reset(self, object_pos: np.ndarray, object_yaw_rad: float = 0.0) -> np.ndarray:
+        self.sim.reset(object_pos=object_pos, object_yaw_rad=object_yaw_rad)
         self.t0 = self.sim.t
         return self.sim.state().ee_position
 
@@ -73,6 +77,9 @@ class _InProcess:
 
     def object_position(self) -> np.ndarray:
         return self.sim.object_position()
+
+    def object_pose(self) -> np.ndarray:
+        return self.sim.object_pose()
 
     def close(self) -> None:
         pass
@@ -106,11 +113,12 @@ class _OverZenoh:
         self._object = np.zeros(7)  # the state carries no object pose: inferred (see send)
         self._carry: np.ndarray | None = None
 
-    def reset(self, object_pos: np.ndarray) -> np.ndarray:
-        reply = self.link.command("reset", {"object": [float(v) for v in object_pos]})
+    def reset(self, object_pos: np.ndarray, object_yaw_rad: float = 0.0) -> np.ndarray:
+        reply = self.link.command("reset", {"object": [float(v) for v in object_pos],
+                                            "object_yaw_rad": float(object_yaw_rad)})
         self.link.wait_for(lambda s: s.last_seq == 0 or s.t < 1.0, 5.0)
         self.t0 = time.monotonic()
-        self._object = np.r_[reply["object"], 1.0, 0.0, 0.0, 0.0]
+        self._object = np.r_[reply["object"], reply.get("object_quat", [1.0, 0.0, 0.0, 0.0])]
         self._carry = None
         return np.asarray(reply["ee_position"], dtype=float)
 
@@ -143,6 +151,12 @@ class _OverZenoh:
     def object_position(self) -> np.ndarray:
         return np.asarray(self.link.command("hold", {})["object"], dtype=float)
 
+    def object_pose(self) -> np.ndarray:
+        """(7,) position and orientation; NaN orientation from a sim that reports none."""
+        reply = self.link.command("hold", {})
+        return np.asarray([*reply["object"], *reply.get("object_quat", [math.nan] * 4)],
+                          dtype=float)
+
     def close(self) -> None:
         with contextlib.suppress(Exception):
             self.link.close()
@@ -153,8 +167,11 @@ class _OverZenoh:
 
 
 def _targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float, Target, str]]:
-    """The plan as pose targets, then its last pose held for `settle_s` (still "release")."""
-    out = [(float(plan.t[i]), Target(i + 1, 0.0, TargetKind.POSE, plan.pos[i], quat,
+    """The plan as pose targets, then its last pose held for `settle_s` (still "release");
+    `quat` is the gripper pointing down, turned about base z by the plan's yaw."""
+    yaw = np.zeros(plan.t.size) if plan.yaw is None else plan.yaw
+    quats = qt.mul(qt.exp(np.outer(yaw, [0.0, 0.0, 1.0])), quat)
+    out = [(float(plan.t[i]), Target(i + 1, 0.0, TargetKind.POSE, plan.pos[i], quats[i],
                                      plan.vel[i], float(plan.width[i])), str(plan.phase[i]))
            for i in range(plan.t.size)]
     dt = float(plan.t[1] - plan.t[0]) if plan.t.size > 1 else 0.01
@@ -165,10 +182,16 @@ def _targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float,
     return out
 
 
+def object_yaw(quat_wxyz: np.ndarray) -> float:
+    """The box's turn about the vertical (rad), from its orientation (NaN if unknown)."""
+    return float(qt.swing_twist(quat_wxyz, np.array([0.0, 0.0, 1.0]))[0])
+
+
 def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out: Path, *,
-            fast: bool = False, robot: str | None = None,
-            config_path: str | None = None) -> ExecuteSummary:
-    """`config_path` is handed to a sim this starts, so both run on the same settings."""
+            fast: bool = False, robot: str | None = None, config_path: str | None = None,
+            pick_yaw_deg: float = 0.0, place_yaw_deg: float | None = None) -> ExecuteSummary:
+    """`config_path` is handed to a sim this starts, so both run on the same settings. The
+    object lies at `pick_yaw_deg`; `place_yaw_deg` None: turned as the demonstrations did."""
     lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
     for name, p in (("--pick", pick), ("--place", place)):
         if np.any(p < lo) or np.any(p > hi):
@@ -188,8 +211,11 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
     rows: list[list] = []
     try:
         bot.view = view = RobotLog(rec).start()
-        start = bot.reset(pick)
-        plan = plan_task(task, start, pick, place, PlanConfig())
+        pick_rad = math.radians(pick_yaw_deg)
+        place_rad = None if place_yaw_deg is None else math.radians(place_yaw_deg)
+        start = bot.reset(pick, pick_rad)
+        plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
+        plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
         close_at = open_at = None
         for t, target, phase in _targets(plan, quat, SETTLE_S):
             s = bot.send(target, t)
@@ -202,7 +228,8 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
             status.set(t, phase=phase, drops=s.dropped + view.dropped,
                        robot=RobotStatus(armed=True, following=True,
                                          gripper_width_m=s.gripper_width, tracking_error_m=err))
-        obj = bot.object_position()
+        pose = bot.object_pose()
+        obj = pose[:3]
     finally:
         bot.close()
         if bot.view is not None:
@@ -213,6 +240,9 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         w.writerow(ROBOT_HEADER)
         for r in rows:
             w.writerow([repr(float(v)) for v in r[:8]] + [r[8]])
+    # the box's yaw at the place: the given one, or the pick's turned as the gripper turned
+    want = place_rad if place_rad is not None else place_yaw(task, pick_rad, None)
+    final_yaw = object_yaw(pose[3:]) if np.all(np.isfinite(pose[3:])) else None
     summary = ExecuteSummary(
         skills=str(skills), pick=pick.tolist(), place=place.tolist(), fast=fast,
         duration_s=rows[-1][0],
@@ -224,6 +254,10 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         object_error_m=float(np.linalg.norm(obj - place)),
         tracking_error_rms_m=float(np.sqrt(np.mean(
             [np.sum((np.array(r[1:4]) - np.array(r[4:7])) ** 2) for r in rows]))),
+        pick_yaw_deg=float(pick_yaw_deg), place_yaw_deg=math.degrees(want),
+        object_final_yaw_deg=None if final_yaw is None else math.degrees(final_yaw),
+        object_yaw_error_deg=None if final_yaw is None else abs(math.degrees(
+            math.remainder(final_yaw - want, math.pi))),
     )
     atomic_write_json(out / "summary.json", to_json(summary))
     return summary

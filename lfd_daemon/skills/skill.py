@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.errors import InputError
 from lfd_daemon.skills._frame import canonical_frame
 from lfd_daemon.skills._integrate import euler_linear
@@ -31,6 +32,8 @@ from lfd_daemon.skills.orientation import demo_statistics as orientation_demo_st
 SETTLE_POS_M = 1e-3  # DESIGN.md, Skills: settled when |y - g| < 1 mm and |y'| < 1 mm/s
 SETTLE_VEL_MPS = 1e-3
 SETTLE_EXTRA_S = 1.0  # ... or at T + 1 s
+SETTLE_ANGLE_RAD = 1e-3  # with an orientation: also within 0.06° of it, turning < 0.06°/s
+SETTLE_ANGVEL_RADPS = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,6 +73,8 @@ class Rollout:
     t_s: np.ndarray  # (n,) from 0
     pos: np.ndarray  # (n, 3) m, W
     vel: np.ndarray  # (n, 3) m/s, W
+    quat: np.ndarray | None = None  # (n, 4) wxyz, W: when an orientation was asked for
+    angvel: np.ndarray | None = None  # (n, 3) rad/s, W
 
 
 @dataclass(eq=False)
@@ -121,14 +126,6 @@ class Skill:
             raise InputError(f"skill {self.name!r} has not absorbed any demonstration")
         return float(np.mean([r.yaw_change for r in self.records]))
 
-    def rollout_orientation(self, start_quat: np.ndarray, goal_quat: np.ndarray,
-                            duration_s: float | None = None,
-                            run_s: float | None = None) -> OrientationRollout:
-        """The orientation part from `start_quat` to `goal_quat` (wxyz, W) on the grid of
-        `rollout` with the same duration (default the demonstrations' mean)."""
-        tau = self.defaults()[0] if duration_s is None else float(duration_s)
-        return self.orientation.rollout(start_quat, goal_quat, tau, run_s)
-
     def defaults(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Mean duration and mean dimensionless (tau v) start and goal velocities."""
         if not self.records:
@@ -144,10 +141,15 @@ class Skill:
         duration_s: float | None = None,
         start_velocity: np.ndarray | None = None,
         goal_velocity: np.ndarray | None = None,
+        start_quat: np.ndarray | None = None,
+        goal_quat: np.ndarray | None = None,
     ) -> Rollout:
         """Roll out from `start` (at `start_velocity`) to `goal`; defaults from the demos.
+        With `start_quat` and `goal_quat` (wxyz, W) the orientation part too, on the same grid
+        (it starts at rest).
 
-        goal: runs until settled or T + 1 s. goal_velocity: ends at T with `goal_velocity`.
+        goal: runs until settled (the orientation too) or T + 1 s. goal_velocity: ends at T
+        with `goal_velocity`.
         """
         mean_T, v0_c, gv_c = self.defaults()
         tau = mean_T if duration_s is None else float(duration_s)
@@ -176,13 +178,22 @@ class Skill:
         u = rollout_input(self.variant, t[1:], tau, forcing, z, (start, v0), (goal, gv),
                           p.alpha_y, p.beta_y)
         y, v = euler_linear(start, v0, u, h, p.alpha_y * p.beta_y / tau**2, p.alpha_y / tau)
+        rq: OrientationRollout | None = None
+        if start_quat is not None and goal_quat is not None:
+            rq = self.orientation.rollout(start_quat, goal_quat, tau, float(t[-1]))
+        end = n_total
         if self.variant == "goal":
             settled = (np.linalg.norm(y[n:] - goal, axis=1) < SETTLE_POS_M) & (
                 np.linalg.norm(v[n:], axis=1) < SETTLE_VEL_MPS
             )
+            if rq is not None:
+                settled &= (qt.angle(rq.quat[n:], goal_quat) < SETTLE_ANGLE_RAD) & (
+                    np.linalg.norm(rq.angvel[n:], axis=1) < SETTLE_ANGVEL_RADPS)
             end = n + int(np.argmax(settled)) if settled.any() else n_total
-            t, y, v = t[: end + 1], y[: end + 1], v[: end + 1]
-        return Rollout(t, y, v)
+        k = end + 1
+        if rq is None:
+            return Rollout(t[:k], y[:k], v[:k])
+        return Rollout(t[:k], y[:k], v[:k], rq.quat[:k], rq.angvel[:k])
 
     def reproduction_rmse(self, demos: dict[int, Demo]) -> float:
         """RMS distance (m) between each stored demonstration and the rollout to its start,

@@ -57,12 +57,14 @@ class Simulation(Protocol):
     dt: float
     t: float
 
-    def reset(self, object_pos: np.ndarray | None = None) -> None: ...
+    def reset(self, object_pos: np.ndarray | None = None, object_yaw_rad: float = 0.0
+              ) -> None: ...
     def submit(self, target: Target, t_recv: float) -> bool: ...
     def hold(self) -> None: ...
     def step(self, n: int) -> None: ...
     def state(self) -> RobotState: ...
     def object_position(self) -> np.ndarray: ...
+    def object_pose(self) -> np.ndarray: ...
 
 
 class SimNode:
@@ -222,8 +224,11 @@ class SimNode:
         try:
             request = _request(query)
             if verb == "reset":
-                obj = request.get("object")
-                self.sim.reset(object_pos=None if obj is None else _vec3(obj, "object"))
+                obj, yaw = request.get("object"), request.get("object_yaw_rad", 0.0)
+                if isinstance(yaw, bool) or not isinstance(yaw, int | float):
+                    raise ProtocolError("object_yaw_rad: expected a number")
+                self.sim.reset(object_pos=None if obj is None else _vec3(obj, "object"),
+                               object_yaw_rad=float(yaw))
                 with self._lock:  # the sim's counters restart with the scene; so do these
                     self.codec_rejected = self.inbox_dropped = self.shed = 0
             else:
@@ -233,6 +238,7 @@ class SimNode:
                 "ok": True, "verb": verb, "t": s.t,
                 "ee_position": s.ee_position.tolist(),
                 "object": np.asarray(self.sim.object_position()).tolist(),
+                "object_quat": np.asarray(self.sim.object_pose()[3:]).tolist(),
             }
             query.reply(query.key_expr, json.dumps(reply))
             self.commands_answered += 1

@@ -11,13 +11,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.cli import main
+from lfd_daemon.config import load_config
 from lfd_daemon.skills import learn_task, save_task
 
+from .rrd_read import values
 from .test_viewer import check_execute_rrd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
-from dmp_synth import pick_and_place  # noqa: E402
+from dmp_synth import pick_and_place, profile, turning  # noqa: E402
 
 PICK, PLACE = np.array([0.5, -0.1, 0.02]), np.array([0.45, 0.15, 0.02])
 
@@ -105,3 +108,105 @@ def test_points_outside_the_workspace_are_refused(skills, tmp_path, capsys):
                "--out", str(tmp_path / "o"), "--fast"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "workspace" in err[0]
+
+
+@pytest.fixture(scope="module")
+def turning_skills(tmp_path_factory) -> Path:
+    """A demonstration whose hand turns: 10° → 25° on the reach, then by −20° while it
+    carries the object, and tilts by up to 8° on the way; seen by a camera turned against W."""
+    T = np.array([[0.0, 0.0, 1.0, -0.3], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.6],
+                  [0.0, 0.0, 0.0, 1.0]])
+
+    def yaw_deg(t: np.ndarray) -> np.ndarray:  # grasp at 1.0 s, transport 1.3 .. 2.7 s
+        reach = profile(np.clip(t, 0.0, 1.0))[0]
+        carry = profile(np.clip((t - 1.3) / 1.4, 0.0, 1.0))[0]
+        return 10.0 + 15.0 * reach - 20.0 * carry
+
+    segs = turning(pick_and_place(np.array([0.3, 0.0, 0.35]), np.array([0.45, -0.15, 0.02]),
+                                  np.array([0.5, 0.2, 0.02]), T_base_cam=T),
+                   lambda t: np.radians(yaw_deg(t)), np.radians(8.0), T)
+    task, _ = learn_task(segs, T)
+    assert task.skills["move"].yaw_change() + task.skills["position"].yaw_change() == (
+        pytest.approx(np.radians(-20.0), abs=1e-6))
+    path = tmp_path_factory.mktemp("turning") / "skills.json"
+    save_task(task, path)
+    return path
+
+
+def _turned(skills: Path, out: Path, *extra: str) -> dict:
+    rc = main(["execute", str(skills), "--pick", ",".join(map(str, PICK)) + ",30",
+               "--place", ",".join(map(str, PLACE)) + ",-45", "--out", str(out), *extra])
+    assert rc == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def _check_turned(out: Path, s: dict, figures, tag: str) -> None:
+    """Object within 10 mm and 5° of the place pose, grasped across its 4 cm side (the long
+    side is 8 cm, the gripper's full opening), the gripper pointing down all the way."""
+    assert s["pick_yaw_deg"] == 30.0 and s["place_yaw_deg"] == -45.0
+    figures.record(f"{tag} turned box: object position error", s["object_error_m"] * 1e3,
+                   "mm", "<= 10")
+    figures.record(f"{tag} turned box: object yaw error", s["object_yaw_error_deg"], "deg",
+                   "<= 5")
+    assert s["object_error_m"] <= 0.01 and s["object_yaw_error_deg"] <= 5.0
+    with open(out / "robot.csv") as f:
+        rows = list(csv.DictReader(f))
+    width = np.array([float(r["gripper_width"]) for r in rows])
+    held = np.array([r["phase"] in ("move", "position") for r in rows])
+    assert width[held].max() < 0.05  # across the narrow side (about 4 cm)
+
+
+def test_execute_a_turned_box_fast(turning_skills, tmp_path, figures, monkeypatch):
+    """The box at yaw 30°, set down at yaw −45°: in-process, every 1 kHz step checked."""
+    from lfd_daemon.execution import run
+
+    cfg = load_config(None)
+    tilts, turned = [], []
+    real_send = run._InProcess.send
+
+    def send(self, target, t_plan):
+        s = real_send(self, target, t_plan)
+        rel = qt.mul(s.ee_quat_wxyz, qt.conj(cfg.robot.gripper_down_quat_wxyz))
+        twist, swing = qt.swing_twist(rel, np.array([0.0, 0.0, 1.0]))
+        tilts.append(float(swing))
+        turned.append(float(twist))
+        return s
+
+    monkeypatch.setattr(run._InProcess, "send", send)
+    out = tmp_path / "run"
+    s = _turned(turning_skills, out, "--fast")
+    _check_turned(out, s, figures, "fast")
+    tilt = np.degrees(max(tilts))
+    figures.record("fast turned box: gripper tilt from down (max)", tilt, "deg",
+                   f"<= {cfg.teleop.max_tilt_deg:g}")
+    assert tilt <= cfg.teleop.max_tilt_deg
+    assert np.degrees(max(np.abs(turned))) > 40  # it did turn (to −45° mod 180°)
+    check_execute_rrd(out / "run.rrd", s["duration_s"], in_process=True)
+    _, quat = values(out / "run.rrd", "/world/scene/object", "RotationQuat")  # drawn turned
+    drawn = [np.degrees(float(qt.swing_twist(np.r_[q[3], q[:3]], np.array([0, 0, 1.0]))[0]))
+             for q in (quat[0], quat[-1])]
+    assert abs(drawn[0] - 30) < 1 and abs((drawn[1] + 45 + 90) % 180 - 90) < 5
+
+
+def test_execute_a_turned_box_over_zenoh(turning_skills, tmp_path, figures):
+    """The same on the paced path: a started sim lays the box turned and reports its pose."""
+    out = tmp_path / "run"
+    s = _turned(turning_skills, out)
+    assert not s["fast"]
+    _check_turned(out, s, figures, "zenoh")
+
+
+@pytest.mark.parametrize("argv, fragment", [
+    (["--pick", "0.5,-0.1,0.02,north"], "--pick"),
+    (["--pick", "0.5,-0.1,0.02,inf"], "the yaw must be a finite angle"),
+    (["--place", "0.45,0.15,0.02,720"], "--place"),
+])
+def test_bad_yaws(skills, tmp_path, capsys, argv, fragment):
+    base = {"--pick": "0.5,-0.1,0.02", "--place": "0.45,0.15,0.02"}
+    base[argv[0]] = argv[1]
+    rc = main(["execute", str(skills), *[x for kv in base.items() for x in kv], "--out",
+               str(tmp_path / "o"), "--fast"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and fragment in err[0] and err[0].startswith(
+        "lfd-daemon: error: ")
+    assert not (tmp_path / "o").exists()

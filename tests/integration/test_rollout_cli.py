@@ -11,9 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lfd_daemon import quaternion as qt
 from lfd_daemon.cli import main
 from lfd_daemon.messages import Segment
 from lfd_daemon.skills import learn_task, load_task, save_task
+from lfd_daemon.skills.orientation import yaw
 
 T_BASE_CAM = np.array(
     [[0.0, 0.0, 1.0, -0.3], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.6], [0.0, 0.0, 0.0, 1.0]]
@@ -58,7 +60,7 @@ def skills(tmp_path_factory) -> Path:
 
 def _read(path: Path) -> np.ndarray:
     with open(path) as f:
-        assert f.readline().strip() == "t,x,y,z,vx,vy,vz"
+        assert f.readline().strip() == "t,x,y,z,vx,vy,vz,qw,qx,qy,qz,wx,wy,wz"
     return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
 
 
@@ -74,7 +76,7 @@ def test_rollout_through_the_console_script(skills, tmp_path, figures):
     assert r.returncode == 0, r.stderr
     assert r.stderr == ""
     rows = _read(out)
-    assert rows.shape[1] == 7
+    assert rows.shape[1] == 14
     t, pos, vel = rows[:, 0], rows[:, 1:4], rows[:, 4:7]
     assert t[0] == 0.0 and np.allclose(np.diff(t), 1e-3)
     assert np.array_equal(pos[0], [-0.1, 0.2, 0.3])
@@ -186,7 +188,8 @@ def test_out_is_a_directory(skills, tmp_path, capsys):
     (b"", "cannot read skills file"),
     (b'{"version": 1, "frame": "base", "dmp": ', "cannot read skills file"),
     (b"\x89PNG\r\n\x1a\n\x00\x00garbage", "cannot read skills file"),
-    (b'{"version": 2, "frame": "base"}', "unsupported skills file"),
+    (b'{"version": 3, "frame": "base"}', "unsupported skills file"),
+    (b'{"version": 2, "frame": "base"}', "is malformed"),
     (b'{"version": 1, "frame": "base"}', "is malformed"),
     (b'["reach"]', "is malformed"),
 ])
@@ -217,3 +220,81 @@ def test_skill_that_learned_nothing(skills, tmp_path, capsys):
     save_task(task, path)
     _one_line_error(capsys, _args(path, tmp_path / "o.csv", **{"--skill": "move"}),
                     "has not absorbed any demonstration")
+
+
+def _yaw_deg(rows: np.ndarray) -> np.ndarray:
+    return np.degrees(yaw(rows[:, 7:11]))
+
+
+def test_rollout_with_yaws(skills, tmp_path, capsys):
+    """The orientation columns: from the start yaw to the goal yaw, the gripper pointing down
+    (these demonstrations did not turn the hand, so nothing tilts it on the way)."""
+    out = tmp_path / "reach.csv"
+    rc = main(_args(skills, out, **{"--start": "0.4,0.0,0.1,30", "--goal": "0.6,0.2,0.2,-45"}))
+    assert rc == 0, capsys.readouterr().err
+    rows = _read(out)
+    y = _yaw_deg(rows)
+    assert abs(y[0] - 30) < 1e-9 and abs(y[-1] + 45) < 0.5
+    assert np.allclose(np.linalg.norm(rows[:, 7:11], axis=1), 1.0)
+    tilt = np.degrees(qt.swing_twist(qt.mul(rows[:, 7:11], qt.conj([0.0, 1.0, 0.0, 0.0])),
+                                     np.array([0.0, 0.0, 1.0]))[1])
+    assert tilt.max() < 1e-6
+    # angular velocities are the rollout's own: about z, consistent with the yaw
+    w = rows[:, 11:14]
+    assert np.abs(w[:, :2]).max() < 1e-9
+    assert np.allclose(np.radians(np.diff(y)) / 1e-3, w[1:, 2], atol=1e-6)
+    # without a goal yaw, the skill's learned turn (none here) from the start yaw
+    rc = main(_args(skills, out, **{"--start": "0.4,0.0,0.1,30"}))
+    assert rc == 0
+    assert np.abs(_yaw_deg(_read(out)) - 30).max() < 1e-6
+
+
+@pytest.mark.parametrize(("over", "fragment"), [
+    ({"--start": "0.4,0,0.1,north"}, "expected X,Y,Z[,YAW_DEG]"),
+    ({"--goal": "0.4,0,0.1,nan"}, "the yaw must be a finite angle in [-360, 360] degrees"),
+    ({"--goal": "0.4,0,0.1,1e9"}, "the yaw must be a finite angle"),
+    ({"--goal": "0.4,0,0.1,10,2"}, "--goal"),
+])
+def test_bad_yaws(skills, tmp_path, capsys, over, fragment):
+    _one_line_error(capsys, _args(skills, tmp_path / "o.csv", **over), fragment)
+    assert not (tmp_path / "o.csv").exists()
+
+
+def test_a_version_1_skills_file_loads_without_orientation(skills, tmp_path):
+    """Files written before the orientation: the same position skills, and demonstrations
+    that turned the hand by nothing (identity orientation, zero orientation weights)."""
+    data = json.loads(skills.read_text())
+    data["version"] = 1
+    for entry in data["skills"].values():
+        entry.pop("orientation", None)
+        for r in entry.get("demos", []):
+            del r["start_quat"], r["goal_quat"]
+    del data["orientation_frame"]
+    old = tmp_path / "skills.json"
+    old.write_text(json.dumps(data))
+    (tmp_path / "demos").symlink_to(skills.parent / "demos")
+    back, new = load_task(old), load_task(skills)
+    for name in ("reach", "move", "position"):
+        assert np.array_equal(back.skills[name].weights, new.skills[name].weights)
+        assert not back.skills[name].orientation.weights.any()
+        assert all(np.array_equal(r.start_quat, [1, 0, 0, 0]) for r in back.skills[name].records)
+        assert back.skills[name].yaw_change() == 0.0
+
+
+@pytest.mark.parametrize(("where", "value", "fragment"), [
+    ("start_quat", [0.5, 0.5, 0.5, 0.6], "reach.start_quat"),
+    ("goal_quat", [1.0, 0.0, float("nan"), 0.0], "reach.goal_quat"),
+    ("b", 1e30, "reach.orientation.statistics.b"),
+])
+def test_bad_orientation_in_the_skills_file_exits_2(skills, tmp_path, capsys, where, value,
+                                                     fragment):
+    data = json.loads(skills.read_text())
+    reach = data["skills"]["reach"]
+    if where == "b":
+        reach["orientation"]["b"][0][0] = value
+    else:
+        reach["demos"][0][where] = value
+    bad = tmp_path / "skills.json"
+    bad.write_text(json.dumps(data).replace("NaN", "null"))
+    (tmp_path / "demos").symlink_to(skills.parent / "demos")
+    _one_line_error(capsys, _args(bad, tmp_path / "o.csv"), fragment)

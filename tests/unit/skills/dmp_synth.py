@@ -75,3 +75,28 @@ def pick_and_place(
 
 def rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum((np.asarray(a) - np.asarray(b)) ** 2, axis=1))))
+
+
+def turning(segs: list[Segment], yaw_of_t, tilt_rad: float = 0.0,
+            T_base_cam: np.ndarray | None = None) -> list[Segment]:
+    """`segs` with the hand's orientation attached (in C, as the session attaches it): palm
+    down (`skills.orientation.DOWN`) turned about base z by yaw_of_t(t) (rad) and tilted by up
+    to tilt_rad about the hand's own x on the way (a bump, back by each segment's end)."""
+    import dataclasses
+
+    from lfd_daemon import quaternion as qt
+    from lfd_daemon.skills.orientation import angular_velocity, with_yaw
+
+    q_cb = qt.conj(qt.from_matrix(np.eye(3) if T_base_cam is None else T_base_cam[:3, :3]))
+    out = []
+    for seg in segs:
+        if seg.discrete:
+            out.append(seg)
+            continue
+        s = (seg.t_s - seg.t_s[0]) / (seg.t_s[-1] - seg.t_s[0])
+        bump = 64 * s**3 * (1 - s) ** 3 * tilt_rad
+        q_w = qt.mul(with_yaw(yaw_of_t(seg.t_s)), qt.exp(np.outer(bump, [1.0, 0.0, 0.0])))
+        w_w = angular_velocity(seg.t_s, q_w)
+        R_cb = qt.to_matrix(q_cb)
+        out.append(dataclasses.replace(seg, quat=qt.mul(q_cb, q_w), angvel=w_w @ R_cb.T))
+    return out
