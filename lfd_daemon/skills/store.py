@@ -256,7 +256,7 @@ def _unit(x: Any, what: str) -> np.ndarray:
     q = _finite(x, (4,), what)
     if abs(float(np.linalg.norm(q)) - 1.0) > MAX_QUAT_NORM_ERROR:
         raise ConfigError(f"{what} = {q.tolist()}: not a unit quaternion (w, x, y, z)")
-    return q / np.linalg.norm(q)
+    return q  # as written: a round trip is exact
 
 
 def _duration(x: Any, what: str) -> float:
