@@ -52,6 +52,7 @@ from lfd_daemon.skills import (
 )
 from lfd_daemon.skills._learn import demo_statistics
 from lfd_daemon.skills._resample import to_base
+from lfd_daemon.skills.skill import orientation_statistics
 from lfd_daemon.skills.store import params_from_dict, task_to_dict
 
 VERSION = 1
@@ -150,7 +151,7 @@ def cycle_of_segments(session: str, segments: Sequence[Segment], frames: Frames,
 class Entry:
     id: int
     cycle: Cycle
-    stats: dict[str, tuple[np.ndarray, np.ndarray]]
+    stats: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]  # A, b, orientation b
     quality: dict[str, Quality]
     status: Status
     reason: str = ""
@@ -260,7 +261,8 @@ class TaskLibrary:
                         if e.learned and label in e.cycle.segments]
             quality[label] = score(demo, absorbed, cycle.frames.fraction_valid(lo, hi))
         reason = verdict(quality, self.bounds)
-        stats = {label: demo_statistics(d, DMP_SKILLS[label], self.params)
+        stats = {label: (*demo_statistics(d, DMP_SKILLS[label], self.params),
+                         orientation_statistics(d, self.params))
                  for label, d in cycle.segments.items()}
         entry = Entry(self.next_id, cycle, stats, quality, "held" if reason else "absorbed",
                       reason)
@@ -319,13 +321,15 @@ class TaskLibrary:
         for name, skill in task.skills.items():
             A = np.zeros((self.params.n_weights, self.params.n_weights))
             b = np.zeros((self.params.n_weights, 3))
+            bq = np.zeros((self.params.n_weights, 3))
             records = []
             for e in learned:
                 if name in e.stats:
                     A = A + e.stats[name][0]
                     b = b + e.stats[name][1]
+                    bq = bq + e.stats[name][2]
                     records.append(DemoRecord.of(e.cycle.segments[name], e.id))
-            skill.set_state(Statistics(A, b, len(records)), records)
+            skill.set_state(Statistics(A, b, len(records)), records, bq)
         for name in task.gripper_counts:
             task.gripper_counts[name] = sum(name in e.cycle.spans for e in learned)
         task.demos = [Demonstration(e.id, e.cycle.cycle, dict(e.cycle.segments))
@@ -418,7 +422,9 @@ def _entry_arrays(e: Entry) -> dict[str, np.ndarray]:
     for label, d in e.cycle.segments.items():
         out.update({f"{label}_t_s": d.t_s, f"{label}_pos": d.pos, f"{label}_vel": d.vel,
                     f"{label}_acc": d.acc, f"{label}_A": e.stats[label][0],
-                    f"{label}_b": e.stats[label][1]})
+                    f"{label}_b": e.stats[label][1], f"{label}_bq": e.stats[label][2]})
+        if d.quat is not None and d.angvel is not None:
+            out.update({f"{label}_quat": d.quat, f"{label}_angvel": d.angvel})
     f = e.cycle.frames
     out.update({"frame_t": f.t, "frame_pos": f.pos, "frame_vel": f.vel, "frame_valid": f.valid})
     return out
@@ -507,12 +513,17 @@ def _from_dict(doc: dict[str, Any], lib: dict[str, Any], path: Path, name: str) 
                 raise ValueError(f"entry {eid}: unknown skill {label!r}")
             t = _array(arrays, f"{label}_t_s", (None,), what).astype(float)
             m = len(t)
+            turned = {k: _array(arrays, f"{label}_{k}", (m, d), what).astype(float)
+                      for k, d in (("quat", 4), ("angvel", 3)) if f"{label}_{k}" in arrays}
             segments[label] = Demo(label, t, *(
                 _array(arrays, f"{label}_{k}", (m, 3), what).astype(float)
-                for k in ("pos", "vel", "acc")))
+                for k in ("pos", "vel", "acc")), **turned)
+            # an entry written before the orientation: the hand turned by nothing
+            bq = (_array(arrays, f"{label}_bq", (nw, 3), what).astype(float)
+                  if f"{label}_bq" in arrays else np.zeros((nw, 3)))
             stats[label] = (_array(arrays, f"{label}_A", (nw, nw), what).astype(float),
-                            _array(arrays, f"{label}_b", (nw, 3), what).astype(float))
-            if not all(np.all(np.isfinite(a)) for a in (t, *stats[label])):
+                            _array(arrays, f"{label}_b", (nw, 3), what).astype(float), bq)
+            if not all(np.all(np.isfinite(a)) for a in (t, *stats[label], *turned.values())):
                 raise ValueError(f"{what}: {label} holds non-finite numbers")
         ft = _array(arrays, "frame_t", (None,), what).astype(float)
         n = len(ft)

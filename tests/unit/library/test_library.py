@@ -347,3 +347,43 @@ def test_the_feed_with_dropped_frames_and_nothing_to_undo(tmp_path):
         assert kinds == ["library_absorbed"]
         assert lib.entries[0].cycle.source is None
     assert TaskLibrary.read(tmp_path, "pick").entries[0].cycle.source is None
+
+
+def _turned(c: Cycle, seed: int) -> Cycle:
+    """The cycle with the hand turning about the vertical on each leg (in W, on its grid)."""
+    import dataclasses
+
+    from lfd_daemon.skills.orientation import angular_velocity, with_yaw
+
+    rng = np.random.default_rng(100 + seed)
+    segments = {}
+    for label, d in c.segments.items():
+        s = d.t_s / d.duration_s
+        q = with_yaw(rng.normal(0.0, 0.5) + rng.normal(0.0, 0.4) * (10 * s**3 - 15 * s**4
+                                                                     + 6 * s**5))
+        segments[label] = dataclasses.replace(d, quat=q, angvel=angular_velocity(d.t_s, q))
+    return dataclasses.replace(c, segments=segments)
+
+
+def test_the_library_learns_the_orientation_as_the_task_model_does(tmp_path, figures):
+    """Orientation statistics per entry, summed: the same weights as absorbing the same
+    demonstrations one by one, also after a save and a reopen."""
+    cycles = [_turned(cycle(i), i) for i in range(3)]
+    with new(tmp_path) as lib:
+        for c in cycles:
+            assert lib.add_cycle(c).status == "absorbed"
+        lib.save()
+    task = TaskLibrary.read(tmp_path, "pick").task()
+    direct = TaskModel(PARAMS)
+    for i, c in enumerate(cycles):
+        for label, d in c.segments.items():
+            direct.skills[label].absorb(d, i)
+    worst = 0.0
+    for label in DMP_SKILLS:
+        w, ref = task.skills[label].orientation.weights, direct.skills[label].orientation.weights
+        assert np.abs(ref).max() > 0.1  # it learned a turn
+        worst = max(worst, float(np.abs(w - ref).max() / np.abs(ref).max()))
+        assert task.skills[label].yaw_change() == pytest.approx(
+            direct.skills[label].yaw_change(), abs=1e-12)
+    figures.record("library orientation vs task model, weights rel", worst, "", "<= 1e-9")
+    assert worst <= 1e-9
