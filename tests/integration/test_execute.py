@@ -98,6 +98,19 @@ def test_execute_skills_learned_from_a_synthetic_recording(synthetic_runs, tmp_p
     skills = synthetic_runs["one", "transcript"] / "skills.json"
     learned = json.loads((synthetic_runs["one", "transcript"] / "summary.json").read_text())
     assert set(learned["skills"]) == {"reach", "move", "position"}
+    # the session attached the tracked hand's orientation: every skill has an orientation
+    # part and each demonstration its own start and goal orientation (not the identity)
+    data = json.loads(skills.read_text())
+    assert data["version"] == 2
+    for name in ("reach", "move", "position"):
+        entry = data["skills"][name]
+        assert np.all(np.isfinite(entry["orientation"]["weights"]))
+        for r in entry["demos"]:
+            for key in ("start_quat", "goal_quat"):
+                q = np.array(r[key])
+                assert abs(np.linalg.norm(q) - 1) < 1e-9 and abs(abs(q[0]) - 1) > 1e-3
+    with np.load(skills.parent / "demos" / "000.npz") as z:
+        assert {"reach_quat", "move_quat", "position_quat"} <= set(z.files)
     out = tmp_path / "run"
     s = _execute(skills, out)
     _check(out, s, figures, "synthetic")
