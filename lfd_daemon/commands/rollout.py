@@ -57,7 +57,9 @@ MAX_YAW_DEG = 360.0
 def parse_pose(name: str, text: str) -> tuple[tuple[float, float, float], float | None]:
     """`--NAME X,Y,Z[,YAW_DEG]`: a position as `parse_xyz` and an optional yaw in degrees
     (finite, within ±360) about base z."""
-    if text.count(",") != 3:
+    if text.count(",") > 3:
+        raise InputError(f"--{name} {text!r}: expected X,Y,Z[,YAW_DEG]")
+    if text.count(",") < 3:
         return parse_xyz(name, text), None
     head, _, tail = text.rpartition(",")
     xyz = parse_xyz(name, head)

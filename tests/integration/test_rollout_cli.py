@@ -253,7 +253,7 @@ def test_rollout_with_yaws(skills, tmp_path, capsys):
     ({"--start": "0.4,0,0.1,north"}, "expected X,Y,Z[,YAW_DEG]"),
     ({"--goal": "0.4,0,0.1,nan"}, "the yaw must be a finite angle in [-360, 360] degrees"),
     ({"--goal": "0.4,0,0.1,1e9"}, "the yaw must be a finite angle"),
-    ({"--goal": "0.4,0,0.1,10,2"}, "--goal"),
+    ({"--goal": "0.4,0,0.1,10,2"}, "--goal '0.4,0,0.1,10,2': expected X,Y,Z[,YAW_DEG]"),
 ])
 def test_bad_yaws(skills, tmp_path, capsys, over, fragment):
     _one_line_error(capsys, _args(skills, tmp_path / "o.csv", **over), fragment)

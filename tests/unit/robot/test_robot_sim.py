@@ -247,6 +247,21 @@ def test_reset_places_the_object_and_rejects_nonsense() -> None:
         sim.reset(object_pos=np.array([0.6, math.inf]))
 
 
+def test_reset_lays_the_box_turned_and_it_stays_so() -> None:
+    """The 8 x 4 cm box at a yaw: it lies flat and keeps that yaw while the arm holds."""
+    sim = PandaSim(CFG)
+    sim.reset(object_pos=np.array([0.55, 0.05, 0.02]), object_yaw_rad=math.radians(30.0))
+    sim.step(500)
+    pose = sim.object_pose()
+    np.testing.assert_allclose(pose[:3], [0.55, 0.05, 0.02], atol=1e-3)
+    w, z = pose[3], pose[6]
+    assert abs(math.degrees(2 * math.atan2(z, w)) - 30.0) < 0.1
+    assert abs(pose[4]) < 1e-3 and abs(pose[5]) < 1e-3  # flat on the table
+    for bad in (math.nan, math.inf, 100.0):
+        with pytest.raises(ValueError, match="object yaw"):
+            sim.reset(object_yaw_rad=bad)
+
+
 @pytest.mark.parametrize(
     ("fields", "reason"),
     [
