@@ -48,7 +48,6 @@ class _Robot(Protocol):
 
     def reset(self, object_pos: np.ndarray, object_yaw_rad: float = 0.0) -> np.ndarray: ...
     def send(self, target: Target, t_plan: float) -> RobotState: ...
-    def object_position(self) -> np.ndarray: ...
     def object_pose(self) -> np.ndarray: ...
     def close(self) -> None: ...
 
@@ -74,9 +73,6 @@ class _InProcess:
             if self.view is not None:  # every 1 kHz step, the true object pose included
                 self.view.add(sim_sample(sim, sim.t - self.t0, target.position))
         return sim.state()
-
-    def object_position(self) -> np.ndarray:
-        return self.sim.object_position()
 
     def object_pose(self) -> np.ndarray:
         return self.sim.object_pose()
@@ -148,9 +144,6 @@ class _OverZenoh:
             self._object[:3] = s.ee_position + self._carry
         return self._object.copy()
 
-    def object_position(self) -> np.ndarray:
-        return np.asarray(self.link.command("hold", {})["object"], dtype=float)
-
     def object_pose(self) -> np.ndarray:
         """(7,) position and orientation; NaN orientation from a sim that reports none."""
         reply = self.link.command("hold", {})
@@ -213,7 +206,7 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         bot.view = view = RobotLog(rec).start()
         pick_rad = math.radians(pick_yaw_deg)
         place_rad = None if place_yaw_deg is None else math.radians(place_yaw_deg)
-        start = bot.reset(pick, pick_rad)
+        start = bot.reset(pick, pick_rad)  # home: the gripper down at yaw 0
         plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
         plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
         close_at = open_at = None

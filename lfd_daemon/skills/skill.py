@@ -187,7 +187,7 @@ class Skill:
                 np.linalg.norm(v[n:], axis=1) < SETTLE_VEL_MPS
             )
             if rq is not None:
-                settled &= (qt.angle(rq.quat[n:], goal_quat) < SETTLE_ANGLE_RAD) & (
+                settled &= (qt.angle(rq.quat[n:], qt.normalize(goal_quat)) < SETTLE_ANGLE_RAD) & (
                     np.linalg.norm(rq.angvel[n:], axis=1) < SETTLE_ANGVEL_RADPS)
             end = n + int(np.argmax(settled)) if settled.any() else n_total
         k = end + 1
