@@ -136,13 +136,12 @@ def continuous(q: np.ndarray) -> np.ndarray:
     """A sequence (N, 4) with each sign chosen nearest the previous finite one (no jumps to
     −q); NaN rows stay NaN."""
     q = np.array(q, float)
-    prev = None
-    for i in range(len(q)):
-        if not np.isfinite(q[i]).all():
-            continue
-        if prev is not None and np.dot(q[i], prev) < 0.0:
-            q[i] = -q[i]
-        prev = q[i]
+    idx = np.flatnonzero(np.isfinite(q).all(axis=1))
+    v = q[idx]
+    # each flip against the previous raw row flips every later row once more
+    flips = np.logical_xor.accumulate(np.sum(v[1:] * v[:-1], axis=1) < 0.0)
+    v[1:][flips] *= -1.0
+    q[idx] = v
     return q
 
 

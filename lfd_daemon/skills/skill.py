@@ -22,9 +22,9 @@ from lfd_daemon.skills._learn import DmpParams, Statistics, demo_statistics, rid
 from lfd_daemon.skills._resample import Demo
 from lfd_daemon.skills._transform import Variant, rollout_input
 from lfd_daemon.skills.orientation import (
+    OrientationDemo,
     OrientationDmp,
     OrientationRollout,
-    orientation_demo,
     yaw,
 )
 from lfd_daemon.skills.orientation import demo_statistics as orientation_demo_statistics
@@ -212,9 +212,9 @@ class Skill:
 
 def orientation_statistics(demo: Demo, params: DmpParams) -> np.ndarray:
     """Phi^T F of a demonstration's orientation (its Phi^T Phi is the position part's)."""
-    q, w = demo.orientation()
-    return orientation_demo_statistics(orientation_demo(demo.t_s, q, len(demo.t_s), w),
-                                       params)[1]
+    q, w = demo.orientation()  # already on the grid and sign-continuous
+    od = OrientationDemo(demo.t_s, q, w, np.gradient(w, demo.t_s, axis=0))
+    return orientation_demo_statistics(od, params)[1]
 
 
 def _wrap(a: float) -> float:
