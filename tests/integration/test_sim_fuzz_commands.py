@@ -42,6 +42,12 @@ def _payload(rng: np.random.Generator, i: int) -> bytes | None:
         lambda: json.dumps({"object": [0.45 + 0.1 * rng.random(), 0.2 * rng.random() - 0.1,
                                        0.02]}).encode(),  # valid
         lambda: json.dumps({"object": [0.5, 0.0], "extra": [1] * 100}).encode(),  # valid xy
+        lambda: json.dumps({"object": [0.5, 0.0, 0.02],  # a box turned by any number
+                            "object_yaw_rad": rng.choice(nums).item()}).encode(),
+        lambda: json.dumps({"object": [0.5, 0.0, 0.02],
+                            "object_yaw_rad": ["north", True, None, [1.0]][i % 4]}).encode(),
+        lambda: json.dumps({"object": [0.5, 0.0, 0.02],
+                            "object_yaw_rad": float(rng.uniform(-3.0, 3.0))}).encode(),  # valid
     )
     return kinds[i % len(kinds)]()
 
