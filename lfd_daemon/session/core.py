@@ -186,7 +186,7 @@ class Session:
         for ev in tr.due:
             self._heard(ev)
         if self.learner is not None:
-            self.learner.on_state(state)
+            self.learner.on_state(state, tr.rot)
             self._ack_motion()
             self._publish_learned()
             if self._library is not None:
