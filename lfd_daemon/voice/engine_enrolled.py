@@ -1,13 +1,17 @@
-"""Template spotting with a user's enrollment: subsequence DTW of cepstra against every take.
+"""Template spotting with a user's enrollment: subsequence DTW of cepstra and their deltas
+against every take.
 
 Noise is compensated on the template side: the band energies of the noise (a low percentile
 of the last `NOISE_WINDOW` frames, per band) are added to the takes' band energies before
 their cepstra are taken, so clean takes are compared with noisy speech as they would sound in
 that noise (additive-noise model combination, after Gales & Young's PMC, in its simplest
-form). Per frame, each take's best path ending there (`dtw.SubsequenceDTW`) is scored
-relative to its keyword's threshold (r = distance / threshold; r < 1 is a hit). The best hit
-is held until `hold_s` passes without a better one, then reported (a word is reported about
-`hold_s` after it ends); a later hit overlapping a reported one is the same word and dropped.
+form). Both sides also get the same level floor, `features.REL_FLOOR_DB` below the loudest
+frame of the last `LEVEL_WINDOW` (so noise that the percentile misses, such as babble, is
+not compared where it lies far below the speech). Per frame, each take's best path ending
+there (`dtw.SubsequenceDTW`) is scored relative to its keyword's threshold (r = distance /
+threshold; r < 1 is a hit). The best hit is held until `hold_s` passes without a better
+one, then reported (a word is reported about `hold_s` after it ends); a later hit
+overlapping a reported one is the same word and dropped.
 Confidence is 1 - r/2 (0.5 at the threshold). Any language, any keyword: no model.
 """
 
@@ -17,13 +21,23 @@ import numpy as np
 
 from lfd_daemon.voice.dtw import SubsequenceDTW
 from lfd_daemon.voice.enrollment import Enrollment
-from lfd_daemon.voice.features import FRAME, HOP, N_MELS, MelStream, cepstra
+from lfd_daemon.voice.features import (
+    FRAME,
+    HOP,
+    N_MELS,
+    REL_FLOOR_DB,
+    DeltaStream,
+    MelStream,
+    cepstra,
+    with_deltas,
+)
 from lfd_daemon.voice.keywords import KeywordSet
 from lfd_daemon.voice.spotter import KeywordSpotter, RawHit
 
 NOISE_WINDOW = 150  # frames (1.5 s) over which the noise floor is estimated
 NOISE_PERCENTILE = 10.0
 NOISE_EVERY = 10  # frames between noise updates
+LEVEL_WINDOW = 300  # frames (3 s) whose loudest sets the level floor
 
 
 class EnrolledSpotter(KeywordSpotter):
@@ -35,10 +49,13 @@ class EnrolledSpotter(KeywordSpotter):
                          min_conf)
         self._forms = [f for f, _ in enrollment.templates]
         self._thr = np.array([enrollment.thresholds[f] for f in self._forms])
-        self._mel_t = np.concatenate([t for _, t in enrollment.templates])
-        self._dtw = SubsequenceDTW([cepstra(t) for _, t in enrollment.templates])
+        self._mel_t = [t for _, t in enrollment.templates]
+        self._dtw = SubsequenceDTW([with_deltas(cepstra(t)) for t in self._mel_t])
         self._mf = MelStream()
+        self._deltas = DeltaStream()
         self._ring = np.zeros((NOISE_WINDOW, N_MELS))
+        self._level = np.zeros(LEVEL_WINDOW)  # mean band energy per frame
+        self._n = 0  # mel frames seen
         self._hold = max(int(round(hold_s * 100)), 1)
         self._cand: tuple[float, int, int, int] | None = None  # r, template, start, end frame
         self._last_end = -1  # end frame of the last reported word
@@ -51,13 +68,16 @@ class EnrolledSpotter(KeywordSpotter):
         return out
 
     def _frames(self, mels: np.ndarray) -> list[RawHit]:
+        n0, self._n = self._n, self._n + len(mels)
+        self._ring[np.arange(n0, self._n) % NOISE_WINDOW] = mels
+        self._level[np.arange(n0, self._n) % LEVEL_WINDOW] = mels.mean(axis=1)
+        noise = np.percentile(self._ring[: min(self._n, NOISE_WINDOW)], NOISE_PERCENTILE,
+                              axis=0)
+        floor = float(self._level.max()) * 10 ** (-REL_FLOOR_DB / 10)
+        self._dtw.retemplate(np.concatenate(
+            [with_deltas(cepstra(t + noise + floor)) for t in self._mel_t]))
         t0 = self._dtw.t
-        idx = np.arange(t0, t0 + len(mels)) % NOISE_WINDOW
-        self._ring[idx] = mels
-        seen = min(t0 + len(mels), NOISE_WINDOW)
-        noise = np.percentile(self._ring[:seen], NOISE_PERCENTILE, axis=0)
-        self._dtw.retemplate(cepstra(self._mel_t + noise[None, :]))
-        scores, starts = self._dtw.feed(cepstra(mels))
+        scores, starts = self._dtw.feed(self._deltas.feed(cepstra(mels + floor)))
         rel = scores / self._thr
         best = np.argmin(rel, axis=1)
         out = []

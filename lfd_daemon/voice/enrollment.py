@@ -1,7 +1,8 @@
 """Per-user enrollment: takes of each keyword → templates and thresholds (pure but for files).
 
 A take is checked (not silent, not clipped, long enough), trimmed to its speech and kept as
-log-mel frames (`features`). A keyword's threshold is `THRESHOLD_FACTOR` × its takes' largest
+log-mel frames; distances between takes are taken on `features.features`, as the spotter
+compares them. A keyword's threshold is `THRESHOLD_FACTOR` × its takes' largest
 leave-one-out distance (how far the takes are from each other, by the spotter's own
 subsequence DTW); the factor was chosen on the tuning part of the grid (DECISIONS.md). Two
 keywords whose takes come closer than either's threshold would fire for each other: that is
@@ -23,7 +24,7 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.voice.dsp import FS_HZ, speech_bounds
 from lfd_daemon.voice.dtw import best_scores
-from lfd_daemon.voice.features import FLOOR, PARAMS, cepstra, mel
+from lfd_daemon.voice.features import FLOOR, PARAMS, features, mel
 
 FORMAT = "lfd-daemon enrollment"
 VERSION = 1
@@ -31,7 +32,7 @@ MIN_TAKES, MAX_TAKES = 3, 5
 MIN_SPEECH_S = 0.15
 SILENT_PEAK = 0.01 * 32768  # below -40 dBFS: nothing was said
 CLIPPED_FRAC = 0.001  # more samples at full scale than this: too loud
-THRESHOLD_FACTOR = 0.75  # × the largest leave-one-out distance, chosen on the tuning part
+THRESHOLD_FACTOR = 1.15  # × the largest leave-one-out distance, chosen on the tuning part
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,7 +75,7 @@ def enroll(takes: Mapping[str, Sequence[tuple[str, np.ndarray]]], forms: Mapping
         if not MIN_TAKES <= len(tk) <= MAX_TAKES:
             raise InputError(f"{form!r}: {len(tk)} takes, need {MIN_TAKES}-{MAX_TAKES}")
         mels[form] = [mel(trim_take(pcm, label)) for label, pcm in tk]
-    frames = {f: [cepstra(m) for m in ms] for f, ms in mels.items()}
+    frames = {f: [features(m) for m in ms] for f, ms in mels.items()}
     thresholds = {f: THRESHOLD_FACTOR * max(_loo(fr)) for f, fr in frames.items()}
     for f, g in ((f, g) for f in frames for g in frames if f < g):
         d = min(min(best_scores(frames[f], t).min() for t in frames[g]),

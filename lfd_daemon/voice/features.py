@@ -1,8 +1,13 @@
 """Log-mel and cepstral frames of 16 kHz speech, in one call or streaming (pure numpy).
 
 25 ms Hann windows every 10 ms, 40 mel bands (60-7600 Hz), log of the band energy plus a
-floor (a fixed one, about -75 dBFS, or a noise estimate: `noisy`), cepstra 1-12 (c0, the
-loudness, is left out: a template must match at any level).
+floor (a fixed one, about -75 dBFS, plus `level_floor`: `REL_FLOOR_DB` below the loudest
+frame), cepstra 1-12 (c0, the loudness, is left out: a template must match at any level)
+and their deltas over ±2 frames (`with_deltas`, `DeltaStream`).
+
+The level-relative floor is what makes faint noise harmless: without it the deep valleys
+of a word's spectrum (its closure, the low bands of /s/) are compared in log units however
+far below the speech they lie, and 30 dB babble filled them (DECISIONS.md).
 """
 
 from __future__ import annotations
@@ -19,8 +24,10 @@ NFFT = 512
 N_MELS = 40
 N_CEPS = 12
 FLOOR = 1e-1  # mel energy floor in int16 units²
+REL_FLOOR_DB = 30.0  # the level floor below the loudest frame (chosen on the tuning part)
+DELTA_N = 2  # deltas over ±2 frames
 PARAMS = {"kind": "log-mel", "frame": FRAME, "hop": HOP, "n_mels": N_MELS, "n_ceps": N_CEPS,
-          "rate_hz": FS_HZ}
+          "rate_hz": FS_HZ, "rel_floor_db": REL_FLOOR_DB, "delta_n": DELTA_N}
 
 
 @cache
@@ -56,9 +63,55 @@ def cepstra(mel_energy: np.ndarray) -> np.ndarray:
     return np.log(np.asarray(mel_energy) + FLOOR) @ _mel_dct()[2]
 
 
-def noisy(mel_energy: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    """Band energies as they would be heard over additive noise of band energy `noise`."""
-    return np.asarray(mel_energy) + noise[None, :]
+def level_floor(mel_energy: np.ndarray) -> float:
+    """Per-band energy `REL_FLOOR_DB` below the mean band energy of the loudest frame."""
+    m = np.asarray(mel_energy)
+    return float(m.mean(axis=1).max()) * 10 ** (-REL_FLOOR_DB / 10) if len(m) else 0.0
+
+
+def _delta_weights() -> np.ndarray:
+    w = np.arange(-DELTA_N, DELTA_N + 1, dtype=np.float64)
+    return w / np.sum(w * w)
+
+
+def with_deltas(c: np.ndarray) -> np.ndarray:
+    """(frames, 2 × d): frames and their regression deltas, edges repeated (templates)."""
+    c = np.asarray(c, np.float64)
+    p = np.pad(c, ((DELTA_N, DELTA_N), (0, 0)), mode="edge")
+    w = _delta_weights()
+    d = sum(w[i] * p[i : i + len(c)] for i in range(len(w)))
+    return np.hstack([c, d])
+
+
+def features(mel_energy: np.ndarray) -> np.ndarray:
+    """A take's frames as the spotter compares them: its level floor, cepstra, deltas."""
+    m = np.asarray(mel_energy)
+    return with_deltas(cepstra(m + level_floor(m)))
+
+
+class DeltaStream:
+    """`with_deltas` over a stream: each frame leaves once the `DELTA_N` after it are in, so
+    the output lags the input by `DELTA_N` frames (20 ms); the first frame is repeated
+    before the stream, as `with_deltas` does."""
+
+    def __init__(self) -> None:
+        self._buf: np.ndarray | None = None  # DELTA_N frames out already, then those pending
+
+    def feed(self, c: np.ndarray) -> np.ndarray:
+        c = np.asarray(c, np.float64)
+        if self._buf is None:
+            if len(c) == 0:
+                return np.zeros((0, 2 * c.shape[1]))
+            self._buf = np.repeat(c[:1], DELTA_N, axis=0)
+        x = np.concatenate([self._buf, c])
+        n = len(x) - 2 * DELTA_N
+        if n <= 0:
+            self._buf = x
+            return np.zeros((0, 2 * x.shape[1]))
+        self._buf = x[n:]
+        w = _delta_weights()
+        d = sum(w[i] * x[i : i + n] for i in range(len(w)))
+        return np.hstack([x[DELTA_N : DELTA_N + n], d])
 
 
 class MelStream:

@@ -10,7 +10,16 @@ import pytest
 from lfd_daemon.errors import InputError
 from lfd_daemon.voice import enrollment
 from lfd_daemon.voice.dtw import SubsequenceDTW, best_scores
-from lfd_daemon.voice.features import N_MELS, MelStream, mel
+from lfd_daemon.voice.features import (
+    DELTA_N,
+    N_MELS,
+    REL_FLOOR_DB,
+    DeltaStream,
+    MelStream,
+    level_floor,
+    mel,
+    with_deltas,
+)
 
 
 def test_streamed_features_equal_one_call() -> None:
@@ -19,6 +28,24 @@ def test_streamed_features_equal_one_call() -> None:
     parts = [ms.feed(x[a : a + n]) for a, n in zip(range(0, 16000, 777), [777] * 30,
                                                     strict=False)]
     np.testing.assert_allclose(np.concatenate(parts), mel(x), rtol=1e-9)
+
+
+def test_streamed_deltas_equal_one_call_a_lag_later() -> None:
+    c = np.random.default_rng(4).normal(0, 1, (90, 12))
+    ds = DeltaStream()
+    parts = np.concatenate([ds.feed(c[a : a + n]) for a, n in ((0, 1), (1, 2), (3, 0), (3, 7),
+                                                                 (10, 80))])
+    assert parts.shape == (90 - DELTA_N, 24)
+    np.testing.assert_allclose(parts, with_deltas(c)[: 90 - DELTA_N], atol=1e-12)
+    ramp = np.arange(10.0)[:, None] * np.ones((1, 3))  # slope 1 per frame
+    np.testing.assert_allclose(with_deltas(ramp)[DELTA_N:-DELTA_N, 3:], 1.0)
+
+
+def test_level_floor_follows_the_loudest_frame() -> None:
+    m = np.full((5, N_MELS), 1.0)
+    m[2] = 1000.0
+    assert level_floor(m) == pytest.approx(1000.0 * 10 ** (-REL_FLOOR_DB / 10))
+    assert level_floor(m * 10) == pytest.approx(10 * level_floor(m))
 
 
 def _walk(rng, n, d=12):
