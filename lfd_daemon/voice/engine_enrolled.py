@@ -38,6 +38,17 @@ NOISE_WINDOW = 150  # frames (1.5 s) over which the noise floor is estimated
 NOISE_PERCENTILE = 10.0
 NOISE_EVERY = 10  # frames between noise updates
 LEVEL_WINDOW = 300  # frames (3 s) whose loudest sets the level floor
+# thresholds widen by up to this factor as the noise rises from WIDEN_FROM_DB to WIDEN_TO_DB
+# below the loudest frame (chosen on the tuning part)
+WIDEN_BY, WIDEN_FROM_DB, WIDEN_TO_DB = 1.2, 40.0, 30.0
+
+
+def widening(noise: float, level: float) -> float:
+    """The threshold factor for a mean band noise energy under speech of loudest `level`:
+    above the level floor, noise lifts every distance, the keyword's too."""
+    below_db = 10 * np.log10(max(level, 1e-12) / max(noise, 1e-12))
+    x = np.clip((WIDEN_FROM_DB - below_db) / (WIDEN_FROM_DB - WIDEN_TO_DB), 0.0, 1.0)
+    return float(1.0 + (WIDEN_BY - 1.0) * x)
 
 
 class EnrolledSpotter(KeywordSpotter):
@@ -49,8 +60,8 @@ class EnrolledSpotter(KeywordSpotter):
                          min_conf)
         self._forms = [f for f, _ in enrollment.templates]
         self._thr = np.array([enrollment.thresholds[f] for f in self._forms])
-        self._mel_t = [t for _, t in enrollment.templates]
-        self._dtw = SubsequenceDTW([with_deltas(cepstra(t)) for t in self._mel_t])
+        self._mel_t = np.concatenate([t for _, t in enrollment.templates])
+        self._dtw = SubsequenceDTW([with_deltas(cepstra(t)) for _, t in enrollment.templates])
         self._mf = MelStream()
         self._deltas = DeltaStream()
         self._ring = np.zeros((NOISE_WINDOW, N_MELS))
@@ -73,12 +84,12 @@ class EnrolledSpotter(KeywordSpotter):
         self._level[np.arange(n0, self._n) % LEVEL_WINDOW] = mels.mean(axis=1)
         noise = np.percentile(self._ring[: min(self._n, NOISE_WINDOW)], NOISE_PERCENTILE,
                               axis=0)
-        floor = float(self._level.max()) * 10 ** (-REL_FLOOR_DB / 10)
-        self._dtw.retemplate(np.concatenate(
-            [with_deltas(cepstra(t + noise + floor)) for t in self._mel_t]))
+        level = float(self._level.max())
+        floor = level * 10 ** (-REL_FLOOR_DB / 10)
+        self._dtw.retemplate(with_deltas(cepstra(self._mel_t + noise + floor), self._dtw.lengths))
         t0 = self._dtw.t
         scores, starts = self._dtw.feed(self._deltas.feed(cepstra(mels + floor)))
-        rel = scores / self._thr
+        rel = scores / (self._thr * widening(float(noise.mean()), level))
         best = np.argmin(rel, axis=1)
         out = []
         for i, k in enumerate(best):

@@ -74,12 +74,17 @@ def _delta_weights() -> np.ndarray:
     return w / np.sum(w * w)
 
 
-def with_deltas(c: np.ndarray) -> np.ndarray:
-    """(frames, 2 × d): frames and their regression deltas, edges repeated (templates)."""
+def with_deltas(c: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray:
+    """(frames, 2 × d): frames and their regression deltas, edges repeated; with `lengths`,
+    `c` is several sequences one after the other (templates), each with its own edges."""
     c = np.asarray(c, np.float64)
-    p = np.pad(c, ((DELTA_N, DELTA_N), (0, 0)), mode="edge")
+    n = np.asarray([len(c)] if lengths is None else lengths)
+    start = np.repeat(np.cumsum(n) - n, n)
+    pos = np.arange(len(c)) - start
+    last = np.repeat(n - 1, n)
     w = _delta_weights()
-    d = sum(w[i] * p[i : i + len(c)] for i in range(len(w)))
+    d = sum(wk * c[start + np.clip(pos + k, 0, last)]
+            for k, wk in zip(range(-DELTA_N, DELTA_N + 1), w, strict=True))
     return np.hstack([c, d])
 
 

@@ -39,6 +39,9 @@ def test_streamed_deltas_equal_one_call_a_lag_later() -> None:
     np.testing.assert_allclose(parts, with_deltas(c)[: 90 - DELTA_N], atol=1e-12)
     ramp = np.arange(10.0)[:, None] * np.ones((1, 3))  # slope 1 per frame
     np.testing.assert_allclose(with_deltas(ramp)[DELTA_N:-DELTA_N, 3:], 1.0)
+    both = with_deltas(np.concatenate([c[:30], ramp[:, :1].repeat(12, 1)]), np.array([30, 10]))
+    np.testing.assert_allclose(both, np.concatenate([with_deltas(c[:30]),
+                                                     with_deltas(ramp[:, :1].repeat(12, 1))]))
 
 
 def test_level_floor_follows_the_loudest_frame() -> None:
@@ -46,6 +49,14 @@ def test_level_floor_follows_the_loudest_frame() -> None:
     m[2] = 1000.0
     assert level_floor(m) == pytest.approx(1000.0 * 10 ** (-REL_FLOOR_DB / 10))
     assert level_floor(m * 10) == pytest.approx(10 * level_floor(m))
+
+
+def test_thresholds_widen_only_as_noise_nears_the_speech() -> None:
+    from lfd_daemon.voice.engine_enrolled import WIDEN_BY, WIDEN_FROM_DB, widening
+
+    assert widening(0.0, 1e6) == 1.0 and widening(1e6 * 10 ** (-WIDEN_FROM_DB / 10), 1e6) == 1.0
+    assert widening(1e6 * 10 ** -3.5, 1e6) == pytest.approx(1 + (WIDEN_BY - 1) / 2)
+    assert widening(1e6, 1e6) == pytest.approx(WIDEN_BY) and widening(1.0, 0.0) == WIDEN_BY
 
 
 def _walk(rng, n, d=12):
