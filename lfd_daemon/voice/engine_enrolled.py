@@ -39,8 +39,8 @@ NOISE_PERCENTILE = 10.0
 NOISE_EVERY = 10  # frames between noise updates
 LEVEL_WINDOW = 300  # frames (3 s) whose loudest sets the level floor
 # thresholds widen by up to this factor as the noise rises from WIDEN_FROM_DB to WIDEN_TO_DB
-# below the loudest frame (chosen on the tuning part)
-WIDEN_BY, WIDEN_FROM_DB, WIDEN_TO_DB = 1.2, 40.0, 30.0
+# below the loudest frame: 0.9 → 1.2 × the takes' spread (chosen on the tuning part)
+WIDEN_BY, WIDEN_FROM_DB, WIDEN_TO_DB = 4 / 3, 40.0, 30.0
 
 
 def widening(noise: float, level: float) -> float:

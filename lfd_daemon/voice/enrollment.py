@@ -32,7 +32,7 @@ MIN_TAKES, MAX_TAKES = 3, 5
 MIN_SPEECH_S = 0.15
 SILENT_PEAK = 0.01 * 32768  # below -40 dBFS: nothing was said
 CLIPPED_FRAC = 0.001  # more samples at full scale than this: too loud
-THRESHOLD_FACTOR = 1.0  # × the largest leave-one-out distance, chosen on the tuning part
+THRESHOLD_FACTOR = 0.9  # × the largest leave-one-out distance, chosen on the tuning part
 
 
 @dataclass(frozen=True, eq=False)
