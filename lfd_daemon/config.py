@@ -219,6 +219,8 @@ class RobotConfig:
     max_jerk_mps3: float = above(1000.0, 0, 6500)
     max_angular_speed_radps: float = above(1.0, 0, 2.5)
     max_angular_accel_radps2: float = above(10.0, 0, 25)  # Franka's rotational: 25 rad/s²
+    # deg, a target's approach axis at most this far from gripper-down (beyond: clamped, counted)
+    max_tilt_deg: float = within(45.0, 0, 90)
     # deadman/hold brake the reference at this × max_accel: the arm lags at the onset
     # (torque-rate limit) and then brakes up to ~9 % harder
     brake_accel_fraction: float = above(0.9, 0, 1)

@@ -19,6 +19,7 @@ from lfd_daemon.config import TeleopConfig
 from lfd_daemon.filtering.rotation import RotationOutput
 from lfd_daemon.messages import HandState, Target, TargetKind
 from lfd_daemon.perception.landmarks import aperture_m
+from lfd_daemon.robot.safety import limit_tilt
 
 Z = np.array([0.0, 0.0, 1.0])
 
@@ -133,19 +134,6 @@ class TeleopMapper:
         """Stay where you are (the end of a teleop session): position and velocity unused."""
         return Target(seq, t_sent, TargetKind.HOLD, np.zeros(3), self.quat_wxyz.copy(),
                       np.zeros(3), math.nan)
-
-
-def limit_tilt(q_wxyz: np.ndarray, q_down_wxyz: np.ndarray, max_tilt_rad: float
-               ) -> tuple[np.ndarray, bool]:
-    """`q` with its approach axis at most `max_tilt_rad` from the gripper-down one (the swing
-    of q ⊗ q_down⁻¹ off the base z scaled back, its yaw kept); True when it was clamped."""
-    e = qt.mul(q_wxyz, qt.conj(q_down_wxyz))
-    twist, swing = qt.swing_twist(e, Z)
-    if swing <= max_tilt_rad:
-        return q_wxyz, False
-    yaw = qt.exp(float(twist) * Z)
-    r = qt.log(qt.mul(e, qt.conj(yaw)))  # e = swing ⊗ yaw
-    return qt.mul(qt.mul(qt.exp(r * (max_tilt_rad / float(swing))), yaw), q_down_wxyz), True
 
 
 class OrientationClutch:

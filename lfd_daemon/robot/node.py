@@ -260,6 +260,7 @@ class SimNode:
             "accepted": s.accepted, "rejected": s.rejected, "rejected_codec": codec_rejected,
             "dropped": s.dropped, "inbox_dropped": self.inbox_dropped, "shed": shed,
             "last_seq": s.last_seq, "last_reject": last_reject,
+            "tilt_clamped": self.sim.tilt_clamped,
             "commands_answered": self.commands_answered,
             "commands_rejected": self.commands_rejected,
         }

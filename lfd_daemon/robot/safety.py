@@ -30,6 +30,8 @@ from lfd_daemon import quaternion as qt
 from lfd_daemon.config import RobotConfig
 from lfd_daemon.messages import Target, TargetKind
 
+_Z = np.array([0.0, 0.0, 1.0])
+
 KINDS = (TargetKind.POSE, TargetKind.HOLD, TargetKind.GRIPPER)
 
 
@@ -250,6 +252,19 @@ class ReferenceShaper:
             free = a_cmd[~capped]
             _clip_norm(free, math.sqrt(self.a_max**2 - n2))
             a_cmd[~capped] = free
+
+
+def limit_tilt(q_wxyz: np.ndarray, q_down_wxyz: np.ndarray, max_tilt_rad: float
+               ) -> tuple[np.ndarray, bool]:
+    """`q` with its approach axis at most `max_tilt_rad` from the gripper-down one (the swing
+    of q ⊗ q_down⁻¹ off the base z scaled back, its yaw kept); True when it was clamped."""
+    e = qt.mul(q_wxyz, qt.conj(q_down_wxyz))
+    twist, swing = qt.swing_twist(e, _Z)
+    if swing <= max_tilt_rad:
+        return q_wxyz, False
+    yaw = qt.exp(float(twist) * _Z)
+    r = qt.log(qt.mul(e, qt.conj(yaw)))  # e = swing ⊗ yaw
+    return qt.mul(qt.mul(qt.exp(r * (max_tilt_rad / float(swing))), yaw), q_down_wxyz), True
 
 
 class OrientationShaper:

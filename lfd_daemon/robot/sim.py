@@ -23,6 +23,7 @@ from lfd_daemon.robot.safety import (
     TargetGate,
     Verdict,
     clamp_to_box,
+    limit_tilt,
 )
 
 OBJECT_HALF_SIZE_M = 0.02  # the box's narrow side and height (panda.xml); its length is twice
@@ -46,6 +47,9 @@ class PandaSim:
         self.x_tcp = np.zeros(3)  # TCP at the instant of the last control step
         self.shaper = ReferenceShaper(cfg, self.dt, x_arm=self.x_tcp)
         self.orient = OrientationShaper(cfg, self.dt)
+        self.q_down = np.asarray(cfg.gripper_down_quat_wxyz, dtype=float)
+        self.max_tilt_rad = math.radians(cfg.max_tilt_deg)
+        self.tilt_clamped = 0  # targets turned back to the tilt limit
         self.segment = HermiteSegment(cfg.max_accel_mps2)
         self.lo = np.asarray(cfg.workspace_min_m, dtype=float)
         self.hi = np.asarray(cfg.workspace_max_m, dtype=float)
@@ -170,7 +174,10 @@ class PandaSim:
         self._t_sent_prev = target.t_sent
         self._p_prev[:] = p
         self._v_prev[:] = v
-        self.orient.set_goal(np.asarray(target.quat_wxyz, dtype=float))
+        q = np.asarray(target.quat_wxyz, dtype=float)
+        q, clamped = limit_tilt(q / np.linalg.norm(q), self.q_down, self.max_tilt_rad)
+        self.tilt_clamped += clamped
+        self.orient.set_goal(q)
         self._tracking = True
 
     def hold(self) -> None:

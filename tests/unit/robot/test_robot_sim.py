@@ -328,3 +328,23 @@ def test_one_forged_sequence_number_does_not_lock_the_stream_out() -> None:
     assert sim.gate.accepted - accepted >= n_sent - 1
     assert sim.gate.dropped == 0
     assert np.linalg.norm(tr.x_tcp[-1] - tr.path[-1]) < 0.002  # it followed the stream
+
+
+def test_a_target_tilted_beyond_the_limit_is_turned_back_and_counted(figures) -> None:
+    """Any sender (not only the daemon's teleop clutch): a 70° tilt is reached as 45°, its yaw
+    kept; a 20° tilt is reached as sent."""
+    from lfd_daemon import quaternion as qt
+
+    sim, drv = _settled()
+    yaw = qt.exp(np.array([0.0, 0.0, 0.4]))
+    for tilt_deg, expect_deg, clamped in ((20.0, 20.0, 0), (70.0, CFG.max_tilt_deg, 1)):
+        n0 = sim.tilt_clamped
+        q = qt.mul(qt.mul(qt.exp(np.array([np.radians(tilt_deg), 0.0, 0.0])), yaw), DOWN)
+        drv.move(START, 0.5, q, settle_s=1.5, record=False)
+        e = qt.mul(sim.state().ee_quat_wxyz, qt.conj(DOWN))
+        twist, swing = qt.swing_twist(e, np.array([0.0, 0.0, 1.0]))
+        figures.record(f"sim tilt {tilt_deg:g} deg reached", float(np.degrees(swing)), "deg",
+                       f"~ {expect_deg:g}")
+        assert abs(np.degrees(swing) - expect_deg) < 1.5
+        assert abs(abs(float(twist)) - 0.4) < 0.03  # the yaw kept
+        assert sim.tilt_clamped - n0 >= clamped and (clamped or sim.tilt_clamped == n0)
