@@ -210,7 +210,7 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
         plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
         close_at = open_at = None
-        for t, target, phase in _targets(plan, quat, SETTLE_S):
+        for i, (t, target, phase) in enumerate(_targets(plan, quat, SETTLE_S)):
             s = bot.send(target, t)
             rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
             if phase == "grasp" and close_at is None:
@@ -219,8 +219,10 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
                 open_at = s.ee_position.copy()
             err = float(np.linalg.norm(target.position - s.ee_position))
             status.set(t, phase=phase, drops=s.dropped + view.dropped,
-                       robot=RobotStatus(armed=True, following=True,
-                                         gripper_width_m=s.gripper_width, tracking_error_m=err))
+                       robot=RobotStatus(  # after the plan its last pose is held (settling)
+                           armed=True, holding=i >= plan.t.size, following=i < plan.t.size,
+                           deadman=False, gripper_width_m=s.gripper_width,
+                           tracking_error_m=err))
         pose = bot.object_pose()
         obj = pose[:3]
     finally:

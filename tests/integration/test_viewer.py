@@ -161,6 +161,8 @@ def check_execute_rrd(rrd: Path, duration_s: float, *, in_process: bool) -> None
     assert text[0].startswith("## execute")
     assert all(f"**phase:** {p}" in "".join(text) for p in ("reach", "move", "release"))
     assert "| reach |" in text[0]  # the skills with their demonstration counts
+    assert "following **yes**" in text[0] and "deadman no" in text[0]  # the plan streams
+    assert "holding **yes**" in text[-1] and "following no" in text[-1]  # then it settles
     views = {(c, n) for c, n, _ in blueprint_views(rrd)}
     assert views == EXECUTE_VIEWS  # the execute layout: no camera, voice or hand panels
     for name in ("reach", "move", "position"):  # the skills view: demos beside rollouts
