@@ -30,8 +30,6 @@ from lfd_daemon import quaternion as qt
 from lfd_daemon.config import RobotConfig
 from lfd_daemon.messages import Target, TargetKind
 
-_Z = np.array([0.0, 0.0, 1.0])
-
 KINDS = (TargetKind.POSE, TargetKind.HOLD, TargetKind.GRIPPER)
 
 
@@ -256,15 +254,21 @@ class ReferenceShaper:
 
 def limit_tilt(q_wxyz: np.ndarray, q_down_wxyz: np.ndarray, max_tilt_rad: float
                ) -> tuple[np.ndarray, bool]:
-    """`q` with its approach axis at most `max_tilt_rad` from the gripper-down one (the swing
-    of q ⊗ q_down⁻¹ off the base z scaled back, its yaw kept); True when it was clamped."""
-    e = qt.mul(q_wxyz, qt.conj(q_down_wxyz))
-    twist, swing = qt.swing_twist(e, _Z)
-    if swing <= max_tilt_rad:
+    """`q` with its approach axis at most `max_tilt_rad` from the gripper-down one: e = q ⊗
+    q_down⁻¹ split as swing ⊗ twist about the base z, the swing scaled back to the limit, the
+    twist (yaw) kept; True when it was clamped. The sim calls it for every target (a flood is
+    thousands a second), so it works on scalars: a few microseconds, no array."""
+    w, x, y, z = qt.normalized1(qt.mul1(q_wxyz, qt.conj1(q_down_wxyz)))
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    if 1.0 - 2.0 * (x * x + y * y) >= math.cos(max_tilt_rad):  # cos of the swing angle
         return q_wxyz, False
-    yaw = qt.exp(float(twist) * _Z)
-    r = qt.log(qt.mul(e, qt.conj(yaw)))  # e = swing ⊗ yaw
-    return qt.mul(qt.mul(qt.exp(r * (max_tilt_rad / float(swing))), yaw), q_down_wxyz), True
+    n = math.hypot(w, z)
+    twist = (w / n, 0.0, 0.0, z / n) if n > 1e-12 else (1.0, 0.0, 0.0, 0.0)
+    r = qt.log1(qt.mul1((w, x, y, z), qt.conj1(twist)))  # the swing, about a horizontal axis
+    k = max_tilt_rad / math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    swing = qt.exp1((r[0] * k, r[1] * k, r[2] * k))
+    return np.array(qt.mul1(qt.mul1(swing, twist), q_down_wxyz)), True
 
 
 class OrientationShaper:

@@ -263,3 +263,37 @@ def test_a_sequence_jump_beyond_the_bound_is_rejected_and_the_stream_goes_on() -
     assert g.judge(_target(11), t_recv=1.02, t_now=1.02) is Verdict.ACCEPTED  # not locked out
     assert g.judge(_target(11 + CFG.max_seq_jump), t_recv=1.03, t_now=1.03) is Verdict.ACCEPTED
     assert (g.accepted, g.rejected, g.dropped) == (3, 2, 0)
+
+
+def test_limit_tilt_scales_the_swing_back_and_keeps_the_yaw() -> None:
+    """The scalar clamp against the same rule written with the array functions (swing ⊗
+    twist about z, the swing scaled to the limit), on random orientations; a few µs each."""
+    import time
+
+    from lfd_daemon.robot.safety import limit_tilt
+
+    rng = np.random.default_rng(3)
+    z, lim = np.array([0.0, 0.0, 1.0]), np.radians(30.0)
+    clamped = 0
+    for _ in range(300):
+        q = qt.normalize(rng.normal(size=4))
+        got, was = limit_tilt(q, DOWN, lim)
+        e = qt.mul(q, qt.conj(DOWN))
+        twist, swing = qt.swing_twist(e, z)
+        assert was == (swing > lim + 1e-9)
+        if not was:
+            np.testing.assert_array_equal(got, q)
+            continue
+        clamped += 1
+        yaw = qt.exp(float(twist) * z)
+        r = qt.log(qt.mul(e, qt.conj(yaw)))
+        want = qt.mul(qt.mul(qt.exp(r * (lim / float(swing))), yaw), DOWN)
+        assert min(np.abs(got - want).max(), np.abs(got + want).max()) < 1e-9
+        t2, s2 = qt.swing_twist(qt.mul(got, qt.conj(DOWN)), z)
+        assert abs(float(s2) - lim) < 1e-9 and abs(float(t2) - float(twist)) < 1e-9
+    assert clamped > 100
+    q = qt.normalize(np.array([0.1, 0.9, 0.3, 0.2]))
+    t0 = time.perf_counter()
+    for _ in range(2000):
+        limit_tilt(q, DOWN, lim)
+    assert (time.perf_counter() - t0) / 2000 < 50e-6  # the sim does this for every target
