@@ -43,6 +43,20 @@ def _run(cfg, capsys) -> tuple[str, dict]:
     return live_dir, json.loads((cfg.parent / "runs" / live_dir / "summary.json").read_text())
 
 
+def _run_without_drops(cfg, capsys, figures, name: str) -> tuple[str, dict, list[int]]:
+    """`run` up to ATTEMPTS times until one drops no frame (a busy machine can stall the loop
+    past a frame period once): the last session, its summary, every attempt's drops."""
+    drops: list[int] = []
+    for _ in range(ATTEMPTS):
+        live_dir, summary = _run(cfg, capsys)
+        drops.append(summary["drops"])
+        if summary["drops"] == 0:
+            break
+    figures.record(f"{name}_attempts", len(drops), "runs", f"<= {ATTEMPTS}")
+    figures.record(f"{name}_drops", drops[-1], "frames", "0")
+    return live_dir, summary, drops
+
+
 def _same_files(a, b) -> None:
     for name in ("trajectory.csv", "segments.json", "skills.json"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
@@ -53,14 +67,7 @@ def test_process_and_run_write_the_same_files(tmp_path, monkeypatch, capsys, fig
     offline_dir = tmp_path / "process"
     assert main(["process", "--config", str(cfg), "--source", str(DEMO),
                  "--out", str(offline_dir)]) == 0
-    drops = []
-    for _ in range(ATTEMPTS):
-        live_dir, summary = _run(cfg, capsys)
-        drops.append(summary["drops"])
-        if summary["drops"] == 0:
-            break
-    figures.record("run_identity_attempts", len(drops), "runs", f"<= {ATTEMPTS}")
-    figures.record("run_identity_drops", drops[-1], "frames", "0")
+    live_dir, summary, drops = _run_without_drops(cfg, capsys, figures, "run_identity")
     if drops[-1]:
         pytest.skip(f"every real-time run dropped frames ({drops}): too busy a machine")
     assert summary["frames"] == summary["frames_read"] == 97
@@ -98,13 +105,6 @@ def test_run_on_process_s_own_hands_writes_the_same_files(tmp_path, monkeypatch,
                  "--out", str(offline_dir)]) == 0
     assert len(seen) == 97 and sum(map(len, seen)) > 80
     monkeypatch.setattr(live, "open_detector", Replay)
-    drops = []
-    for _ in range(ATTEMPTS):  # a busy machine can stall the loop past a frame period once
-        live_dir, summary = _run(cfg, capsys)
-        drops.append(summary["drops"])
-        if summary["drops"] == 0:
-            break
-    figures.record("run_replay_identity_attempts", len(drops), "runs", f"<= {ATTEMPTS}")
-    figures.record("run_replay_identity_drops", drops[-1], "frames", "0")
+    live_dir, summary, _ = _run_without_drops(cfg, capsys, figures, "run_replay_identity")
     assert summary["drops"] == 0 and summary["frames"] == summary["frames_read"] == 97
     _same_files(offline_dir, tmp_path / "runs" / live_dir)
