@@ -59,7 +59,7 @@ class CameraConfig:
 @dataclass(frozen=True)
 class TrackingConfig:
     point: TrackedPoint = "index_tip"
-    max_num_hands: int = within(2, 1, 4)
+    max_num_hands: int = within(1, 1, 4)
     model_complexity: int = within(1, 0, 1)
     min_detection_confidence: float = within(0.5, 0, 1)
     min_tracking_confidence: float = within(0.5, 0, 1)

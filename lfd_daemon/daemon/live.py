@@ -56,7 +56,7 @@ from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, state_sam
 from lfd_daemon.logging_rerun.status import RobotStatus
 from lfd_daemon.messages import RobotState, Target, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
-from lfd_daemon.perception.pose import open_detector
+from lfd_daemon.perception.pose import open_detector, warm_up
 from lfd_daemon.session import MODES, Session
 from lfd_daemon.signals import StopSignals
 from lfd_daemon.sources import open_source
@@ -75,6 +75,9 @@ SIM_WAIT_S = 5.0
 STATE_CLOCK_WINDOW_S = 1.0  # the sim's clock against the daemon's: least delay over this
 EARLY_STATES = 100  # robot states kept before the first frame (2.5 s at the view's 40 Hz)
 UNECHOED_TARGETS = 64  # targets whose echo in a state is waited for (2 s at 30 fps)
+# a replayed recording's audio is fed this far ahead of its frames (`open_voice`): beyond
+# the spotter's latency (p95 0.2-0.4 s), so each word is heard before the frames reach it
+VOICE_AHEAD_S = 1.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
                   "send hold": 1.0, "close zenoh": 3.0, "close robot view": 5.0,
@@ -242,9 +245,11 @@ class LiveRun:
                                               max_depth_m=opts.max_depth_m))
         check_clocks(src.kind, opts.voice)
         self.live_source = src.kind in LIVE_KINDS
-        vs = stack.enter_context(open_voice(opts.voice, cfg, src.audio_path,
-                                            src.transcript_path, src.audio_offset_s))
+        vs = self.voice = stack.enter_context(open_voice(
+            opts.voice, cfg, src.audio_path, src.transcript_path, src.audio_offset_s,
+            paced_ahead_s=VOICE_AHEAD_S if src.paced else None))
         detector = stack.enter_context(open_detector(cfg.tracking))
+        warm_up(detector, src.intrinsics.width, src.intrinsics.height)
         # --task: locked from here, closed after the session's finish (the stack unwinds)
         lib = None if opts.task is None else stack.enter_context(
             open_library(cfg, opts.task, opts.task_root))
@@ -351,6 +356,7 @@ class LiveRun:
             except Exception as e:
                 raise StageError("session", e) from e
         if not self.live_source:  # a recording's audio is spotted to its end, then all heard
+            self.voice.hurry()
             try:
                 async with asyncio.timeout(VOICE_DRAIN_S):
                     await self._voice_done.wait()

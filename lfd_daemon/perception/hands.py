@@ -17,6 +17,18 @@ from lfd_daemon.perception.observe import RawHand
 PHOTO_ANGLES_DEG = (-20.0, -10.0, 0.0, 10.0, 20.0)
 
 
+def contiguous_rgb(rgb: np.ndarray) -> np.ndarray:
+    """`rgb` as the C-contiguous array MediaPipe needs. A BGR frame's channel-reversed view is
+    swapped by OpenCV (0.02 ms at 424×240) instead of numpy's strided copy (0.6 ms, holding
+    the GIL the other stages need)."""
+    if rgb.flags.c_contiguous:
+        return rgb
+    bgr = rgb[..., ::-1]
+    if rgb.ndim == 3 and rgb.shape[2] == 3 and bgr.flags.c_contiguous:
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return np.ascontiguousarray(rgb)
+
+
 class HandDetector:
     def __init__(self, cfg: TrackingConfig, *, static_image_mode: bool = False) -> None:
         import mediapipe as mp
@@ -31,7 +43,7 @@ class HandDetector:
 
     def detect(self, rgb: np.ndarray) -> list[RawHand]:
         h, w = rgb.shape[:2]
-        res = self._hands.process(np.ascontiguousarray(rgb))
+        res = self._hands.process(contiguous_rgb(rgb))
         if not res.multi_hand_landmarks:
             return []
         out = []

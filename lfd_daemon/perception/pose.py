@@ -96,3 +96,11 @@ def open_detector(cfg: TrackingConfig, *, static_image_mode: bool = False) -> De
     from lfd_daemon.perception.hands import HandDetector
 
     return HandDetector(cfg, static_image_mode=static_image_mode)
+
+
+def warm_up(detector: Detector, width: int, height: int) -> None:
+    """One black frame of the stream's size through the model. Its first call sets the
+    model up (50-70 ms on top of a frame's time), which would otherwise delay the first live
+    frame and the ones queued behind it. A black frame holds no hand, so no track carries
+    over to the first real frame."""
+    detector.detect(np.zeros((height, width, 3), np.uint8))

@@ -224,13 +224,18 @@ class BundleSource(FrameSource):
         for name in (COLOR, TIMESTAMPS) + ((DEPTH,) if self.has_depth else ()):
             if not (root / name).is_file():
                 raise InputError(f"{root}: bundle is missing {name}")
-        self.color = cv2.VideoCapture(str(root / COLOR), cv2.CAP_FFMPEG)
+        # one decoder thread each: FFmpeg's frame threads cost more CPU than they save at
+        # these sizes (FFV1 depth: 5.1 ms a frame on one thread, 6.0 ms of CPU on two), and
+        # the cores are MediaPipe's
+        self.color = cv2.VideoCapture(str(root / COLOR), cv2.CAP_FFMPEG,
+                                      [cv2.CAP_PROP_N_THREADS, 1])
         if not self.color.isOpened():
             raise InputError(f"{root / COLOR}: not a readable video")
         self.depth = None
         if self.has_depth:
             self.depth = cv2.VideoCapture(str(root / DEPTH), cv2.CAP_FFMPEG,
-                                          [cv2.CAP_PROP_CONVERT_RGB, 0])
+                                          [cv2.CAP_PROP_CONVERT_RGB, 0,
+                                           cv2.CAP_PROP_N_THREADS, 1])
             if not self.depth.isOpened():
                 raise InputError(f"{root / DEPTH}: not a readable 16-bit video")
         # fewer stamps than frames would end the stream early, silently (30 rows, 97 frames)

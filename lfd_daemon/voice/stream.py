@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -118,21 +119,41 @@ def spot(spotter: KeywordSpotter, chunks: Iterable[Chunk],
     yield from spotter.flush()
 
 
+def paced(chunks: Iterable[Chunk], ahead_s: float, hurry: threading.Event) -> Iterator[Chunk]:
+    """A recording's chunks released on the wall clock from the first one, each `ahead_s`
+    before its run time: a replay's spotter then works as it would on a microphone, spread
+    over the run instead of taking a core while the first frames are tracked, and still
+    hears each word before the frames reach it (as `process` does). Once `hurry` is set
+    (the frames ended, or the run is closing) the rest comes at once."""
+    t_wall0 = time.monotonic()
+    for pcm, t0 in chunks:
+        hurry.wait(max(t_wall0 + t0 - ahead_s - time.monotonic(), 0.0))
+        yield pcm, t0
+
+
 class VoiceStream:
     """Iterable of VoiceEvents in the order they are found; `close()` stops the spotting (a
     file's within a chunk, a microphone's at once), also from another thread."""
 
     def __init__(self, description: str, events: Iterator[VoiceEvent],
-                 mic: MicSource | None = None, stop: threading.Event | None = None) -> None:
+                 mic: MicSource | None = None, stop: threading.Event | None = None,
+                 hurry: threading.Event | None = None) -> None:
         self.description = description
         self._events = events
         self._mic = mic
         self._stop = stop
+        self._hurry = hurry
 
     def __iter__(self) -> Iterator[VoiceEvent]:
         return self._events
 
+    def hurry(self) -> None:
+        """A paced recording's remaining audio at once (its frames have ended)."""
+        if self._hurry is not None:
+            self._hurry.set()
+
     def close(self) -> None:
+        self.hurry()
         if self._stop is not None:
             self._stop.set()
         if self._mic is not None:
@@ -173,16 +194,17 @@ def _same_file(a: Path | None, b: Path | None) -> bool:
 
 
 def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = None,
-               bundle_transcript_path: Path | None = None, audio_offset_s: float = 0.0
-               ) -> VoiceStream:
+               bundle_transcript_path: Path | None = None, audio_offset_s: float = 0.0,
+               paced_ahead_s: float | None = None) -> VoiceStream:
     """The voice events of a run, on the run clock.
 
     `spec` is `--voice` (None: the bundle's own audio or transcript). The bundle's audio
     starts at run time `audio_offset_s` (its `meta.json`), also when given as `--voice`;
     any other WAV at 0; a transcript's times are used as they are; a microphone is on
     `time.monotonic()`. Iterating yields events as the audio is consumed (a file streams as
-    fast as the engine runs; events come within about a second of their onset, in order
-    of emission); a microphone's stream ends at `close()`.
+    fast as the engine runs, or paced `paced_ahead_s` ahead of the run clock (a replay);
+    events come within about a second of their onset, in order of emission); a
+    microphone's stream ends at `close()`.
     """
     vc = cfg.voice
     if spec is None:
@@ -213,11 +235,13 @@ def open_voice(spec: str | None, cfg: Config, bundle_audio_path: Path | None = N
         if not vs.path.is_file():
             raise InputError(f"audio file not found: {vs.path}")
         spotter = make_spotter(vc)
-        chunks = wav_chunks(vs.path, audio_offset_s, vc.chunk_s)
+        chunks: Iterable[Chunk] = wav_chunks(vs.path, audio_offset_s, vc.chunk_s)
         log.info("voice: %s on %s (t0 = %.3f s)", spotter.engine, vs.path, audio_offset_s)
-        stop = threading.Event()
+        stop, hurry = threading.Event(), threading.Event()
+        if paced_ahead_s is not None:
+            chunks = paced(chunks, paced_ahead_s, hurry)
         return VoiceStream(f"{spotter.engine} {vs.path}", spot(spotter, chunks, stop=stop),
-                           stop=stop)
+                           stop=stop, hurry=hurry)
     spotter = make_spotter(vc)
     mic = MicSource(vs.device, vc.chunk_s, vc.mic_latency_s, vc.mic_queue).start()
     return VoiceStream(f"{spotter.engine} mic:{vs.device or 'default'}", spot(spotter, mic), mic)

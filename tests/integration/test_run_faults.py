@@ -45,6 +45,7 @@ class SynthSource(FrameSource):
     """`n` grey frames at `fps`, paced; `first_delay_s` before the first, `fail_at` raises."""
 
     kind = "images"
+    intrinsics = K
 
     def __init__(self, n: int = 10_000, fps: float = 30.0, fail_at: int | None = None,
                  first_delay_s: float = 0.0) -> None:
@@ -316,6 +317,7 @@ def test_ten_minutes_in_real_time_keep_memory_flat(daemon, capsys, monkeypatch, 
 
     class Looped(FrameSource):
         kind = "images"
+        intrinsics = recorded[0].intrinsics
 
         def frames(self) -> Iterator[Frame]:
             t0 = time.monotonic()

@@ -90,6 +90,8 @@ def test_run_on_process_s_own_hands_writes_the_same_files(tmp_path, monkeypatch,
             self.i = 0
 
         def detect(self, rgb: np.ndarray) -> list:
+            if not rgb.any():  # `run`'s warm-up frame (perception.pose.warm_up) is black
+                return []
             self.i += 1
             return seen[self.i - 1]
 

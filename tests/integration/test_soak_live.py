@@ -64,6 +64,7 @@ def test_half_an_hour_with_the_sim_keeps_memory_age_and_drops_flat(tmp_path, mon
 
     class Looped(FrameSource):
         kind = "images"
+        intrinsics = recorded[0].intrinsics
 
         def frames(self) -> Iterator[Frame]:
             t0 = time.monotonic()

@@ -121,3 +121,28 @@ def test_audio_offset_applies_to_the_bundles_own_audio_only(tmp_path, monkeypatc
     for spec in (None, str(wav), str(other)):
         list(open_voice(spec, _cfg(), wav, None, audio_offset_s=-0.3))
     assert seen == [-0.3, -0.3, 0.0]
+
+
+def test_a_paced_recording_is_released_ahead_of_its_run_time_until_hurried() -> None:
+    """A replay's audio comes on the wall clock `ahead_s` before each chunk's run time (not
+    all at the start, where it took a core from the first frames); `hurry` ends the wait."""
+    import threading
+    import time
+
+    import numpy as np
+
+    from lfd_daemon.voice.stream import paced
+
+    chunks = [(np.zeros(160, np.int16), t) for t in (0.0, 0.2, 0.4, 5.0)]
+    hurry = threading.Event()
+    t0 = time.monotonic()
+    got = []
+    for _pcm, t in paced(chunks, 0.1, hurry):
+        got.append((t, time.monotonic() - t0))
+        if t == 0.4:
+            hurry.set()  # the frames ended: the chunk at 5 s comes at once
+    assert [t for t, _ in got] == [0.0, 0.2, 0.4, 5.0]
+    released = dict(got)
+    assert released[0.0] < 0.05 and released[0.2] >= 0.1 - 0.005
+    assert 0.3 - 0.005 <= released[0.4] < 0.45
+    assert released[5.0] < 0.6
