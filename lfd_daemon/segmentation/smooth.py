@@ -1,24 +1,18 @@
-"""RTS smoothing of a segment window with filterpy (constant velocity in 3-D, variable dt)."""
+"""RTS smoothing of a segment window (constant velocity in 3-D, variable dt).
+
+The model is the same on each axis and every measurement sees all three (H = [I 0], R
+isotropic), so the 6-D filter is three 2-D filters sharing one covariance: the covariance
+recursion runs once on scalars and the three axes move together as (3,) arrays. Equal to
+filterpy's `batch_filter` + `rts_smoother` on the 6-D model (Joseph-form update; checked in
+`tests/unit/segmentation/test_smooth.py`), about 20× faster: a window is smoothed at each
+grasp and release on the live loop, between two frames.
+"""
 
 from __future__ import annotations
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 INIT_VEL_STD_MPS = 1.0  # the window starts with an unknown velocity
-
-
-def cv_matrices(dt: np.ndarray, accel_std: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step F and white-acceleration Q (n, 6, 6) for the state [x y z vx vy vz]."""
-    n = len(dt)
-    eye = np.eye(3)
-    F = np.tile(np.eye(6), (n, 1, 1))
-    F[:, :3, 3:] = dt[:, None, None] * eye
-    q = accel_std**2 * np.stack([
-        np.stack([dt**4 / 4, dt**3 / 2], axis=-1), np.stack([dt**3 / 2, dt**2], axis=-1)
-    ], axis=-2)  # (n, 2, 2)
-    Q = np.einsum("nij,kl->nikjl", q, eye).reshape(n, 6, 6)
-    return F, Q
 
 
 def rts_smooth(
@@ -34,15 +28,40 @@ def rts_smooth(
     measured = np.asarray(measured, bool)
     if not measured.any():
         measured = np.ones(len(t_s), bool)
-    dt = np.maximum(np.diff(t_s, prepend=t_s[0]), 0.0)
-    Fs, Qs = cv_matrices(dt, accel_std)
-    kf = KalmanFilter(dim_x=6, dim_z=3)
-    first = int(np.argmax(measured))
-    kf.x = np.concatenate([pos[first], np.zeros(3)])
-    kf.P = np.diag(np.r_[np.full(3, (10 * meas_std_m) ** 2), np.full(3, INIT_VEL_STD_MPS**2)])
-    kf.H = np.hstack([np.eye(3), np.zeros((3, 3))])
-    kf.R = meas_std_m**2 * np.eye(3)
-    zs = [p if m else None for p, m in zip(pos, measured, strict=True)]
-    xs, Ps, _, _ = kf.batch_filter(zs, Fs=Fs, Qs=Qs)
-    xs, _, _, _ = kf.rts_smoother(xs, Ps, Fs=Fs, Qs=Qs)
-    return xs[:, :3].copy(), xs[:, 3:].copy()
+    n = len(t_s)
+    dts = np.maximum(np.diff(t_s, prepend=t_s[0]), 0.0).tolist()
+    a2, r = accel_std**2, meas_std_m**2
+    xp, xv = np.empty((n, 3)), np.empty((n, 3))
+    cov = np.empty((n, 3))  # filtered P00, P01, P11 (the means' smoothing needs no other)
+    p, v = pos[int(np.argmax(measured))].copy(), np.zeros(3)
+    p00, p01, p11 = (10 * meas_std_m) ** 2, 0.0, INIT_VEL_STD_MPS**2
+    for i in range(n):
+        d = dts[i]  # predict: F = [[1, d], [0, 1]], Q = a² [[d⁴/4, d³/2], [d³/2, d²]]
+        p = p + d * v
+        p00, p01, p11 = (p00 + 2 * d * p01 + d * d * p11 + a2 * d**4 / 4,
+                         p01 + d * p11 + a2 * d**3 / 2, p11 + a2 * d * d)
+        if measured[i]:  # update with H = [1, 0], Joseph form as filterpy
+            s = p00 + r
+            k0, k1 = p00 / s, p01 / s
+            innov = pos[i] - p
+            p, v = p + k0 * innov, v + k1 * innov
+            m = 1.0 - k0  # (I - KH) = [[m, 0], [-k1, 1]]
+            p00, p01, p11 = (m * m * p00 + r * k0 * k0,
+                             m * (p01 - k1 * p00) + r * k0 * k1,
+                             k1 * k1 * p00 - 2 * k1 * p01 + p11 + r * k1 * k1)
+        xp[i], xv[i], cov[i] = p, v, (p00, p01, p11)
+    for k in range(n - 2, -1, -1):  # RTS gain G = P_k Fᵀ (F P_k Fᵀ + Q)⁻¹, next step's F, Q
+        d = dts[k + 1]
+        c00, c01, c11 = cov[k]
+        q00, q01, q11 = (c00 + 2 * d * c01 + d * d * c11 + a2 * d**4 / 4,
+                         c01 + d * c11 + a2 * d**3 / 2, c11 + a2 * d * d)
+        det = q00 * q11 - q01 * q01
+        i00, i01, i11 = q11 / det, -q01 / det, q00 / det
+        b00, b01 = c00 + d * c01, c01  # P_k Fᵀ = [[c00 + d c01, c01], [c01 + d c11, c11]]
+        b10, b11 = c01 + d * c11, c11
+        g00, g01 = b00 * i00 + b01 * i01, b00 * i01 + b01 * i11
+        g10, g11 = b10 * i00 + b11 * i01, b10 * i01 + b11 * i11
+        e_p, e_v = xp[k + 1] - (xp[k] + d * xv[k]), xv[k + 1] - xv[k]
+        xp[k] += g00 * e_p + g01 * e_v
+        xv[k] += g10 * e_p + g11 * e_v
+    return xp, xv

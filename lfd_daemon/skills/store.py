@@ -104,7 +104,10 @@ def save_task(task: TaskModel, path: str | os.PathLike[str]) -> None:
                 arrays.update({f"{label}_quat": demo.quat, f"{label}_angvel": demo.angvel})
         buf = io.BytesIO()
         np.savez(buf, **arrays)
-        atomic_write(path.parent / _demo_name(d.index), lambda f, b=buf: f.write(b.getvalue()))
+        data, file = buf.getvalue(), path.parent / _demo_name(d.index)
+        if file.is_file() and file.read_bytes() == data:
+            continue  # written at an earlier release: each save syncs only what is new
+        atomic_write(file, lambda f, b=data: f.write(b))
     atomic_write_text(path, json.dumps(task_to_dict(task), indent=1, allow_nan=False) + "\n")
 
 

@@ -224,3 +224,22 @@ def test_numbers_outside_their_physical_range_are_refused(tmp_path, edit, fragme
         load_task(path)
     assert str(e.value).startswith(f"skills file {path}")
     assert fragment in str(e.value)
+
+
+def test_a_save_rewrites_only_the_demonstrations_that_changed(tmp_path):
+    """Saved at every release: a demonstration file already on disk with the same bytes is
+    left as it is (a long session would otherwise sync every earlier one again), and a file
+    whose content differs is replaced."""
+    task = _task(cycles=2)
+    path = tmp_path / "skills.json"
+    save_task(task, path)
+    demos = path.parent / "demos"
+    first = demos / "000.npz"
+    stamp = first.stat().st_mtime_ns, first.stat().st_ino
+    (demos / "001.npz").write_bytes(b"not this demonstration")
+    save_task(task, path)
+    assert (first.stat().st_mtime_ns, first.stat().st_ino) == stamp
+    back = load_task(path)
+    for d, e in zip(task.demos, back.demos, strict=True):
+        for label, seg in d.segments.items():
+            assert np.array_equal(seg.pos, e.segments[label].pos)
