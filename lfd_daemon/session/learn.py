@@ -89,6 +89,9 @@ class TaskLearner:
         self._handle(self.segmenter.on_voice(ev))
 
     def _handle(self, outputs: list[Segment | Notice]) -> None:
+        if any(isinstance(o, Segment) for o in outputs):  # once for all (a release brings 3)
+            atomic_write_json(self.out / "segments.json", [segment_record(s) for s in (
+                *self.segments, *(o for o in outputs if isinstance(o, Segment)))])
         for o in outputs:
             if isinstance(o, Notice):
                 self.notice(o)
@@ -96,8 +99,6 @@ class TaskLearner:
             o = self.history.attach(o)
             self.segments.append(o)
             self.logger.log_segment(o)
-            atomic_write_json(self.out / "segments.json",
-                              [segment_record(s) for s in self.segments])
             notices = self.task.absorb([o], self.T)
             for n in notices:
                 self.notice(n)
