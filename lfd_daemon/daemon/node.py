@@ -39,7 +39,8 @@ class DaemonNode:
                  on_state: Callable[[RobotState, float], None] | None = None) -> None:
         self.keys = keys
         self.session = open_session(session_config(zc, "node"))
-        self._skills: dict[str, bytes] = {}
+        self._skills: dict[str, Any] = {}  # skill name → its JSON-ready dict
+        self._encoded: tuple[dict[str, Any], dict[str, bytes]] = ({}, {})  # for which, what
         self._query_lock = threading.Lock()  # Zenoh may answer queries on several threads
         self.queries_answered = 0
         self.queries_rejected = 0
@@ -72,20 +73,31 @@ class DaemonNode:
         self._health_pub.put(json.dumps(to_json(health)))
 
     def set_skills(self, skills: dict[str, Any]) -> None:
-        """Replace what the queryable answers: skill name → its JSON-ready dict."""
-        self._skills = {name: json.dumps(d).encode() for name, d in skills.items()}
+        """Replace what the queryable answers: skill name → its JSON-ready dict (a snapshot,
+        not changed afterwards). Encoded at the first query, on Zenoh's thread: a release
+        on the live loop does not pay for it (8-15 ms of JSON)."""
+        self._skills = skills
+
+    def _payloads(self) -> dict[str, bytes]:
+        """The newest snapshot's payloads, encoded once (under the query lock)."""
+        snapshot = self._skills  # replaced whole, never changed in place
+        if self._encoded[0] is not snapshot:
+            self._encoded = (snapshot, {name: json.dumps(d).encode()
+                                        for name, d in snapshot.items()})
+        return self._encoded[1]
 
     def _on_skills_query(self, query: zenoh.Query) -> None:
         reason = _query_fault(query)
         with self._query_lock:
             if reason is None:
                 self.queries_answered += 1
+                payloads = self._payloads()
             else:
                 self.queries_rejected += 1
         if reason is not None:
             query.reply_err(json.dumps({"error": reason}))
             return
-        for name, payload in self._skills.items():  # a snapshot: the dict is replaced whole
+        for name, payload in payloads.items():
             key = self.keys.skill(name)
             if zenoh.KeyExpr(key).intersects(query.key_expr):
                 query.reply(key, payload)
