@@ -25,6 +25,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import copy
 import dataclasses
 import logging
 import math
@@ -59,6 +60,7 @@ from lfd_daemon.perception.hands import load_hand_template
 from lfd_daemon.perception.pose import open_detector, warm_up
 from lfd_daemon.session import MODES, Session
 from lfd_daemon.signals import StopSignals
+from lfd_daemon.skills import TaskModel
 from lfd_daemon.sources import open_source
 from lfd_daemon.sources.base import LIVE_KINDS
 from lfd_daemon.transport.keys import Keys
@@ -80,8 +82,25 @@ UNECHOED_TARGETS = 64  # targets whose echo in a state is waited for (2 s at 30 
 VOICE_AHEAD_S = 1.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
+                  "close skills view worker": 5.0,
                   "send hold": 1.0, "close zenoh": 3.0, "close robot view": 5.0,
                   "flush rerun": 10.0}
+
+
+class SkillsViewAside:
+    """The session's Rerun logger with the skills view drawn by a worker thread: at each
+    release it integrates rollouts (15-35 ms beside the other threads), which on the loop
+    delayed the next frame's target past its budget. The worker draws a copy of the task
+    (0.3-1.4 ms to make), as it stood at the release."""
+
+    def __init__(self, logger: RunLogger, worker: LatestWorker[tuple[float, TaskModel]]) -> None:
+        self._logger, self._worker = logger, worker
+        self.log_frame = logger.log_frame
+        self.log_voice = logger.log_voice
+        self.log_segment = logger.log_segment
+
+    def log_skills(self, t: float, task: TaskModel) -> None:
+        self._worker.put((t, copy.deepcopy(task)))
 
 
 @dataclass(frozen=True)
@@ -279,7 +298,12 @@ class LiveRun:
         feed = None if lib is None else LibraryFeed(
             lib, str(out.resolve()), cfg.calibration.T_base_camera,
             None if self.live_source else absolute_spec(opts.source))
-        self.session = Session(cfg, out, logger, source=opts.source, mode=opts.mode,
+        skills_view: LatestWorker[tuple[float, TaskModel]] = LatestWorker(
+            lambda item: logger.log_skills(*item), "rerun-skills",
+            to_loop(loop, lambda e: self._fail("rerun", e)))
+        self._push(stack, "close skills view worker", skills_view.close)  # after the finish
+        self.session = Session(cfg, out, SkillsViewAside(logger, skills_view),
+                               source=opts.source, mode=opts.mode,
                                hand_template=template, truth_path=src.truth_path,
                                publisher=node,
                                log_frame=lambda *item: self.log_worker.put(item),
