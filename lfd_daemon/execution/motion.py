@@ -31,8 +31,8 @@ import numpy as np
 
 from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
-from lfd_daemon.execution.plan import Plan, PlanConfig, _sample
-from lfd_daemon.execution.run import ROBOT_HEADER, _InProcess, _OverZenoh, _Robot, _targets
+from lfd_daemon.execution.plan import Plan, PlanConfig, resample_rollout
+from lfd_daemon.execution.run import ROBOT_HEADER, InProcessRobot, Robot, ZenohRobot, plan_targets
 from lfd_daemon.files import atomic_write_json
 from lfd_daemon.logging_rerun.logger import open_recording
 from lfd_daemon.logging_rerun.robot import RobotLog, state_sample
@@ -86,7 +86,7 @@ def plan_motion(skill: Skill, at: np.ndarray, start: np.ndarray, goal: np.ndarra
     pieces = [("approach", t, at + s[:, None] * (start - at), ds[:, None] * (start - at))]
     ro = within_limits(skill, start, goal, MOTION_LIMIT_FRACTION * max_speed,
                        MOTION_LIMIT_FRACTION * max_accel)
-    pieces.append(("motion", *_sample(ro.t_s, ro.pos, ro.vel, cfg.rate_hz)))
+    pieces.append(("motion", *resample_rollout(ro.t_s, ro.pos, ro.vel, cfg.rate_hz)))
     th = np.arange(0.0, HOLD_S + 1e-9, 1.0 / cfg.rate_hz)
     pieces.append(("hold", th, np.tile(ro.pos[-1], (th.size, 1)), np.zeros((th.size, 3))))
     ts, ps, vs, labels = [], [], [], []
@@ -190,14 +190,14 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
         raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
     tau_max = index_model(load_model()).tau_max
     quat = np.asarray(r.gripper_down_quat_wxyz, dtype=float)
-    bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
+    bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
     rec = open_recording(out / "run.rrd", kind="execute")
     status = StatusLog(rec, SessionStatus("execute"))
     try:
         bot.view = view = RobotLog(rec).start()  # the arm, target and tracking error
         at = bot.reset(np.asarray(r.object_pos_m, float))
         plan = plan_motion(skill, at, start, goal, r.max_speed_mps, r.max_accel_mps2)
-        targets = _targets(plan, quat, 0.0)
+        targets = plan_targets(plan, quat, 0.0)
         t = np.array([x[0] for x in targets])
         lead_s = None
         if fast:

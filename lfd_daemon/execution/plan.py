@@ -63,7 +63,7 @@ def move_goal(task: TaskModel, pick: np.ndarray, place: np.ndarray) -> tuple[np.
     return new.point_from(np.mean(goals, axis=0)), new.vector_from(np.mean(vels, axis=0))
 
 
-def _sample(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, rate_hz: float) -> tuple:
+def resample_rollout(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, rate_hz: float) -> tuple:
     """Resample a 1 kHz rollout onto the target rate, keeping its last sample."""
     grid = np.arange(0.0, t[-1], 1.0 / rate_hz)
     grid = np.append(grid, t[-1]) if grid.size == 0 or grid[-1] < t[-1] - 1e-9 else grid
@@ -116,7 +116,7 @@ def plan_task(task: TaskModel, start: np.ndarray, pick: np.ndarray, place: np.nd
             if peak <= cfg.max_angular_speed_radps:
                 break
             tau *= peak / cfg.max_angular_speed_radps * 1.02
-        t, p, v = _sample(ro.t_s, ro.pos, ro.vel, cfg.rate_hz)
+        t, p, v = resample_rollout(ro.t_s, ro.pos, ro.vel, cfg.rate_hz)
         pieces.append((label, t, p, v, width, np.interp(t, ro.t_s, turn)))
         return ro.pos[-1], ro.vel[-1], float(turn[-1])
 

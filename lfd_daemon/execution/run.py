@@ -40,7 +40,7 @@ ROBOT_HEADER = ["t", "target_x", "target_y", "target_z", "ee_x", "ee_y", "ee_z",
 SETTLE_S = 0.5  # hold at the end so the released object comes to rest
 
 
-class _Robot(Protocol):
+class Robot(Protocol):
     """What `execute` needs of a robot: reset the scene, take a target, report a state; each
     feeds `view` (the Rerun robot log) with what it knows of the robot and the object."""
 
@@ -52,7 +52,7 @@ class _Robot(Protocol):
     def close(self) -> None: ...
 
 
-class _InProcess:
+class InProcessRobot:
     def __init__(self, cfg: Config) -> None:
         from lfd_daemon.robot.sim import PandaSim
 
@@ -81,7 +81,7 @@ class _InProcess:
         pass
 
 
-class _OverZenoh:
+class ZenohRobot:
     def __init__(self, cfg: Config, robot: str | None, config_path: str | None) -> None:
         from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
         from lfd_daemon.transport.keys import Keys
@@ -159,7 +159,7 @@ class _OverZenoh:
             self.proc.stop()
 
 
-def _targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float, Target, str]]:
+def plan_targets(plan: Plan, quat: np.ndarray, settle_s: float) -> list[tuple[float, Target, str]]:
     """The plan as pose targets, then its last pose held for `settle_s` (still "release");
     `quat` is the gripper pointing down, turned about base z by the plan's yaw."""
     yaw = np.zeros(plan.t.size) if plan.yaw is None else plan.yaw
@@ -196,7 +196,7 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
     except OSError as e:
         raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
-    bot: _Robot = _InProcess(cfg) if fast else _OverZenoh(cfg, robot, config_path)
+    bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
     rec = open_recording(out / "run.rrd", kind="execute")
     log_camera(rec, task.T_base_cam, cfg.camera)
     log_skills(rec, task)  # where the demonstrations were, beside the new execution
@@ -210,7 +210,7 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
         plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
         plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
         close_at = open_at = None
-        for i, (t, target, phase) in enumerate(_targets(plan, quat, SETTLE_S)):
+        for i, (t, target, phase) in enumerate(plan_targets(plan, quat, SETTLE_S)):
             s = bot.send(target, t)
             rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
             if phase == "grasp" and close_at is None:

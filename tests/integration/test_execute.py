@@ -175,7 +175,7 @@ def test_execute_a_turned_box_fast(turning_skills, tmp_path, figures, monkeypatc
 
     cfg = load_config(None)
     tilts, turned = [], []
-    real_send = run._InProcess.send
+    real_send = run.InProcessRobot.send
 
     def send(self, target, t_plan):
         s = real_send(self, target, t_plan)
@@ -185,7 +185,7 @@ def test_execute_a_turned_box_fast(turning_skills, tmp_path, figures, monkeypatc
         turned.append(float(twist))
         return s
 
-    monkeypatch.setattr(run._InProcess, "send", send)
+    monkeypatch.setattr(run.InProcessRobot, "send", send)
     out = tmp_path / "run"
     s = _turned(turning_skills, out, "--fast")
     _check_turned(out, s, figures, "fast")
