@@ -10,16 +10,46 @@ does not cut it short.
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import find_peaks
 
 PROMINENCE_FRAC = 0.3
+
+
+def prominent_peaks(x: np.ndarray, min_prominence: float) -> list[int]:
+    """Interior maxima of `x` whose prominence is at least `min_prominence`, in order: what
+    `scipy.signal.find_peaks(x, prominence=min_prominence)` returns (a flat top counts at its
+    middle; checked against it in the tests). Our own because importing scipy.signal costs
+    the daemon's startup 0.5-0.8 s, and the windows are a few hundred samples."""
+    x = np.asarray(x, float).tolist()
+    n, out, i = len(x), [], 1
+    while i < n - 1:
+        if x[i - 1] < x[i]:
+            j = i + 1
+            while j < n - 1 and x[j] == x[i]:
+                j += 1
+            if x[j] < x[i]:
+                peak, top = (i + j - 1) // 2, x[i]
+                left = right = top
+                k = peak
+                while k >= 0 and x[k] <= top:
+                    left = min(left, x[k])
+                    k -= 1
+                k = peak
+                while k < n and x[k] <= top:
+                    right = min(right, x[k])
+                    k += 1
+                if top - max(left, right) >= min_prominence:
+                    out.append(peak)
+            i = j
+        else:
+            i += 1
+    return out
 
 
 def split_index(speed: np.ndarray, prominence_frac: float = PROMINENCE_FRAC) -> int:
     """Index of the last prominent speed maximum; the global maximum when there is none.
 
-    `find_peaks` only reports interior maxima, so a speed profile that is monotonic over the
-    window (no interior maximum) falls back to its largest sample.
+    Only interior maxima are peaks, so a speed profile that is monotonic over the window (no
+    interior maximum) falls back to its largest sample.
     """
     speed = np.asarray(speed, float)
     if speed.ndim != 1 or speed.size == 0:
@@ -27,8 +57,8 @@ def split_index(speed: np.ndarray, prominence_frac: float = PROMINENCE_FRAC) -> 
     peak = float(np.max(speed))
     if not peak > 0.0:
         return 0
-    peaks, _ = find_peaks(speed, prominence=prominence_frac * peak)
-    return int(peaks[-1]) if peaks.size else int(np.argmax(speed))
+    peaks = prominent_peaks(speed, prominence_frac * peak)
+    return peaks[-1] if peaks else int(np.argmax(speed))
 
 
 def split_move_position(

@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy.io import wavfile
-from scipy.signal import resample_poly
 
 from lfd_daemon.errors import DeviceError, InputError
 from lfd_daemon.voice.clock import MicClock
@@ -90,6 +89,10 @@ class Resampler:
     def __init__(self, rate_hz: int, block: int) -> None:
         g = int(np.gcd(FS_HZ, rate_hz))
         self.up, self.down = FS_HZ // g, rate_hz // g
+        if self.up != self.down:  # here, not at import: scipy.signal adds 0.5-0.8 s to startup
+            from scipy.signal import resample_poly
+
+            self._resample = resample_poly
         half = 10 * max(self.up, self.down)  # resample_poly's filter half-length (upsampled)
         self.context = self.down * (half // self.up // self.down + 2)
         self.block = max(block // self.down, 1) * self.down
@@ -105,7 +108,7 @@ class Resampler:
         done = 0
         for a in range(0, n, self.block):
             lo, hi = max(a - self.context, 0), min(a + self.block + self.context, n)
-            y = resample_poly(np.asarray(x[lo:hi], np.float64), self.up, self.down)
+            y = self._resample(np.asarray(x[lo:hi], np.float64), self.up, self.down)
             first = (a - lo) * self.up // self.down
             want = min(self.block * self.up // self.down, n_out - done)
             yield y[first : first + want]

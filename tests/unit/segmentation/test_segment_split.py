@@ -63,3 +63,17 @@ def test_boundary_on_a_noise_free_path_uses_central_differences() -> None:
     exact = np.hypot(1.0, 0.5) * 0.3 * 30 * s**2 * (1 - s) ** 2 / 2.0
     np.testing.assert_allclose(central_speed(t, pos), exact, atol=1e-5)
     assert move_position_boundary(t, pos) == pytest.approx(1.0, abs=1e-3)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_prominent_peaks_equal_scipy_find_peaks(seed: int) -> None:
+    """Random walks, with flat tops and repeated values (rounded), at several prominences."""
+    from scipy.signal import find_peaks
+
+    from lfd_daemon.segmentation.split import prominent_peaks
+
+    rng = np.random.default_rng(seed)
+    x = np.round(np.cumsum(rng.normal(0, 1, int(rng.integers(1, 300)))), int(rng.integers(0, 2)))
+    for p in (0.0, 0.5, 2.0, 0.3 * float(np.ptp(x)) if x.size else 0.0):
+        want, _ = find_peaks(x, prominence=p)
+        assert prominent_peaks(x, p) == want.tolist()
