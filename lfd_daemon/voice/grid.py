@@ -34,6 +34,7 @@ SPEED_BANDS = ((110, 150), (151, 190), (191, 210))  # wpm
 SNRS_DB: tuple[float | None, ...] = (None, 30.0, 20.0, 10.0, 5.0)  # None: clean
 NOISE_KINDS = ("pink", "white", "brown", "babble", "hum")
 ONSET_TOL_S = 0.3  # an event matches a keyword whose onset is this close
+REPEAT_S = VoiceConfig().debounce_s  # the shipped debounce: a repeat closer is one command
 
 # {O}: an object; {K}: the keyword. Frames without {O} are one template each.
 _FRAMES = {
@@ -286,13 +287,28 @@ def distractor_corpus(part: str, duration_s: float, seed: int = 0,
     return render(utts, rng, part, {})
 
 
+def expected(truth: Sequence[Instance], repeat_s: float = REPEAT_S) -> list[Instance]:
+    """The events a person means: a keyword said again less than `repeat_s` after the first
+    of a run of the same event ("grasp, grasp") is that one command, as the shipped debounce
+    emits it, so only the first is expected (matched at its onset)."""
+    out: list[Instance] = []
+    first: dict[str, float] = {}
+    for inst in sorted(truth, key=lambda i: i.onset_s):
+        if inst.event in first and inst.onset_s - first[inst.event] < repeat_s:
+            continue
+        first[inst.event] = inst.onset_s
+        out.append(inst)
+    return out
+
+
 @dataclass(frozen=True)
 class CellResult:
     cell: Cell
     found: int
-    total: int
-    false_in_speech: int  # events in the cell's keyword speech matching no keyword
+    total: int  # expected events (`expected`)
+    false_in_speech: int  # events in the cell's keyword speech matching no expected event
     onset_errors_s: tuple[float, ...]
+    repeats: int  # keywords that are a repeat within `REPEAT_S`, not expected
 
     @property
     def recall(self) -> float:
@@ -312,9 +328,10 @@ def run_spotter(spotter: KeywordSpotter, pcm: np.ndarray, chunk_s: float = 0.1
 def evaluate_cell(make: Callable[[], KeywordSpotter], cell: Cell, corpus: Corpus
                   ) -> CellResult:
     events = run_spotter(make(), corpus.pcm)
-    missed, false, err = score(events, corpus.instances, ONSET_TOL_S)
-    return CellResult(cell, len(corpus.instances) - len(missed), len(corpus.instances),
-                      len(false), tuple(err))
+    truth = expected(corpus.instances)
+    missed, false, err = score(events, truth, ONSET_TOL_S)
+    return CellResult(cell, len(truth) - len(missed), len(truth), len(false), tuple(err),
+                      len(corpus.instances) - len(truth))
 
 
 @dataclass(frozen=True)
@@ -328,7 +345,10 @@ class Summary:
     onset_abs_p95_s: float
     onset_abs_max_s: float
     false_per_10min: float  # on neutral + confusable speech
+    false_events: int  # there
+    distractor_s: float  # its duration
     false_in_keyword_speech: int
+    repeats: int  # keywords within `REPEAT_S` of the same word before them: not expected
 
 
 def summarize(results: Sequence[CellResult], false_events: int, distractor_s: float
@@ -345,7 +365,10 @@ def summarize(results: Sequence[CellResult], false_events: int, distractor_s: fl
         float(np.percentile(err, 95)) if err.size else float("nan"),
         float(err.max()) if err.size else float("nan"),
         false_events * 600.0 / max(distractor_s, 1e-9),
+        false_events,
+        distractor_s,
         sum(r.false_in_speech for r in results),
+        sum(r.repeats for r in results),
     )
 
 

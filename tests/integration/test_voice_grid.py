@@ -110,10 +110,15 @@ def _enrolled_cells(family: str) -> list[grid.Cell]:
     return [c for c in grid.cells([family]) if c.in_target]
 
 
+ENROLLED_LIMITS = {"recall": 0.98, "false_per_10min": 1.0}  # the issue's, same voice
+
+
 def _check_enrolled(figures, families, per_cell, distractor_s, table) -> None:
     """Each voice enrolled from its own takes (the word alone, other speeds, pitch and
-    intonation than the test), then tested on the evaluation part in that voice."""
-    all_results, missed = [], []
+    intonation than the test), then tested on the evaluation part in that voice: its
+    keywords inside narration, commands and repeats, and its neutral and confusable
+    speech. Recall and false events per voice and per SNR, against the issue's limits."""
+    all_results, missed, false, dist_s = [], [], 0, 0.0
     for fam in families:
         e = enroll(grid.enrollment_takes(fam, sorted(FORMS)), FORMS, VC.language)
 
@@ -123,19 +128,41 @@ def _check_enrolled(figures, families, per_cell, distractor_s, table) -> None:
         results, s = grid.evaluate(make, "eval", _enrolled_cells(fam), per_cell, distractor_s,
                                    voice_variants=[""], distractor_families=[fam],
                                    distractor_snrs_db=(None, 30.0, 20.0, 10.0))
+        assert sum(r.total for r in results) >= per_cell * len(results) // 2
         all_results += results
-        missed += [f"{fam}: {m}" for m in _record(figures, f"enrolled {fam}", results, s,
-                                                  table)]
+        false += s.false_events
+        dist_s += s.distractor_s
+        found, total = sum(r.found for r in results), sum(r.total for r in results)
+        figures.record(f"enrolled {fam}: recall ({found}/{total})", 100 * s.recall, "%",
+                       "≥ 98")
+        figures.record(f"enrolled {fam}: false events / 10 min neutral + confusable",
+                       s.false_per_10min, "", "≤ 1")
+        figures.record(f"enrolled {fam}: onset |error| p95", s.onset_abs_p95_s, "s", "≤ 0.15")
+        if table:
+            for r in results:
+                figures.record(f"enrolled {fam}: {r.cell.name} ({r.found}/{r.total})",
+                               100 * r.recall, "%")
+        if s.recall < ENROLLED_LIMITS["recall"]:
+            missed.append(f"{fam} recall {100 * s.recall:.1f} %")
+        if s.false_per_10min > ENROLLED_LIMITS["false_per_10min"]:
+            missed.append(f"{fam} {s.false_per_10min:.1f} false events / 10 min")
         assert s.onset_abs_p95_s <= LIMITS["onset_p95_s"]
-    by_snr = {}
-    for r in all_results:
-        f, t = by_snr.get(r.cell.snr_db, (0, 0))
-        by_snr[r.cell.snr_db] = (f + r.found, t + r.total)
-    for snr, (f, t) in by_snr.items():
+    found, total = sum(r.found for r in all_results), sum(r.total for r in all_results)
+    figures.record(f"enrolled, every voice: recall ({found}/{total})", 100 * found / total,
+                   "%", "≥ 98")
+    figures.record("enrolled, every voice: false events / 10 min", false * 600 / dist_s, "",
+                   "≤ 1")
+    figures.record("enrolled, every voice: repeats within the debounce (one event each)",
+                   sum(r.repeats for r in all_results), "")
+    for snr in dict.fromkeys(r.cell.snr_db for r in all_results):
+        f = sum(r.found for r in all_results if r.cell.snr_db == snr)
+        t = sum(r.total for r in all_results if r.cell.snr_db == snr)
         figures.record(f"enrolled, {'clean' if snr is None else f'{snr:g} dB'}: recall "
                        f"({f}/{t})", 100 * f / t, "%", "≥ 98")
+        if f / t < ENROLLED_LIMITS["recall"]:
+            missed.append(f"{'clean' if snr is None else f'{snr:g} dB'} {100 * f / t:.0f} %")
     if missed:
-        pytest.xfail("enrolled: " + "; ".join(missed))
+        pytest.xfail("enrolled, same voice: " + "; ".join(missed))
 
 
 def test_enrolled_on_an_evaluation_slice(figures) -> None:
