@@ -138,6 +138,8 @@ def _check_enrolled(figures, families, per_cell, distractor_s, table) -> None:
         figures.record(f"enrolled {fam}: false events / 10 min neutral + confusable",
                        s.false_per_10min, "", "≤ 1")
         figures.record(f"enrolled {fam}: onset |error| p95", s.onset_abs_p95_s, "s", "≤ 0.15")
+        figures.record(f"enrolled {fam}: worst cell ({s.worst_target_cell})",
+                       100 * s.worst_target_recall, "%", "≥ 85")
         if table:
             for r in results:
                 figures.record(f"enrolled {fam}: {r.cell.name} ({r.found}/{r.total})",
@@ -146,12 +148,17 @@ def _check_enrolled(figures, families, per_cell, distractor_s, table) -> None:
             missed.append(f"{fam} recall {100 * s.recall:.1f} %")
         if s.false_per_10min > ENROLLED_LIMITS["false_per_10min"]:
             missed.append(f"{fam} {s.false_per_10min:.1f} false events / 10 min")
+        if s.worst_target_recall < LIMITS["cell"]:
+            missed.append(f"{fam} worst cell {s.worst_target_cell} "
+                          f"{100 * s.worst_target_recall:.0f} %")
         assert s.onset_abs_p95_s <= LIMITS["onset_p95_s"]
     found, total = sum(r.found for r in all_results), sum(r.total for r in all_results)
     figures.record(f"enrolled, every voice: recall ({found}/{total})", 100 * found / total,
                    "%", "≥ 98")
     figures.record("enrolled, every voice: false events / 10 min", false * 600 / dist_s, "",
                    "≤ 1")
+    figures.record("enrolled, every voice: false events in keyword speech",
+                   sum(r.false_in_speech for r in all_results), "")
     figures.record("enrolled, every voice: repeats within the debounce (one event each)",
                    sum(r.repeats for r in all_results), "")
     for snr in dict.fromkeys(r.cell.snr_db for r in all_results):
