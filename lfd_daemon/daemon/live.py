@@ -94,7 +94,7 @@ class SkillsViewAside:
     (0.3-1.4 ms to make), as it stood at the release."""
 
     def __init__(self, logger: RunLogger, worker: LatestWorker[tuple[float, TaskModel]]) -> None:
-        self._logger, self._worker = logger, worker
+        self._worker = worker
         self.log_frame = logger.log_frame
         self.log_voice = logger.log_voice
         self.log_segment = logger.log_segment
