@@ -98,8 +98,6 @@ class RunLogger:
         self.rec = rec
         self.cfg = cfg
         learns = kind in ("process", "learn", "both")  # a session starts reaching
-        self.status = StatusLog(rec, SessionStatus(kind, segment_open="reach" if learns
-                                                   else None))
         self._fps_t: collections.deque[float] = collections.deque(maxlen=_FPS_FRAMES)
         self._t_depth = -np.inf
         self._t_image = -np.inf
@@ -107,6 +105,8 @@ class RunLogger:
         self._lock = threading.RLock()
         self._frame_t: list[float] = []  # times and indices of recent frames, for `at`
         self._frame_i: list[int] = []
+        self.status = StatusLog(rec, SessionStatus(kind, segment_open="reach" if learns
+                                                   else None), frame_at=self.frame_at)
 
     def log_static(self, T_base_cam: np.ndarray) -> None:
         with self._lock:
@@ -137,10 +137,15 @@ class RunLogger:
         a voice event or segment logged late (at release) still sits where it happened
         (before the frames kept: the oldest kept)."""
         with self._lock:
-            k = bisect.bisect_right(self._frame_t, t + 1e-9) - 1
-            i = self._frame_i[max(k, 0)] if self._frame_i else 0
-            self.rec.set_time("frame", sequence=i)
+            self.rec.set_time("frame", sequence=self.frame_at(t))
             self.rec.set_time("time", duration=t)
+
+    def frame_at(self, t: float) -> int:
+        """The last frame logged at or before run time `t` (the oldest kept before them).
+        Without the lock: the status panel asks from any thread while holding its own."""
+        ts, ix = self._frame_t, self._frame_i
+        k = min(bisect.bisect_right(ts, t + 1e-9) - 1, len(ix) - 1)  # `ix` may lag `ts` by one
+        return ix[max(k, 0)] if ix else 0
 
     def log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
                   raw_tip: np.ndarray, hand_quat_wxyz: np.ndarray | None = None) -> None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import rerun as rr
@@ -109,14 +110,20 @@ class StatusLog:
     when its text changes (see module docstring). Thread-safe: `set` may come from any stage."""
 
     def __init__(self, rec: rr.RecordingStream, status: SessionStatus,
-                 rate_period_s: float = 1.0) -> None:
+                 rate_period_s: float = 1.0,
+                 frame_at: Callable[[float], int] | None = None) -> None:
         self.rec = rec
+        # a session's frame at run time t: a document set from another thread carries that
+        # thread's last `frame` (Rerun's timelines are per thread), which showed an older
+        # state on the frame timeline after a newer one
+        self.frame_at = frame_at
         self.status = status
         self.rate_period_s = rate_period_s
         self._lock = threading.Lock()
         self._key: SessionStatus | None = None
         self._text = ""
         self._t_logged = -float("inf")
+        self._t_newest = -float("inf")  # the latest run time a document was logged at
         self.logged = 0
 
     def set(self, t: float, **changes: object) -> bool:
@@ -131,7 +138,14 @@ class StatusLog:
                                       and t - self._t_logged < self.rate_period_s):
                 return False
             self._key, self._text, self._t_logged = key, text, t
-            self.rec.set_time("time", duration=t)
+            # never placed before the newest document: the panel says what the session knows
+            # when it learns it (a keyword heard late, a segment found at the release), and a
+            # document in the past would show after later ones holding the old state, or
+            # show a state before it happened (the text carries each event's own time)
+            at = self._t_newest = max(t, self._t_newest)
+            if self.frame_at is not None:
+                self.rec.set_time("frame", sequence=self.frame_at(at))
+            self.rec.set_time("time", duration=at)
             self.rec.log(paths.STATUS, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN))
             self.logged += 1
             return True

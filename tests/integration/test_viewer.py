@@ -123,6 +123,50 @@ def test_status_is_logged_on_change_and_rates_at_most_once_a_second(tmp_path):
     assert len(t) == 4 and "grasp (vosk)" in text[-1]
 
 
+def test_a_status_set_from_another_thread_sits_at_its_frame(tmp_path):
+    """Rerun's timelines are per thread: a status document set from a thread that logs no
+    frames (the loop, the robot view) carried that thread's last `frame`, so the frame
+    timeline showed an older state after a newer one (seen in `demo`'s run.rrd: the grasp
+    keyword back after the release). Each document now sits at its frame, and never before the
+    newest one: the keyword heard late shows from the newest document on, never earlier."""
+    import threading
+
+    from lfd_daemon.config import RerunConfig
+    from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
+    from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics
+
+    path = tmp_path / "s.rrd"
+    rec = open_recording(path, kind="learn")
+    logger = RunLogger(rec, RerunConfig(), kind="learn")
+    K = Intrinsics.from_fov(64, 48, 60.0)
+    nan3 = np.full(3, np.nan)
+    for i in range(40):  # 30 fps, logged from this thread
+        t = i / 30
+        frame = Frame(i, t, np.zeros((48, 64, 3), np.uint8), "rgb", None, K)
+        lm = np.full((21, 3), np.nan)
+        obs = HandObservation(i, t, False, np.full((21, 2), np.nan), lm, lm, 0.0, -1, "none",
+                              np.full(21, np.nan))
+        logger.log_frame(frame, obs, HandState(i, t, False, nan3, nan3, lm, False), nan3)
+        if i == 25:  # the keyword said at frame 20, heard 5 frames later, on another thread
+            th = threading.Thread(target=logger.status.set, args=(20 / 30,),
+                                  kwargs={"last_keyword": "grasp", "keyword_source": "vosk"})
+            th.start()
+            th.join()
+        if i == 22:  # meanwhile a document without the keyword yet, at frame 22
+            logger.status.set(t, segment_open="move/position")
+    rec.flush()
+    del rec
+    view = rr.dataframe.load_recording(str(path)).view(index="frame", contents="/status")
+    table = view.filter_is_not_null("/status:Text").select("frame", "/status:Text").read_all()
+    frames = table.column("frame").to_pylist()
+    texts = [v[0] for v in table.column("/status:Text").to_pylist()]
+    heard = [f for f, txt in zip(frames, texts, strict=True) if "grasp (vosk)" in txt]
+    assert heard and heard[0] == 22  # the newest document when it was heard (frame 22's)
+    assert all(("grasp (vosk)" in txt) == (f >= 22)
+               for f, txt in zip(frames, texts, strict=True))
+    assert frames == sorted(frames)
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_every_kind_has_a_layout(kind):
     assert blueprint_for(kind) is not None
