@@ -15,6 +15,13 @@ import numpy as np
 INIT_VEL_STD_MPS = 1.0  # the window starts with an unknown velocity
 
 
+def _predicted(p00: float, p01: float, p11: float, d: float, a2: float
+               ) -> tuple[float, float, float]:
+    """F P Fᵀ + Q of one axis: F = [[1, d], [0, 1]], Q = a² [[d⁴/4, d³/2], [d³/2, d²]]."""
+    return (p00 + 2 * d * p01 + d * d * p11 + a2 * d**4 / 4,
+            p01 + d * p11 + a2 * d**3 / 2, p11 + a2 * d * d)
+
+
 def rts_smooth(
     t_s: np.ndarray, pos: np.ndarray, measured: np.ndarray, accel_std: float, meas_std_m: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -36,10 +43,9 @@ def rts_smooth(
     p, v = pos[int(np.argmax(measured))].copy(), np.zeros(3)
     p00, p01, p11 = (10 * meas_std_m) ** 2, 0.0, INIT_VEL_STD_MPS**2
     for i in range(n):
-        d = dts[i]  # predict: F = [[1, d], [0, 1]], Q = a² [[d⁴/4, d³/2], [d³/2, d²]]
+        d = dts[i]
         p = p + d * v
-        p00, p01, p11 = (p00 + 2 * d * p01 + d * d * p11 + a2 * d**4 / 4,
-                         p01 + d * p11 + a2 * d**3 / 2, p11 + a2 * d * d)
+        p00, p01, p11 = _predicted(p00, p01, p11, d, a2)
         if measured[i]:  # update with H = [1, 0], Joseph form as filterpy
             s = p00 + r
             k0, k1 = p00 / s, p01 / s
@@ -53,8 +59,7 @@ def rts_smooth(
     for k in range(n - 2, -1, -1):  # RTS gain G = P_k Fᵀ (F P_k Fᵀ + Q)⁻¹, next step's F, Q
         d = dts[k + 1]
         c00, c01, c11 = cov[k]
-        q00, q01, q11 = (c00 + 2 * d * c01 + d * d * c11 + a2 * d**4 / 4,
-                         c01 + d * c11 + a2 * d**3 / 2, c11 + a2 * d * d)
+        q00, q01, q11 = _predicted(c00, c01, c11, d, a2)
         det = q00 * q11 - q01 * q01
         i00, i01, i11 = q11 / det, -q01 / det, q00 / det
         b00, b01 = c00 + d * c01, c01  # P_k Fᵀ = [[c00 + d c01, c01], [c01 + d c11, c11]]

@@ -14,6 +14,15 @@ import numpy as np
 PROMINENCE_FRAC = 0.3
 
 
+def _base(x: list[float], peak: int, step: int) -> float:
+    """The lowest sample from `peak` towards `step` before the signal rises above it."""
+    top, low, k = x[peak], x[peak], peak
+    while 0 <= k < len(x) and x[k] <= top:
+        low = min(low, x[k])
+        k += step
+    return low
+
+
 def prominent_peaks(x: np.ndarray, min_prominence: float) -> list[int]:
     """Interior maxima of `x` whose prominence is at least `min_prominence`, in order: what
     `scipy.signal.find_peaks(x, prominence=min_prominence)` returns (a flat top counts at its
@@ -27,17 +36,9 @@ def prominent_peaks(x: np.ndarray, min_prominence: float) -> list[int]:
             while j < n - 1 and x[j] == x[i]:
                 j += 1
             if x[j] < x[i]:
-                peak, top = (i + j - 1) // 2, x[i]
-                left = right = top
-                k = peak
-                while k >= 0 and x[k] <= top:
-                    left = min(left, x[k])
-                    k -= 1
-                k = peak
-                while k < n and x[k] <= top:
-                    right = min(right, x[k])
-                    k += 1
-                if top - max(left, right) >= min_prominence:
+                peak = (i + j - 1) // 2
+                bases = (_base(x, peak, -1), _base(x, peak, 1))
+                if x[peak] - max(bases) >= min_prominence:
                     out.append(peak)
             i = j
         else:

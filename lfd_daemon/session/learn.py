@@ -89,9 +89,10 @@ class TaskLearner:
         self._handle(self.segmenter.on_voice(ev))
 
     def _handle(self, outputs: list[Segment | Notice]) -> None:
-        if any(isinstance(o, Segment) for o in outputs):  # once for all (a release brings 3)
-            atomic_write_json(self.out / "segments.json", [segment_record(s) for s in (
-                *self.segments, *(o for o in outputs if isinstance(o, Segment)))])
+        new = [o for o in outputs if isinstance(o, Segment)]
+        if new:  # once for all (a release brings three)
+            atomic_write_json(self.out / "segments.json",
+                              [segment_record(s) for s in self.segments + new])
         for o in outputs:
             if isinstance(o, Notice):
                 self.notice(o)
