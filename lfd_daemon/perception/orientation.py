@@ -73,6 +73,21 @@ def is_right_hand(label: int) -> bool:
     return label == 0
 
 
+def _centred_templates() -> tuple[np.ndarray, np.ndarray]:
+    """Both templates centred on every subset of their points, weighted by it: (2, 32, 5, 3)
+    indexed by [right, subset bits], and their sums of squares (2, 32). A fit looks its
+    template up instead of centring it again every frame."""
+    subsets = (np.arange(32)[:, None] >> np.arange(5)) & 1  # (32, 5): bit i = point i
+    n = np.maximum(subsets.sum(axis=1), 1)[:, None]
+    out = np.stack([(T - (subsets @ T / n)[:, None]) * subsets[..., None]
+                    for T in (TEMPLATE_LEFT, TEMPLATE_RIGHT)])
+    return out, (out * out).sum(axis=(2, 3))
+
+
+_TEMPLATES, _TEMPLATES_SQ = _centred_templates()
+_BITS = 1 << np.arange(5)
+
+
 def hand_frames(xyz: np.ndarray, right: np.ndarray | bool) -> np.ndarray:
     """Hand frames (N, 4) wxyz in C from landmarks `xyz` (N, 21, 3) m, NaN where missing;
     NaN rows where the palm points do not fix a frame. `right` (N,) or one bool for all.
@@ -83,46 +98,40 @@ def hand_frames(xyz: np.ndarray, right: np.ndarray | bool) -> np.ndarray:
     span (a misread depth pulls the full fit aside: its residual shrinks, but stays many
     times the clean fit's); then that leave-one-out fit is used."""
     p = np.asarray(xyz, float)[:, PALM]  # (N, 5, 3)
-    n = len(p)
-    right = np.broadcast_to(np.asarray(right, bool), (n,))
-    T = np.where(right[:, None, None], TEMPLATE_RIGHT, TEMPLATE_LEFT)
     seen = np.isfinite(p).all(axis=2)
     p = np.where(seen[..., None], p, 0.0)
-    k = len(_VARIANTS)
-    w = (seen[:, None, :] & _VARIANTS[None]).reshape(-1, 5)
-    q, ok, worst, scale = _fit(np.repeat(T, k, 0), np.repeat(p, k, 0), w)
-    q, ok = q.reshape(n, k, 4), ok.reshape(n, k)
-    worst, scale = worst.reshape(n, k), scale.reshape(n, k)
+    w = seen[:, None, :] & _VARIANTS  # (N, variants, 5)
+    q, ok, worst, scale = _fit(np.asarray(right, int), p, w)
     # a leave-one-out fit counts only where it really left a seen point out
-    loo = ok[:, 1:] & seen[:, 1:]
-    loo_worst = np.where(loo, worst[:, 1:], np.inf)
+    loo_worst = np.where(ok[:, 1:] & seen[:, 1:], worst[:, 1:], np.inf)
     best = np.argmin(loo_worst, axis=1)
-    rows = np.arange(n)
+    rows = np.arange(len(p))
     best_worst = loo_worst[rows, best]
     outlier = ((worst[:, 0] > OUTLIER_RATIO * best_worst)
                & (worst[:, 0] > OUTLIER_FLOOR * scale[:, 0]))
     use_loo = np.isfinite(best_worst) & (outlier | ~ok[:, 0])
-    pick = np.where(use_loo, best + 1, 0)
-    good = np.where(use_loo, True, ok[:, 0])
-    return np.where(good[:, None], q[rows, pick], np.nan)
+    good = use_loo | ok[:, 0]
+    return np.where(good[:, None], q[rows, np.where(use_loo, best + 1, 0)], np.nan)
 
 
-def _fit(T: np.ndarray, p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Horn's fits of templates T (M, 5, 3) onto points p (M, 5, 3) with 0/1 weights w (M, 5):
-    rotations (M, 4) with w ≥ 0, whether each is usable, its worst residual (m), its scale
-    (m per span)."""
-    wf = w.astype(float)[..., None]
-    n = wf.sum(axis=1)[:, None]
-    a = (T - (wf * T).sum(axis=1)[:, None] / np.maximum(n, 1.0)) * wf
-    b = (p - (wf * p).sum(axis=1)[:, None] / np.maximum(n, 1.0)) * wf
-    S = a.transpose(0, 2, 1) @ b
-    lam, vec = np.linalg.eigh((S.reshape(-1, 9) @ _HORN_MAP).reshape(-1, 4, 4))
-    q = vec[:, :, -1]
-    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)
-    scale = np.sqrt((b * b).sum(axis=(1, 2)) / np.maximum((a * a).sum(axis=(1, 2)), 1e-12))
-    fit = scale[:, None, None] * (a @ to_matrix(q).transpose(0, 2, 1))
-    worst = np.sqrt(((b - fit) ** 2).sum(axis=2).max(axis=1))
-    ok = ((n[:, 0, 0] >= 3) & w[:, 0] & (lam[:, 3] - lam[:, 2] >= MIN_GAP * np.abs(lam[:, 3]))
+def _fit(right: np.ndarray, p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Horn's fits of the template (right: 1, left: 0; (N,) or one) onto points p (N, 5, 3),
+    one per 0/1 weighting w (N, V, 5): rotations (N, V, 4) with w ≥ 0, whether each is
+    usable, its worst residual (m), its scale (m per span)."""
+    subset = w @ _BITS
+    right = right.reshape(-1, 1) if right.ndim else right
+    a, aa = _TEMPLATES[right, subset], _TEMPLATES_SQ[right, subset]  # (N, V, 5, 3), (N, V)
+    wf = w.astype(float)
+    n = wf.sum(axis=2)
+    b = (p[:, None] - (wf @ p / np.maximum(n, 1.0)[..., None])[:, :, None]) * wf[..., None]
+    S = a.swapaxes(2, 3) @ b
+    lam, vec = np.linalg.eigh((S.reshape(*n.shape, 9) @ _HORN_MAP).reshape(*n.shape, 4, 4))
+    q = vec[..., -1]
+    q = q * np.where(q[..., :1] < 0.0, -1.0, 1.0)
+    scale = np.sqrt((b * b).sum(axis=(2, 3)) / np.maximum(aa, 1e-12))
+    fit = scale[..., None, None] * (a @ to_matrix(q).swapaxes(2, 3))
+    worst = np.sqrt(((b - fit) ** 2).sum(axis=3).max(axis=2))
+    ok = ((n >= 3) & w[..., 0] & (lam[..., 3] - lam[..., 2] >= MIN_GAP * np.abs(lam[..., 3]))
           & (worst <= MAX_RESIDUAL * scale))
     return q, ok, worst, scale
 

@@ -3,6 +3,7 @@ callback sheds it (dropped and counted) and the 1 kHz loop keeps real time in ev
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -51,6 +52,17 @@ FLOODER = textwrap.dedent("""
 """)
 
 
+def _lowest_cpu() -> None:
+    """Run the flooder at the lowest CPU priority. With autogroup scheduling (most desktop
+    kernels) a nice value only counts within its session's group; the sim has a session of
+    its own, so a merely niced flooder took half of a contended core from it (RTF 0.04-0.8 on
+    one core). Its own session, at the group's lowest weight, takes only idle time."""
+    os.nice(19)
+    # no autogroup: the nice value is enough
+    with contextlib.suppress(OSError), open("/proc/self/autogroup", "w") as f:
+        f.write("19")
+
+
 @pytest.mark.timeout(60)
 def test_an_unthrottled_flood_is_shed_and_the_loop_keeps_real_time(figures) -> None:
     """Health windows (1 s each) before the flood are the baseline of this machine; the ones
@@ -66,11 +78,10 @@ def test_an_unthrottled_flood_is_shed_and_the_loop_keeps_real_time(figures) -> N
         session.declare_subscriber(keys.health("sim"), lambda s: health.append(
             (time.monotonic(), json.loads(s.payload.to_bytes()))))
         start, _ = link.wait_for(lambda s: True, timeout_s=2.0)
-        # niced: a flood comes over the network, not from a process competing for the sim's
-        # cores (on a two-core machine it would otherwise take one of them)
+        # a flood comes over the network, not from a process competing for the sim's cores
         flooder = subprocess.Popen(
             [sys.executable, "-c", FLOODER, ep, str(BASELINE_S), str(FLOOD_S)],
-            stdout=subprocess.PIPE, text=True, preexec_fn=lambda: os.nice(19))
+            stdout=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=_lowest_cpu)
         assert flooder.stdout.readline().strip() == "start"
         t_flood = time.monotonic()
         # the legitimate stream all along: 30 Hz targets holding the start pose
