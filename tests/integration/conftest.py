@@ -9,6 +9,9 @@ import pytest
 
 from lfd_daemon.cli import main
 
+# the run helpers' asserts (run files checked) report their values as a test's own do
+pytest.register_assert_rewrite(f"{__package__}.daemon_run")
+
 SYNTHETIC = {  # name: photo, seed, cycles
     "one": ("11k_f_dorsal_open.jpg", 3, 1),
     "two": ("11k_m_palmar_open.jpg", 4, 2),

@@ -20,7 +20,8 @@ from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import wait_alive
 from lfd_daemon.transport.session import open_session, session_config
-from tests.integration.test_run import Daemon, _config
+
+from .daemon_run import Daemon, write_config
 
 IN_FLIGHT = 64
 CHUNK = "abcdefghijklmnopqrstuvwxyz0123456789_-.~+!"  # no / * $ ? # in a key chunk
@@ -67,7 +68,7 @@ def _fuzz(tmp_path, n: int, figures) -> None:
     rng = np.random.default_rng(31)
     _frames(tmp_path / "frames", seconds=30 + n / 250)
     ep = free_tcp_endpoint()
-    cfg = _config(tmp_path, ep)
+    cfg = write_config(tmp_path, ep)
     keys = Keys()
     with open_session(session_config(load_config(cfg).zenoh, "sim", listen=[ep])) as z:
         health: list[dict] = []

@@ -78,7 +78,9 @@ def test_run_applies_retention_at_start(tmp_path):
     import cv2
     import numpy as np
 
-    from tests.integration.test_run import Daemon, free_tcp_endpoint
+    from lfd_daemon.robot.process import free_tcp_endpoint
+
+    from .daemon_run import Daemon
 
     runs = tmp_path / "runs"
     old = ["20261201T000000Z-aaaaaa", "20261202T000000Z-bbbbbb", "20261203T000000Z-cccccc"]
@@ -104,7 +106,7 @@ def test_run_applies_retention_at_start(tmp_path):
 def test_run_stops_cleanly_below_min_free(tiny_disk, tmp_path):
     """256 kB ballast removed for 1.2 MB free; min_free_mb = 0.6: `run` stops before the disk
     is full, with every file written and exit 0."""
-    from tests.integration.test_run import _check_files
+    from .daemon_run import check_files
 
     (tiny_disk / "ballast").write_bytes(bytes(2048 * 1024 - 1200 * 1024))
     cfg = tmp_path / "cfg.toml"
@@ -116,7 +118,7 @@ def test_run_stops_cleanly_below_min_free(tiny_disk, tmp_path):
     assert r.returncode == 0, r.stderr
     assert "below paths.min_free_mb = 0.6: stopping" in r.stderr
     (session,) = (tiny_disk / "runs").iterdir()
-    traj, summary = _check_files(session)
+    traj, summary = check_files(session)
     assert summary["ended_by"] == "low disk space"
     assert 0 < traj.shape[0] < 97
 

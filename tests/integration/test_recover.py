@@ -11,11 +11,12 @@ import numpy as np
 from lfd_daemon.cli import main
 from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.session.runfiles import LANDMARK_SPOOL, read_trajectory
-from tests.integration.test_run import DEMO, Daemon, _config
+
+from .daemon_run import DEMO, Daemon, write_config
 
 
 def test_recover_after_kill_9(tmp_path, capsys, figures):
-    d = Daemon(tmp_path, _config(tmp_path, free_tcp_endpoint()), "--source", str(DEMO),
+    d = Daemon(tmp_path, write_config(tmp_path, free_tcp_endpoint()), "--source", str(DEMO),
                "--mode", "learn")
     out = d.session()
     time.sleep(3.5)  # after "grasp" (2.5 s): reach and its skill are streamed

@@ -4,127 +4,27 @@ real MediaPipe, pocketsphinx on the recording's audio, Zenoh between real proces
 from __future__ import annotations
 
 import json
-import os
 import queue
 import signal
 import socket
-import subprocess
-import sys
-import threading
 import time
-import typing
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from lfd_daemon.cli import main
-from lfd_daemon.config import REPO_ROOT, load_config
-from lfd_daemon.messages import RobotState
-from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
-from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
-from lfd_daemon.transport.codec import decode_state
+from lfd_daemon.config import load_config
+from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import wait_alive
 from lfd_daemon.transport.session import open_session, session_config
 
-DEMO = REPO_ROOT / "recordings" / "synth_demo"
-SESSION_PREFIX = "lfd-daemon run: session "
-# the demo's hand path lands inside the sim's workspace box with the camera shifted so
-T_TELEOP = [[0.0, 0.0, 1.0, -0.15], [-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.3],
-            [0.0, 0.0, 0.0, 1.0]]
-
-
-def _config(tmp: Path, endpoint: str, calibration: list | None = None) -> Path:
-    text = f'[zenoh]\nlisten = "{endpoint}"\nconnect = ["{endpoint}"]\n'
-    if calibration is not None:
-        text += f"[calibration]\nT_base_camera = {json.dumps(calibration)}\n"
-    path = tmp / "cfg.toml"
-    path.write_text(text)
-    return path
-
-
-class Daemon:
-    """`lfd-daemon run` in a child process; its session directory from the startup line.
-
-    Both pipes are drained by threads from the start: a child blocked on a full stderr pipe
-    (MediaPipe and zenoh log there) would look like a hang."""
-
-    def __init__(self, tmp: Path, cfg: Path, *args: str) -> None:
-        env = dict(os.environ, LFD_RUNS_DIR=str(tmp / "runs"))
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg), *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.stdout: list[str] = []
-        self.stderr: list[str] = []
-        self._pumps = [threading.Thread(target=self._pump, args=(self.proc.stdout, True),
-                                        daemon=True),
-                       threading.Thread(target=self._pump, args=(self.proc.stderr, False),
-                                        daemon=True)]
-        for t in self._pumps:
-            t.start()
-
-    def _pump(self, stream: typing.TextIO, is_stdout: bool) -> None:
-        for line in stream:
-            if is_stdout:
-                self.stdout.append(line)
-                self.lines.put(line)
-            else:
-                self.stderr.append(line)
-
-    def session(self, timeout_s: float = 60.0) -> Path:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.2)
-            except queue.Empty:
-                if self.proc.poll() is not None:
-                    self._pumps[1].join(2.0)
-                    raise AssertionError("".join(self.stderr)) from None
-                continue
-            if line.startswith(SESSION_PREFIX):
-                return Path(line[len(SESSION_PREFIX):].strip())
-        self.proc.kill()
-        self._pumps[1].join(2.0)
-        raise AssertionError("no session line; stderr:\n" + "".join(self.stderr[-30:]))
-
-    def wait(self, timeout_s: float = 60.0) -> tuple[int, str]:
-        try:
-            rc = self.proc.wait(timeout_s)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-        for t in self._pumps:
-            t.join(5.0)
-        return rc, "".join(self.stderr)
-
-
-def _entities(rrd: Path) -> set[str]:
-    import rerun as rr
-
-    schema = rr.dataframe.load_recording(str(rrd)).schema()
-    return {str(c.entity_path) for c in schema.component_columns()}
-
-
-def _check_files(out: Path) -> tuple[np.ndarray, dict]:
-    """Every run file is there and parses; trajectory rows match the landmarks."""
-    assert (out / "trajectory.csv").read_text().splitlines()[0] == TRAJECTORY_HEADER
-    traj = read_trajectory(out / "trajectory.csv")
-    lm = np.load(out / "landmarks.npz")
-    assert lm["xyz"].shape == (traj.shape[0], 21, 3)
-    np.testing.assert_array_equal(lm["t"], traj[:, 0])
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] == traj.shape[0]
-    for line in (out / "voice.jsonl").read_text().splitlines():
-        assert set(json.loads(line)) == {"word", "t_start", "t_end", "t", "conf", "engine"}
-    assert (out / "run.rrd").stat().st_size > 10_000
-    return traj, summary
+from .daemon_run import DEMO, T_TELEOP, Daemon, check_files, entities, teleop, write_config
 
 
 def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
     ep = free_tcp_endpoint()
-    cfg = _config(tmp_path, ep)
+    cfg = write_config(tmp_path, ep)
     keys = Keys()
     events: queue.Queue[tuple[str, dict]] = queue.Queue()
     with open_session(session_config(load_config(cfg).zenoh, "sim", listen=[ep])) as z:
@@ -158,7 +58,7 @@ def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
     while not events.empty():
         got.append(events.get())
     assert rc == 0, err
-    traj, summary = _check_files(out)
+    traj, summary = check_files(out)
     assert summary["ended_by"] == "end of source"
     labels = [s["label"] for s in json.loads((out / "segments.json").read_text())]
     assert labels == ["reach", "grasp", "move", "position", "release"]
@@ -168,7 +68,7 @@ def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
         assert served[name]["weights"] == skills[name]["weights"]  # the file's JSON, served
     assert {"/world/camera/image/color", "/world/camera/hand/tip/filtered", "/voice/words",
             "/segments/release", "/world/skills/move/rollouts", "/health/frames_dropped"
-            } <= _entities(out / "run.rrd")
+            } <= entities(out / "run.rrd")
     words = [r["word"] for k, r in got if k == "voice"]
     assert words == ["grasp", "release"]
     acks = [ln for ln in err.splitlines() if ln.startswith("lfd-daemon: ") and "(voice)" in ln]
@@ -185,7 +85,7 @@ def test_learn_streams_a_session_and_serves_skills(tmp_path, figures):
 
 
 def test_sigterm_mid_run_leaves_flushed_files(tmp_path, figures):
-    cfg = _config(tmp_path, free_tcp_endpoint())
+    cfg = write_config(tmp_path, free_tcp_endpoint())
     port = int(free_tcp_endpoint().rsplit(":", 1)[1])
     d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", "learn",
                "--rerun", f"serve:{port}")
@@ -204,31 +104,17 @@ def test_sigterm_mid_run_leaves_flushed_files(tmp_path, figures):
     assert "without authentication" not in err  # serve is on loopback: no warning
     with pytest.raises(ConnectionRefusedError):  # and its server went with the daemon
         socket.create_connection(("127.0.0.1", port), timeout=2.0).close()
-    traj, summary = _check_files(out)
+    traj, summary = check_files(out)
     assert summary["ended_by"] == "signal"
-    assert "/world/camera/image/color" in _entities(out / "run.rrd")  # a complete recording
+    assert "/world/camera/image/color" in entities(out / "run.rrd")  # a complete recording
     assert rows_before <= traj.shape[0] < 97
     segs = json.loads((out / "segments.json").read_text())
     assert [s["label"] for s in segs][:2] == ["reach", "grasp"]
 
 
 def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
-    ep = free_tcp_endpoint()
-    cfg_path = _config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
-    keys = Keys()
-    states: list[RobotState] = []
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z:
-        sub = z.declare_subscriber(keys.state,
-                                   lambda s: states.append(decode_state(s.payload.to_bytes())))
-        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
-        out = d.session()
-        rc, err = d.wait()
-        time.sleep(0.3)
-        sub.undeclare()
-    assert rc == 0, err
-    traj, summary = _check_files(out)
+    r = teleop(tmp_path, DEMO)
+    cfg, traj, summary, states, out = r.cfg, r.traj, r.summary, r.states, r.out
     # latency from the messages' stamps: target − capture, echoing state − target / capture
     lat = summary["latency"]
     for stage in ("capture_to_target", "target_to_arm", "capture_to_arm"):
@@ -257,7 +143,7 @@ def test_teleop_drives_the_sim_along_the_hand(tmp_path, figures):
     figures.record("run_teleop_targets", tele["targets_sent"], "targets")
     assert np.median(err_m) < 0.02
     assert np.percentile(err_m, 95) < 0.06
-    assert {"/world/robot/target", "/world/robot/ee"} <= _entities(out / "run.rrd")
+    assert {"/world/robot/target", "/world/robot/ee"} <= entities(out / "run.rrd")
     # the gripper closes after "grasp" (2.5 s) and opens again after "release" (5.3 s)
     width = np.array([s.gripper_width for s in states])
     open_m = cfg.robot.gripper_max_width_m

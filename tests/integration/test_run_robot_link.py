@@ -17,7 +17,8 @@ from lfd_daemon.config import load_config
 from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.session import open_session, session_config
-from tests.integration.test_run import Daemon
+
+from .daemon_run import Daemon
 
 BACK = re.compile(r"robot link back: ([0-9.]+) s without states")
 

@@ -9,22 +9,14 @@ was given); the gripper's from the sim's robot states (the TCP's measured orient
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
 from lfd_daemon import quaternion as qt
 from lfd_daemon.cli import main
-from lfd_daemon.config import load_config
-from lfd_daemon.messages import RobotState
-from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.session.runfiles import TRAJECTORY_HEADER
-from lfd_daemon.transport.codec import decode_state
-from lfd_daemon.transport.keys import Keys
-from lfd_daemon.transport.session import open_session, session_config
 
-from .test_run import T_TELEOP, Daemon, _check_files, _config
+from .daemon_run import T_TELEOP, teleop
 
 Z = np.array([0.0, 0.0, 1.0])
 COLS = TRAJECTORY_HEADER.split(",")
@@ -40,24 +32,8 @@ def turning(shared, tmp_path_factory):
 
 
 def _teleop(tmp_path, rec, mode: str, max_tilt_deg: float = 30.0):
-    ep = free_tcp_endpoint()
-    cfg_path = _config(tmp_path, ep, T_TELEOP)
-    cfg_path.write_text(cfg_path.read_text() + f'[teleop]\norientation = "{mode}"\n'
-                        f"max_tilt_deg = {max_tilt_deg}\n")
-    cfg = load_config(cfg_path)
-    states: list[RobotState] = []
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z:
-        sub = z.declare_subscriber(Keys().state,
-                                   lambda s: states.append(decode_state(s.payload.to_bytes())))
-        d = Daemon(tmp_path, cfg_path, "--source", str(rec), "--mode", "teleop")
-        out = d.session()
-        rc, err = d.wait()
-        time.sleep(0.3)
-        sub.undeclare()
-    assert rc == 0, err
-    traj, summary = _check_files(out)
-    return cfg, traj, summary["teleop"], states
+    r = teleop(tmp_path, rec, f'[teleop]\norientation = "{mode}"\nmax_tilt_deg = {max_tilt_deg}\n')
+    return r.cfg, r.traj, r.summary["teleop"], r.states
 
 
 def _yaw(q: np.ndarray, ref: np.ndarray) -> np.ndarray:

@@ -28,8 +28,8 @@ from lfd_daemon.transport.codec import decode_state, decode_target
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.session import open_session, session_config
 
+from .daemon_run import T_TELEOP, Daemon, check_files, write_config
 from .rrd_read import values
-from .test_run import T_TELEOP, Daemon, _check_files, _config
 
 PHOTO = "11k_m_palmar_open.jpg"  # not one the warp was shaped on
 SEED = 41
@@ -59,8 +59,7 @@ def test_pinch_width_follows_the_truth_aperture(pinching, tmp_path, figures):
     grasp = [s["t"] for s in truth.segments if s["label"] == "grasp"]
     assert grasp and truth.openness[np.searchsorted(truth.t, grasp[0])] < 0.05  # closed by then
     ep = free_tcp_endpoint()
-    cfg_path = _config(tmp_path, ep, T_TELEOP)
-    cfg_path.write_text(cfg_path.read_text() + '[teleop]\ngripper = "pinch"\n')
+    cfg_path = write_config(tmp_path, ep, T_TELEOP, '[teleop]\ngripper = "pinch"\n')
     cfg = load_config(cfg_path)
     states: list[RobotState] = []
     raw_targets: list[bytes] = []
@@ -80,7 +79,7 @@ def test_pinch_width_follows_the_truth_aperture(pinching, tmp_path, figures):
             s.undeclare()
     assert rc == 0, err
     targets = [decode_target(b) for b in raw_targets]
-    traj, summary = _check_files(out)
+    traj, summary = check_files(out)
     tele = summary["teleop"]
     assert tele["robot_rejected"] == 0
     rows = np.flatnonzero(traj[:, 7] == 1)  # target k is the k-th row with a point

@@ -280,10 +280,10 @@ def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, fig
     from lfd_daemon.robot.process import SimProcess
     from lfd_daemon.session.runfiles import read_trajectory
 
-    from .test_run import DEMO, T_TELEOP, Daemon, _config
+    from .daemon_run import DEMO, T_TELEOP, Daemon, write_config
 
     ep = free_tcp_endpoint()
-    cfg = _config(tmp_path, ep, T_TELEOP)
+    cfg = write_config(tmp_path, ep, T_TELEOP)
     with SimProcess(listen=ep, config=cfg):
         d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", "both")
         out = d.session()
@@ -359,10 +359,10 @@ def test_a_live_teleop_or_learn_session_file_has_its_kinds_layout(mode, tmp_path
     from lfd_daemon.robot.process import SimProcess
     from lfd_daemon.session.runfiles import read_trajectory
 
-    from .test_run import DEMO, T_TELEOP, Daemon, _config
+    from .daemon_run import DEMO, T_TELEOP, Daemon, write_config
 
     ep = free_tcp_endpoint()
-    cfg = _config(tmp_path, ep, T_TELEOP)
+    cfg = write_config(tmp_path, ep, T_TELEOP)
     robot = mode == "teleop"
     with SimProcess(listen=ep, config=cfg) if robot else contextlib.nullcontext():
         d = Daemon(tmp_path, cfg, "--source", str(DEMO), "--mode", mode)
