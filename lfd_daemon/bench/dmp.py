@@ -6,11 +6,9 @@ a test dependency, so its figures are left out when it is not installed."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 
+from lfd_daemon.bench.common import times_ms
 from lfd_daemon.bench.figures import Figure
 from lfd_daemon.messages import Segment
 from lfd_daemon.skills._learn import DmpParams
@@ -20,17 +18,6 @@ from lfd_daemon.skills.skill import Skill
 RUNS = 100
 WARMUP = 5
 TAU_S = 1.5
-
-
-def _times_ms(fn: Callable[[], object], runs: int) -> list[float]:
-    for _ in range(WARMUP):
-        fn()
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(1e3 * (time.perf_counter() - t0))
-    return times
 
 
 def _segment(n: int, tau: float) -> Segment:
@@ -58,10 +45,10 @@ def run_benchmarks(runs: int = RUNS) -> list[Figure]:
     assert seg.t_s is not None and seg.pos is not None
     start, goal = seg.pos[0], seg.pos[-1] + 0.05
     times = {
-        "fit_300x50": _times_ms(fit, runs),
-        "rollout_move_1p5s_1khz": _times_ms(
+        "fit_300x50": times_ms(fit, runs, WARMUP),
+        "rollout_move_1p5s_1khz": times_ms(
             lambda: skill.rollout(start, goal, TAU_S, np.zeros(3), np.array([0.2, 0.0, 0.0])),
-            runs),
+            runs, WARMUP),
     }
     try:
         from movement_primitives.dmp import DMPWithFinalVelocity
@@ -70,8 +57,8 @@ def run_benchmarks(runs: int = RUNS) -> list[Figure]:
     else:
         mp = DMPWithFinalVelocity(n_dims=3, execution_time=TAU_S, dt=0.001, n_weights_per_dim=50)
         t_s, pos = seg.t_s, seg.pos
-        mp_times = {"fit_300x50": _times_ms(lambda: mp.imitate(t_s, pos), runs),
-                    "rollout_move_1p5s_1khz": _times_ms(mp.open_loop, runs)}
+        mp_times = {"fit_300x50": times_ms(lambda: mp.imitate(t_s, pos), runs, WARMUP),
+                    "rollout_move_1p5s_1khz": times_ms(mp.open_loop, runs, WARMUP)}
     out: list[Figure] = []
     for name, ms in times.items():
         for suffix, unit, scale in (("ms", "ms", 1.0), ("ms_per_s", "ms/s", 1.0 / TAU_S)):

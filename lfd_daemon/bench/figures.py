@@ -52,6 +52,12 @@ class Figure:
                 "reference_median": self.reference_median, "ratio": self.ratio}
 
 
+def with_p99(name: str, ms: Sequence[float], reference: Figure | None = None) -> list[Figure]:
+    """`name_ms` (median and range) and `name_p99_ms`."""
+    return [Figure.of(f"{name}_ms", "ms", ms, reference),
+            Figure.of(f"{name}_p99_ms", "ms", [float(np.percentile(ms, 99))] if ms else [])]
+
+
 def unit_of(name: str) -> str:
     """The unit a figure's name ends in (`_ms`, `_ms_per_s`, `_us`, `_s`, `_pct`, ...)."""
     for suffix, unit in (("_ms_per_s", "ms/s"), ("_per_s", "1/s"), ("_ms", "ms"), ("_us", "µs"),

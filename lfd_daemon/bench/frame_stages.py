@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import glob
-import os
-import time
-from collections.abc import Callable
-from pathlib import Path
 
 import cv2
 import numpy as np
 
+from lfd_daemon.bench.common import cycle, shared_data, timed_ms
 from lfd_daemon.bench.figures import Figure
 from lfd_daemon.config import load_config
 from lfd_daemon.messages import Intrinsics
@@ -18,23 +15,9 @@ from lfd_daemon.messages import Intrinsics
 K = Intrinsics(554.25, 554.25, 320.5, 240.5, 640, 480)
 
 
-def timed_ms(name: str, fn: Callable[[], object], n: int, warmup: int = 3) -> Figure:
-    """`fn` called `n` times after `warmup` calls: its wall time per call (ms)."""
-    for _ in range(warmup):
-        fn()
-    ts = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        fn()
-        ts.append((time.perf_counter() - t0) * 1e3)
-    return Figure.of(name, "ms", ts)
-
-
 def _frames() -> list[tuple[np.ndarray, np.ndarray]]:
-    root = Path(os.environ.get("LFD_SHARED_DATA",
-                               Path(__file__).resolve().parents[2].parent / "shared" / "data"))
     out = []
-    for f in sorted(glob.glob(str(root / "rgbd" / "hrt1_task_1" / "rgb" / "*.jpg")))[:30]:
+    for f in sorted(glob.glob(str(shared_data() / "rgbd" / "hrt1_task_1" / "rgb" / "*.jpg")))[:30]:
         bgr = cv2.imread(f)
         d = cv2.imread(f.replace("/rgb/", "/depth/").replace(".jpg", ".png"), cv2.IMREAD_UNCHANGED)
         out.append((bgr, d.astype(np.float32) / 1000.0))
@@ -56,8 +39,7 @@ def run_benchmarks() -> list[Figure]:
     det = HandDetector(cfg.tracking)
     rgbs = [f[0][..., ::-1] for f in frames]
     hands = [det.detect(r) for r in rgbs]
-    i = iter(range(10**9))
-    res = [timed_ms("mediapipe_ms", lambda: det.detect(rgbs[next(i) % len(rgbs)]), 30)]
+    res = [timed_ms("mediapipe_ms", cycle(det.detect, rgbs), 30)]
     det.close()
     seen = [(h[0], d) for h, (_, d) in zip(hands, frames, strict=True) if h]
     h, depth = seen[0]

@@ -17,12 +17,10 @@ import dataclasses
 import tempfile
 from pathlib import Path
 
-import numpy as np
+from lfd_daemon.bench.common import DEMO, loopback_config
+from lfd_daemon.bench.figures import Figure, with_p99
+from lfd_daemon.config import load_config
 
-from lfd_daemon.bench.figures import Figure
-from lfd_daemon.config import REPO_ROOT, load_config
-
-DEMO = REPO_ROOT / "recordings" / "synth_demo"
 RUNS = 3
 STAGES = ("capture_to_target", "target_to_arm", "capture_to_arm", "frame_age")
 
@@ -32,12 +30,9 @@ def _session(endpoint: str, tmp: Path) -> tuple[dict[str, list[float]], int, int
     from lfd_daemon.daemon.live import LiveRun, RunOptions
     from lfd_daemon.transport.keys import Keys
 
-    tmp.mkdir()
-    cfg_path = tmp / "bench.toml"
-    cfg_path.write_text(f'[zenoh]\nlisten = "{endpoint}"\nconnect = ["{endpoint}"]\n')
-    cfg = load_config(cfg_path)  # sessions in `tmp` even when $LFD_RUNS_DIR names another
-    cfg = dataclasses.replace(cfg, paths=dataclasses.replace(cfg.paths,
-                                                             runs_dir=str(tmp / "runs")))
+    cfg = load_config(loopback_config(tmp, endpoint))
+    cfg = dataclasses.replace(  # sessions in `tmp` even when $LFD_RUNS_DIR names another
+        cfg, paths=dataclasses.replace(cfg.paths, runs_dir=str(tmp / "runs")))
     lr = LiveRun(cfg, RunOptions(str(DEMO), mode="both"), Keys(cfg.zenoh.prefix,
                                                                  cfg.zenoh.robot))
     summary = asyncio.run(lr.main(None))
@@ -63,9 +58,5 @@ def run_benchmarks(runs: int = RUNS) -> list[Figure]:
     hands = Figure.of("mediapipe_ms", "ms", pooled["hands"])
     out = []
     for stage in STAGES:
-        v = pooled[stage]
-        out.append(Figure.of(f"{stage}_ms", "ms", v, hands if stage == "capture_to_target"
-                             else None))
-        out.append(Figure.of(f"{stage}_p99_ms", "ms", [float(np.percentile(v, 99))] if v
-                             else []))
+        out += with_p99(stage, pooled[stage], hands if stage == "capture_to_target" else None)
     return [*out, hands, Figure.of("live_drops_pct", "%", [100 * drops / (frames + drops)])]

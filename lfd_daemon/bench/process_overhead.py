@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from lfd_daemon.bench.common import DEMO
 from lfd_daemon.bench.figures import Figure
-from lfd_daemon.config import REPO_ROOT, Config, load_config
+from lfd_daemon.config import Config, load_config
 
-DEMO = REPO_ROOT / "recordings" / "synth_demo"
 RUNS = 3
 
 

@@ -17,10 +17,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from lfd_daemon.bench.common import DEMO, loopback_config
 from lfd_daemon.bench.figures import Figure
-from lfd_daemon.config import REPO_ROOT
 
-DEMO = REPO_ROOT / "recordings" / "synth_demo"
 RUNS = 3
 TIMEOUT_S = 60.0
 
@@ -35,9 +34,7 @@ def _first_row(runs_dir: Path) -> bool:
 
 def startup_s(endpoint: str, tmp: Path) -> float:
     """One spawn: seconds to the first processed frame."""
-    tmp.mkdir()
-    cfg = tmp / "bench.toml"
-    cfg.write_text(f'[zenoh]\nlisten = "{endpoint}"\nconnect = ["{endpoint}"]\n')
+    cfg = loopback_config(tmp, endpoint)
     env = dict(os.environ, LFD_RUNS_DIR=str(tmp / "runs"))
     t0 = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg),

@@ -2,15 +2,12 @@
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable
-from pathlib import Path
-
 import cv2
 import numpy as np
 
+from lfd_daemon.bench.common import cycle, shared_data, timed_ms
 from lfd_daemon.bench.figures import Figure
-from lfd_daemon.bench.frame_stages import K, timed_ms
+from lfd_daemon.bench.frame_stages import K
 from lfd_daemon.config import TrackingConfig
 
 CLIP = "slp_pose_test_video.mp4"  # a person waving: both trackers find something
@@ -18,9 +15,7 @@ N_FRAMES = 30
 
 
 def _frames() -> list[np.ndarray]:
-    root = Path(os.environ.get("LFD_SHARED_DATA",
-                               Path(__file__).resolve().parents[2].parent / "shared" / "data"))
-    cap = cv2.VideoCapture(str(root / "videos" / CLIP))
+    cap = cv2.VideoCapture(str(shared_data() / "videos" / CLIP))
     out = []
     while len(out) < N_FRAMES:
         ok, bgr = cap.read()
@@ -29,12 +24,6 @@ def _frames() -> list[np.ndarray]:
         out.append(np.ascontiguousarray(bgr[..., ::-1]))
     cap.release()
     return out
-
-
-def _cycle(fn: Callable[[np.ndarray], object], rgbs: list[np.ndarray]) -> Callable[[], object]:
-    """`fn` on the next frame in order at each call, round and round."""
-    it = iter(range(10**9))
-    return lambda: fn(rgbs[next(it) % len(rgbs)])
 
 
 def run_benchmarks() -> list[Figure]:
@@ -47,9 +36,9 @@ def run_benchmarks() -> list[Figure]:
         return []
     h, w = rgbs[0].shape[:2]
     with open_detector(TrackingConfig(model="hands", point="index_tip")) as det:
-        hands = timed_ms(f"hands_{w}x{h}_ms", _cycle(det.detect, rgbs), 2 * len(rgbs))
+        hands = timed_ms(f"hands_{w}x{h}_ms", cycle(det.detect, rgbs), 2 * len(rgbs))
     with open_detector(TrackingConfig(model="pose", point="palm")) as det:
-        pose = timed_ms(f"pose_{w}x{h}_ms", _cycle(det.detect, rgbs), 2 * len(rgbs))
+        pose = timed_ms(f"pose_{w}x{h}_ms", cycle(det.detect, rgbs), 2 * len(rgbs))
     with PoseDetector(TrackingConfig(model="pose", point="palm")) as pd:
         body = next(b for b in map(pd.detect_body, rgbs) if b is not None)
     return [hands, pose.beside(hands),

@@ -20,7 +20,7 @@ import time
 import numpy as np
 import zenoh
 
-from lfd_daemon.bench.figures import Figure
+from lfd_daemon.bench.figures import Figure, with_p99
 from lfd_daemon.config import ZenohConfig
 from lfd_daemon.messages import Target, TargetKind
 from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
@@ -34,12 +34,6 @@ READY = "lfd-daemon bench echo: ready"
 N_PING = 2000
 N_TARGETS = 300
 _STAMP = struct.Struct("<d")  # the echo appends its receive time
-
-
-def _with_p99(name: str, ms: list[float], reference: Figure | None = None) -> list[Figure]:
-    """`name_ms` (median and range) and `name_p99_ms`."""
-    return [Figure.of(f"{name}_ms", "ms", ms, reference),
-            Figure.of(f"{name}_p99_ms", "ms", [float(np.percentile(ms, 99))] if ms else [])]
 
 
 def _target(seq: int) -> Target:
@@ -81,7 +75,7 @@ def _zenoh_ping(session: zenoh.Session) -> list[Figure]:
         one_way.append((t_recv - t0) * 1e3)
     sub.undeclare()
     pub.undeclare()
-    return [*_with_p99("zenoh_rtt", rtt), *_with_p99("zenoh_one_way", one_way),
+    return [*with_p99("zenoh_rtt", rtt), *with_p99("zenoh_one_way", one_way),
             Figure.of("zenoh_lost", "", [float(N_PING - len(rtt))])]
 
 
@@ -100,7 +94,7 @@ def _target_to_state(endpoint: str, rtt: Figure | None) -> list[Figure]:
             _, t1 = link.wait_for(lambda s, i=i: s.last_seq >= i, timeout_s=1.0)
             lat.append((t1 - t0) * 1e3)
             time.sleep(max(0.0, t0 + 0.01 - time.monotonic()))  # 100 Hz
-    return _with_p99("target_to_state", lat, rtt)
+    return with_p99("target_to_state", lat, rtt)
 
 
 def run_benchmarks() -> list[Figure]:
