@@ -122,8 +122,12 @@ class StatusLog:
         self._lock = threading.Lock()
         self._key: SessionStatus | None = None
         self._text = ""
+        # `_t_logged`: the run time the last document was set at, the rate limit counts from
+        # it; `_t_newest`: the latest run time one was placed at. They differ after a late
+        # document (a keyword found at a segment's start): the next rates are due a period
+        # after its own time, not after where it was placed
         self._t_logged = -float("inf")
-        self._t_newest = -float("inf")  # the latest run time a document was logged at
+        self._t_newest = -float("inf")
         self.logged = 0
 
     def set(self, t: float, **changes: object) -> bool:
