@@ -43,6 +43,7 @@ import numpy as np
 
 from lfd_daemon.config import RobotConfig
 from lfd_daemon.robot.model import PandaIndex
+from lfd_daemon.robot.safety import clip
 
 
 class ImpedanceController:
@@ -179,7 +180,7 @@ class ImpedanceController:
         tau += self.n_home
         tau -= self.N_kd @ self.qdq
         lim = self.tmp7  # within the margin of a limit: a damped spring pushing back
-        np.clip(self.q, self.q_lo, self.q_hi, out=lim)
+        clip(self.q, self.q_lo, self.q_hi, lim)
         lim -= self.q
         inside = lim != 0.0
         lim *= self.k_lim
@@ -187,13 +188,13 @@ class ImpedanceController:
             lim[inside] -= self.d_lim * self.dq[inside]
         tau += lim
         tau -= self.tau_d
-        np.clip(tau, -self.dtau_max, self.dtau_max, out=tau)
+        clip(tau, -self.dtau_max, self.dtau_max, tau)
         tau += self.tau_d
         comp = self.comp
         np.multiply(self.damping, self.dq, out=comp)
         comp += self.bias
         tau += comp
-        np.clip(tau, -self.tau_max, self.tau_max, out=self.tau)
+        clip(tau, -self.tau_max, self.tau_max, self.tau)
         np.subtract(self.tau, comp, out=self.tau_d)
         return self.tau
 

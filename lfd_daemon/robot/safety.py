@@ -113,13 +113,20 @@ class TargetGate:
         return Verdict.ACCEPTED
 
 
+def clip(x: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, out: np.ndarray
+         ) -> None:
+    """`np.clip(x, lo, hi, out=out)` as its two ufuncs: np.clip's Python wrapper cost ~4 µs
+    a call, and the 1 kHz step makes several."""
+    np.minimum(np.maximum(x, lo, out=out), hi, out=out)
+
+
 def clamp_to_box(
     p: np.ndarray, v: np.ndarray, lo: np.ndarray, hi: np.ndarray, a: np.ndarray | None = None
 ) -> None:
     """Clamp p into [lo, hi] in place; on a clamped axis zero v (and a)."""
     out = (p < lo) | (p > hi)
     if out.any():
-        np.clip(p, lo, hi, out=p)
+        clip(p, lo, hi, p)
         v[out] = 0.0
         if a is not None:
             a[out] = 0.0
@@ -240,7 +247,7 @@ class ReferenceShaper:
         capped = (a_cmd > a_hi) | (a_cmd < a_lo)
         if not capped.any():
             return
-        np.clip(a_cmd, a_lo, a_hi, out=a_cmd)
+        clip(a_cmd, a_lo, a_hi, a_cmd)
         # braking comes first; the other axes share what is left of the acceleration limit
         n2 = float(a_cmd[capped] @ a_cmd[capped])
         if n2 >= self.a_max**2:
