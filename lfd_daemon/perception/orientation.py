@@ -39,10 +39,9 @@ OUTLIER_RATIO = 3.0  # the full fit's worst residual over the best leave-one-out
 OUTLIER_FLOOR = 0.08  # ... and over this share of the span: one palm point is misread
 MAX_RESIDUAL = 0.3  # a fit with a point this share of the span off is no frame
 MIN_GAP = 0.05  # Horn's top two eigenvalues this close (relatively): the points lie on a line
-# The fits solved per frame: all palm points, then each finger MCP left out in turn (never
-# the wrist: without it the knuckles lie on a shallow arc, nearly a line).
-_VARIANTS = np.array([[1, 1, 1, 1, 1], [1, 0, 1, 1, 1], [1, 1, 0, 1, 1], [1, 1, 1, 0, 1],
-                      [1, 1, 1, 1, 0]], bool)
+# The leave-one-out fits: each finger MCP left out in turn (never the wrist: without it the
+# knuckles lie on a shallow arc, nearly a line).
+_VARIANTS = np.array([[1, 0, 1, 1, 1], [1, 1, 0, 1, 1], [1, 1, 1, 0, 1], [1, 1, 1, 1, 0]], bool)
 
 
 def _horn_map() -> np.ndarray:
@@ -92,26 +91,31 @@ def hand_frames(xyz: np.ndarray, right: np.ndarray | bool) -> np.ndarray:
     """Hand frames (N, 4) wxyz in C from landmarks `xyz` (N, 21, 3) m, NaN where missing;
     NaN rows where the palm points do not fix a frame. `right` (N,) or one bool for all.
 
-    Per frame, the fit on all seen palm points and the fits leaving one finger MCP out are
-    solved as one batch. The full fit is kept unless its worst point is off by more than
-    `OUTLIER_RATIO` times the best leave-one-out fit's worst and by `OUTLIER_FLOOR` of the
-    span (a misread depth pulls the full fit aside: its residual shrinks, but stays many
-    times the clean fit's); then that leave-one-out fit is used."""
+    Per frame, the fit on all seen palm points is kept unless its worst point is off by more
+    than `OUTLIER_FLOOR` of the span and by `OUTLIER_RATIO` times the worst of the best fit
+    leaving one finger MCP out (a misread depth pulls the full fit aside: its residual shrinks,
+    but stays many times the clean fit's); then that leave-one-out fit is used. The
+    leave-one-out fits are solved only for the frames whose full fit is off by that floor or
+    unusable: a clean palm costs one fit."""
     p = np.asarray(xyz, float)[:, PALM]  # (N, 5, 3)
     seen = np.isfinite(p).all(axis=2)
     p = np.where(seen[..., None], p, 0.0)
-    w = seen[:, None, :] & _VARIANTS  # (N, variants, 5)
-    q, ok, worst, scale = _fit(np.asarray(right, int), p, w)
+    right = np.asarray(right, int)
+    q, ok, worst, scale = (a[:, 0] for a in _fit(right, p, seen[:, None, :]))
+    out = np.where(ok[:, None], q, np.nan)
+    need = np.flatnonzero(~ok | (worst > OUTLIER_FLOOR * scale))
+    if need.size == 0:
+        return out
+    seen_n = seen[need]
+    lq, lok, lworst, _ = _fit(right[need] if right.ndim else right, p[need],
+                              seen_n[:, None, :] & _VARIANTS)
     # a leave-one-out fit counts only where it really left a seen point out
-    loo_worst = np.where(ok[:, 1:] & seen[:, 1:], worst[:, 1:], np.inf)
+    loo_worst = np.where(lok & seen_n[:, 1:], lworst, np.inf)
     best = np.argmin(loo_worst, axis=1)
-    rows = np.arange(len(p))
-    best_worst = loo_worst[rows, best]
-    outlier = ((worst[:, 0] > OUTLIER_RATIO * best_worst)
-               & (worst[:, 0] > OUTLIER_FLOOR * scale[:, 0]))
-    use_loo = np.isfinite(best_worst) & (outlier | ~ok[:, 0])
-    good = use_loo | ok[:, 0]
-    return np.where(good[:, None], q[rows, np.where(use_loo, best + 1, 0)], np.nan)
+    best_worst = loo_worst[np.arange(need.size), best]
+    use = np.isfinite(best_worst) & ((worst[need] > OUTLIER_RATIO * best_worst) | ~ok[need])
+    out[need[use]] = lq[use, best[use]]
+    return out
 
 
 def _fit(right: np.ndarray, p: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
