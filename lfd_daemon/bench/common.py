@@ -3,6 +3,7 @@ a session directory whose config points Zenoh at a loopback endpoint."""
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -38,8 +39,8 @@ def timed_ms(name: str, fn: Callable[[], object], n: int, warmup: int = 3) -> Fi
 
 def cycle(fn: Callable[[object], object], items: Sequence[object]) -> Callable[[], object]:
     """`fn` on the next item in order at each call, round and round."""
-    it = iter(range(10**9))
-    return lambda: fn(items[next(it) % len(items)])
+    it = itertools.cycle(items)
+    return lambda: fn(next(it))
 
 
 def loopback_config(tmp: Path, endpoint: str) -> Path:

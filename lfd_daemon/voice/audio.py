@@ -89,10 +89,6 @@ class Resampler:
     def __init__(self, rate_hz: int, block: int) -> None:
         g = int(np.gcd(FS_HZ, rate_hz))
         self.up, self.down = FS_HZ // g, rate_hz // g
-        if self.up != self.down:  # here, not at import: scipy.signal adds 0.5-0.8 s to startup
-            from scipy.signal import resample_poly
-
-            self._resample = resample_poly
         half = 10 * max(self.up, self.down)  # resample_poly's filter half-length (upsampled)
         self.context = self.down * (half // self.up // self.down + 2)
         self.block = max(block // self.down, 1) * self.down
@@ -104,11 +100,13 @@ class Resampler:
             for a in range(0, n, self.block):
                 yield np.asarray(x[a : a + self.block], dtype=np.float64)
             return
+        from scipy.signal import resample_poly  # here, not at import: it adds 0.5-0.8 s
+
         n_out = -(-n * self.up // self.down)
         done = 0
         for a in range(0, n, self.block):
             lo, hi = max(a - self.context, 0), min(a + self.block + self.context, n)
-            y = self._resample(np.asarray(x[lo:hi], np.float64), self.up, self.down)
+            y = resample_poly(np.asarray(x[lo:hi], np.float64), self.up, self.down)
             first = (a - lo) * self.up // self.down
             want = min(self.block * self.up // self.down, n_out - done)
             yield y[first : first + want]
