@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
@@ -69,8 +70,39 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda f: f.write(text.encode()))
 
 
-def atomic_write_json(path: Path, data: Any) -> None:
-    atomic_write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+def atomic_write_json(path: Path, data: Any, indent: int = 2) -> None:
+    atomic_write_text(path, json_text(data, indent) + "\n")
+
+
+_ARRAY = "\x00array "  # a placeholder no text of ours holds (json escapes it as \u0000)
+_NUMBERS = {int, float}  # exactly: bool is an int, but no number in JSON
+_SEQUENCES = {list, tuple}
+
+
+def json_text(data: Any, indent: int) -> str:
+    """`data` as indented JSON with each list of numbers (nested too) on one line: the
+    structure reads as before, and the numbers go through json's C encoder. An indented dump
+    is encoded in Python throughout: a skills file's 10,000 floats took 25-60 ms, at every
+    release. NaN and infinity are refused (ValueError), as by `allow_nan=False`."""
+    arrays: list[str] = []
+
+    def numeric(v: list | tuple) -> bool:
+        """Non-empty and only numbers, or only such lists (the element types in C)."""
+        types = set(map(type, v))
+        return bool(v) and (types <= _NUMBERS or (types <= _SEQUENCES and all(map(numeric, v))))
+
+    def lift(v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: lift(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            if numeric(v):
+                arrays.append(json.dumps(v, allow_nan=False))
+                return f"{_ARRAY}{len(arrays) - 1}"
+            return [lift(x) for x in v]
+        return v
+
+    text = json.dumps(lift(data), indent=indent, allow_nan=False)
+    return re.sub(r'"\\u0000array (\d+)"', lambda m: arrays[int(m.group(1))], text)
 
 
 @contextlib.contextmanager

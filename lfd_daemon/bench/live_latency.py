@@ -38,8 +38,8 @@ def _session(endpoint: str, tmp: Path) -> tuple[dict[str, list[float]], int, int
     summary = asyncio.run(lr.main(None))
     if summary is None:
         raise RuntimeError("the benchmark session was stopped by a signal before it began")
-    ms = lr.session.latency.ms
-    return ({k: list(ms.get(k, ())) for k in (*STAGES, "hands")}, summary.frames,
+    lat = lr.session.latency
+    return ({k: lat.samples_ms(k) for k in (*STAGES, "hands")}, summary.frames,
             summary.drops)
 
 

@@ -2,16 +2,19 @@
 
 - Startup is an `AsyncExitStack`: each resource is pushed as it is created, together with the
   shutdown step that ends it, so a failure (or a signal) anywhere unwinds exactly what exists,
-  and the normal end unwinds it in order: stop capture, close the Rerun worker, finish the
-  session (last segments, skills.json, landmarks, summary), send a hold, close Zenoh, close
-  the robot view (teleop: its last batch; it re-raises its thread's error), flush Rerun.
+  and the normal end unwinds it in order: stop capture, record the frames still queued,
+  close the Rerun worker, finish the session (last segments, skills.json, landmarks,
+  summary), send a hold, close Zenoh, close the robot view (teleop: its last batch; it
+  re-raises its thread's error), flush Rerun.
   Each step runs in a thread of its own under `asyncio.timeout` and is logged when it times
   out; the next one runs anyway.
 - Running is a `TaskGroup`: frames, health, and a watch that raises the first stage failure.
   Blocking C stages stay off the loop: camera reader and MediaPipe (`workers.Perception`),
   keyword spotting (its own thread), Rerun frame logging with its JPEG encoding
   (`LatestWorker`); they hand results in with `call_soon_threadsafe` (frames into a
-  latest-wins `LoopSlot`). The session itself only ever runs on the loop.
+  latest-wins `LoopSlot`). The session tracks each frame and sends its target on the loop;
+  recording it (Rerun, run files, learning) is one ordered worker's (`OrderedWorker`), so
+  a release's learning never delays the next target.
 - Teleop latency from the stamps the messages carry, into summary.json's `latency`:
   `capture_to_target` (a target's `t_sent` minus its frame's receipt), `target_to_arm` and
   `capture_to_arm` (the receipt of the state that echoes the target's sequence number minus
@@ -27,6 +30,7 @@ import collections
 import contextlib
 import copy
 import dataclasses
+import functools
 import logging
 import math
 import shutil
@@ -48,7 +52,15 @@ from lfd_daemon.daemon.ack import Acknowledger
 from lfd_daemon.daemon.node import DaemonNode
 from lfd_daemon.daemon.retention import apply_retention
 from lfd_daemon.daemon.sinks import SinkSpec, open_sinks
-from lfd_daemon.daemon.workers import Detected, End, LatestWorker, LoopSlot, Perception, to_loop
+from lfd_daemon.daemon.workers import (
+    Detected,
+    End,
+    LatestWorker,
+    LoopSlot,
+    OrderedWorker,
+    Perception,
+    to_loop,
+)
 from lfd_daemon.errors import InputError, StageError
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
@@ -58,7 +70,7 @@ from lfd_daemon.logging_rerun.status import RobotStatus
 from lfd_daemon.messages import RobotState, Target, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
 from lfd_daemon.perception.pose import open_detector, warm_up
-from lfd_daemon.session import MODES, Session
+from lfd_daemon.session import MODES, Session, Tracked
 from lfd_daemon.signals import StopSignals
 from lfd_daemon.skills import TaskModel
 from lfd_daemon.sources import open_source
@@ -81,7 +93,11 @@ UNECHOED_TARGETS = 64  # targets whose echo in a state is waited for (2 s at 30 
 # the spotter's latency (p95 0.2-0.4 s), so each word is heard before the frames reach it
 VOICE_AHEAD_S = 1.0
 VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotter to finish
-STEP_TIMEOUT_S = {"stop capture": 4.0, "close rerun worker": 3.0, "finish session": 30.0,
+# frames tracked but not yet recorded before the loop takes no new one (the slot drops them):
+# 1 s at 30 fps, several releases' worth of learning
+RECORD_BACKLOG = 30
+STEP_TIMEOUT_S = {"stop capture": 4.0, "close recording worker": 10.0,
+                  "close rerun worker": 3.0, "finish session": 30.0,
                   "close skills view worker": 5.0,
                   "send hold": 1.0, "close zenoh": 3.0, "close robot view": 5.0,
                   "flush rerun": 10.0}
@@ -317,6 +333,9 @@ class LiveRun:
             lambda item: logger.log_frame(*item), "rerun-frames",
             to_loop(loop, lambda e: self._fail("rerun", e)))
         self._push(stack, "close rerun worker", self.log_worker.close)
+        self.recorder = OrderedWorker("session-record",
+                                      to_loop(loop, lambda e: self._fail("session", e)))
+        self._push(stack, "close recording worker", self.recorder.close)
         self.slot: LoopSlot[Detected] = LoopSlot()
         self._voice_done = asyncio.Event()
         self._push(stack, "stop capture", lambda: self._stop_capture(vs.close))
@@ -379,6 +398,8 @@ class LiveRun:
                 raise
             except Exception as e:
                 raise StageError("session", e) from e
+            if self.recorder.backlog >= RECORD_BACKLOG:
+                await self._recorded(RECORD_BACKLOG)
         if not self.live_source:  # a recording's audio is spotted to its end, then all heard
             self.voice.hurry()
             try:
@@ -387,28 +408,37 @@ class LiveRun:
             except TimeoutError:
                 log.warning("voice: still spotting %g s after the recording ended",
                             VOICE_DRAIN_S)
-            self.session.release_voice()
+            await self._recorded(1)
+            self.session.release_voice()  # the worker is idle: nothing else touches the session
         self.ended_by = EndedBy.END_OF_SOURCE
         self._wake.set()
 
+    async def _recorded(self, below: int) -> None:
+        """Until fewer than `below` frames wait for the recording worker."""
+        await in_thread(lambda: self.recorder.wait_below(below), "wait for the recording")
+
     def _frame(self, d: Detected) -> None:
-        """The frame's target goes out as soon as it is known, before the frame is written,
-        logged and learned from (at a release, learning takes tens of milliseconds)."""
+        """The frame's target goes out as soon as it is known; the frame is written, logged
+        and learned from by the recording worker, in order, so the next frame's target never
+        waits for it (a release learns and saves for 100-250 ms beside MediaPipe)."""
         self._run_clock(d)
-        _, target = self.session.track_frame(d.frame, d.hands, d.detect_s)
+        tracked = self.session.track_frame(d.frame, d.hands, d.detect_s)
         if self.teleop:
             t0 = time.monotonic()
+            target = tracked.target
             robot = self._send(target)
-            teleop_s = time.monotonic() - t0
-        self.session.record_frame()
+        self.recorder.put(functools.partial(self._record, tracked, d.t_recv))
         if self.teleop:
-            t1 = time.monotonic()
             if target is not None:
                 self.session.latency.add("capture_to_target", target.t_sent - d.t_recv)
             self._arm_latency(d.t_recv, target)
             self._robot_status(d.frame.t, target, robot, t0)
-            self.session.latency.add("teleop", teleop_s + time.monotonic() - t1)
-        self.session.latency.add("frame_age", time.monotonic() - d.t_recv)
+            self.session.latency.add("teleop", time.monotonic() - t0)
+
+    def _record(self, tracked: Tracked, t_recv: float) -> None:
+        """In the recording worker: the frame recorded; its age once it is (frame_age)."""
+        self.session.record_frame(tracked)
+        self.session.latency.add("frame_age", time.monotonic() - t_recv)
 
     def _send(self, target: Target | None) -> RobotState | None:
         """Publish the target (if any); the newest robot state."""
@@ -529,9 +559,8 @@ class LiveRun:
     def _rates_status(self, h: Health) -> None:
         """The status panel's rates, once per health period: latency p95 (a frame's age when
         the session has handled it), drops, and the arm's gripper width and tracking error."""
-        age_ms = self.session.latency.ms.get("frame_age")
         changes: dict[str, Any] = {
-            "latency_p95_ms": float(np.percentile(age_ms, 95)) if age_ms else None,
+            "latency_p95_ms": self.session.latency.percentile_ms("frame_age", 95),
             "drops": h.frames_dropped + self.log_worker.dropped}
         link = self.node.link
         robot = None if link is None else link.latest()[0]

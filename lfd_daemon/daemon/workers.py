@@ -9,6 +9,7 @@ latest-wins `LoopSlot`. Everything a thread raises is handed on, so no thread di
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import logging
 import threading
@@ -228,3 +229,65 @@ class LatestWorker(Generic[T]):
                 self.done += 1
         except BaseException as e:  # handed to the caller
             self._on_error(e)
+
+
+class OrderedWorker:
+    """Runs the calls it is given in order in a thread of its own, none dropped: the
+    session's recording (Rerun, run files, learning) behind the loop that sends targets.
+    `backlog` counts the calls not yet finished, so the caller can stop feeding it.
+
+    An exception stops the worker (what is queued is not run) and goes to `on_error` (in
+    the worker's thread)."""
+
+    def __init__(self, name: str, on_error: Callable[[BaseException], None]) -> None:
+        self._cond = threading.Condition()
+        self._calls: collections.deque[Callable[[], None] | None] = collections.deque()
+        self._backlog = 0
+        self._failed = False
+        self._on_error = on_error
+        self._thread = threading.Thread(target=self._work, name=name, daemon=True)
+        self._thread.start()
+
+    @property
+    def backlog(self) -> int:
+        return self._backlog
+
+    def put(self, call: Callable[[], None]) -> None:
+        with self._cond:
+            self._calls.append(call)
+            self._backlog += 1
+            self._cond.notify_all()
+
+    def wait_below(self, n: int, timeout_s: float | None = None) -> bool:
+        """Wait until fewer than `n` calls are unfinished (or the worker failed); whether so."""
+        with self._cond:
+            return self._cond.wait_for(lambda: self._backlog < n or self._failed, timeout_s)
+
+    def close(self, timeout_s: float = 30.0) -> None:
+        """Run what is queued, then stop; logged when that takes longer than `timeout_s`."""
+        with self._cond:
+            self._calls.append(None)
+            self._cond.notify_all()
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            log.warning("%s: %d calls still queued %g s after close", self._thread.name,
+                        self._backlog, timeout_s)
+
+    def _work(self) -> None:
+        while True:
+            with self._cond:
+                while not self._calls:
+                    self._cond.wait()
+                call = self._calls.popleft()
+            if call is None:
+                return
+            try:
+                if not self._failed:
+                    call()
+            except BaseException as e:  # handed to the caller
+                self._failed = True
+                self._on_error(e)
+            finally:
+                with self._cond:
+                    self._backlog -= 1
+                    self._cond.notify_all()

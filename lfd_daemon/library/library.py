@@ -36,7 +36,7 @@ from typing import Any, Literal
 import numpy as np
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.files import atomic_write, atomic_write_text
+from lfd_daemon.files import atomic_write, atomic_write_json
 from lfd_daemon.library.quality import GateBounds, Quality, largest_jump_m, score, verdict
 from lfd_daemon.messages import HandState, Notice, NoticeKind, Segment
 from lfd_daemon.skills import (
@@ -353,8 +353,7 @@ class TaskLibrary:
                 self._written.add(e.id)
         doc = task_to_dict(self.task())
         doc["library"] = self._library_dict()
-        atomic_write_text(self.path / "skills.json",
-                          json.dumps(doc, indent=1, allow_nan=False) + "\n")
+        atomic_write_json(self.path / "skills.json", doc, indent=1)
         keep = {e.id for e in self.entries}
         for gone in self._written - keep:
             (self.path / _file(gone)).unlink(missing_ok=True)

@@ -67,16 +67,17 @@ Acknowledge = Callable[[str, float, str], None]
 
 
 @dataclass(frozen=True)
-class _Tracked:
-    """A frame between `track_frame` and `record_frame`."""
+class Tracked:
+    """A frame between `track_frame` and `record_frame`: its state and target (None: no
+    track, nothing to send: the robot's deadman holds), and what recording it needs."""
 
     frame: Frame
     obs: HandObservation
     state: HandState
+    target: Target | None
     rot: RotationOutput
+    measured_quat_wxyz: np.ndarray  # the frame's unfiltered hand frame
     due: list[VoiceEvent]
-    hands_s: float
-    track_s: float
 
 
 class Session:
@@ -134,23 +135,24 @@ class Session:
         self.learner = TaskLearner(cfg, out, logger, self.T) if self.learn else None
         self._library = library
         self._n_taught = 0  # the learner's segments handed to the library
-        self._tracked: _Tracked | None = None  # between track_frame and record_frame
 
     # -- per frame and per event ----------------------------------------------------------
 
     def on_frame(self, frame: Frame, hands: list[RawHand],
                  hands_s: float) -> tuple[HandState, Target | None]:
         """One detected frame, whole: `track_frame`, then `record_frame`."""
-        state, target = self.track_frame(frame, hands, hands_s)
-        self.record_frame()
-        return state, target
+        tracked = self.track_frame(frame, hands, hands_s)
+        self.record_frame(tracked)
+        return tracked.state, tracked.target
 
-    def track_frame(self, frame: Frame, hands: list[RawHand],
-                    hands_s: float) -> tuple[HandState, Target | None]:
-        """The frame's hand state and, when teleoperating, the target to send (None: no
-        track, nothing to send: the robot's deadman holds), before anything is written,
-        logged or learned, so the shell can send it at once; `record_frame` completes the
-        frame. The keyword events whose word has ended by the frame set the gripper first."""
+    def track_frame(self, frame: Frame, hands: list[RawHand], hands_s: float) -> Tracked:
+        """The frame's hand state and, when teleoperating, the target to send, before
+        anything is written, logged or learned, so the shell can send it at once. The
+        keyword events whose word has ended by the frame set the gripper first.
+
+        `record_frame` completes each frame, in order; the daemon runs it in a thread of
+        its own (a release learns for tens of milliseconds), so tracking touches nothing
+        recording does, and records what it hands over in `Tracked`."""
         t0 = time.monotonic()
         obs, state = self.track.step(frame.index, frame.t, hands, frame.depth,
                                      frame.intrinsics)
@@ -167,21 +169,18 @@ class Session:
                 self.lost_frames += 1
             else:
                 self.seq = target.seq
-        self._tracked = _Tracked(frame, obs, state, rot, due, hands_s,
-                                 time.monotonic() - t0)
-        return state, target
+        self.latency.add("hands", hands_s)
+        self.latency.add("track", time.monotonic() - t0)
+        return Tracked(frame, obs, state, target, rot, self.orientation.measured, due)
 
-    def record_frame(self) -> None:
+    def record_frame(self, tr: Tracked) -> None:
         """The tracked frame into Rerun and the run files, its keyword events heard, then
         segmentation and learning."""
-        tr, self._tracked = self._tracked, None
-        if tr is None:
-            raise RuntimeError("record_frame without a tracked frame")
         frame, obs, state = tr.frame, tr.obs, tr.state
         t1 = time.monotonic()
         self._log_frame(frame, obs, state, self.track.point(obs.xyz), tr.rot.quat_wxyz)
         self._traj.write(state, tr.rot)
-        self._landmarks.add(obs, self.orientation.measured)
+        self._landmarks.add(obs, tr.measured_quat_wxyz)
         t2 = time.monotonic()
         for ev in tr.due:
             self._heard(ev)
@@ -193,8 +192,7 @@ class Session:
                 self._library.on_state(state)
                 self._teach()
         t3 = time.monotonic()
-        for stage, dt in (("hands", tr.hands_s), ("track", tr.track_s), ("log", t2 - t1)):
-            self.latency.add(stage, dt)
+        self.latency.add("log", t2 - t1)
         if self.learn:
             self.latency.add("learn", t3 - t2)
         self.frames += 1

@@ -21,7 +21,7 @@ import numpy as np
 
 from lfd_daemon.config import SkillsConfig, check_transform, field_range_error
 from lfd_daemon.errors import ConfigError, InputError
-from lfd_daemon.files import atomic_write, atomic_write_text
+from lfd_daemon.files import atomic_write, atomic_write_json
 from lfd_daemon.skills._learn import DmpParams, Statistics, ridge_weights
 from lfd_daemon.skills._resample import Demo
 from lfd_daemon.skills.skill import DemoRecord
@@ -108,7 +108,7 @@ def save_task(task: TaskModel, path: str | os.PathLike[str]) -> None:
         if file.is_file() and file.read_bytes() == data:
             continue  # written at an earlier release: each save syncs only what is new
         atomic_write(file, lambda f, b=data: f.write(b))
-    atomic_write_text(path, json.dumps(task_to_dict(task), indent=1, allow_nan=False) + "\n")
+    atomic_write_json(path, task_to_dict(task), indent=1)
 
 
 def load_task(path: str | os.PathLike[str]) -> TaskModel:

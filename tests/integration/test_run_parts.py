@@ -18,7 +18,15 @@ import rerun as rr
 
 from lfd_daemon.daemon.live import session_dir
 from lfd_daemon.daemon.sinks import SinkSpec, parse_sink
-from lfd_daemon.daemon.workers import Detected, End, LatestSlot, LatestWorker, LoopSlot, Perception
+from lfd_daemon.daemon.workers import (
+    Detected,
+    End,
+    LatestSlot,
+    LatestWorker,
+    LoopSlot,
+    OrderedWorker,
+    Perception,
+)
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import DEPTH_SOURCES, Frame, HandObservation, Intrinsics
 from lfd_daemon.session.runfiles import LANDMARK_FIELDS, SpooledLandmarks
@@ -281,3 +289,31 @@ def test_latest_worker_hands_on_its_error():
     w.put(0)
     w.close()
     assert len(errors) == 1 and isinstance(errors[0], ZeroDivisionError)
+
+
+def test_ordered_worker_runs_every_call_in_order_without_blocking_the_caller():
+    seen: list[int] = []
+    errors: list[BaseException] = []
+    w = OrderedWorker("t", errors.append)
+    t0 = time.monotonic()
+    for i in range(50):
+        w.put(lambda i=i: (time.sleep(0.002), seen.append(i)))
+    put_s = time.monotonic() - t0
+    assert w.backlog > 0
+    assert not w.wait_below(1, timeout_s=0.0)  # 50 calls of 2 ms are not done at once
+    assert w.wait_below(1, timeout_s=5.0) and w.backlog == 0
+    w.close()
+    assert put_s < 0.05 and seen == list(range(50)) and not errors
+
+
+def test_ordered_worker_stops_at_its_error_and_frees_a_waiting_caller():
+    seen: list[int] = []
+    errors: list[BaseException] = []
+    w = OrderedWorker("t", errors.append)
+    w.put(lambda: seen.append(1))
+    w.put(lambda: 1 / 0)
+    for i in range(10):
+        w.put(lambda i=i: seen.append(i))  # not run: the worker has failed
+    assert w.wait_below(1, timeout_s=5.0)
+    w.close()
+    assert seen == [1] and len(errors) == 1 and isinstance(errors[0], ZeroDivisionError)
