@@ -96,6 +96,9 @@ VOICE_DRAIN_S = 10.0  # at the end of a recording, wait this long for the spotte
 # frames tracked but not yet recorded before the loop takes no new one (the slot drops them):
 # 1 s at 30 fps, several releases' worth of learning
 RECORD_BACKLOG = 30
+# frames waiting for Rerun logging before the oldest is dropped: the recording worker hands
+# them on in bursts when it catches up after a release
+RERUN_FRAMES_WAITING = 8
 STEP_TIMEOUT_S = {"stop capture": 4.0, "close recording worker": 10.0,
                   "close rerun worker": 3.0, "finish session": 30.0,
                   "close skills view worker": 5.0,
@@ -331,7 +334,7 @@ class LiveRun:
         self._push(stack, "finish session", self._finish)
         self.log_worker: LatestWorker[tuple] = LatestWorker(
             lambda item: logger.log_frame(*item), "rerun-frames",
-            to_loop(loop, lambda e: self._fail("rerun", e)))
+            to_loop(loop, lambda e: self._fail("rerun", e)), depth=RERUN_FRAMES_WAITING)
         self._push(stack, "close rerun worker", self.log_worker.close)
         self.recorder = OrderedWorker("session-record",
                                       to_loop(loop, lambda e: self._fail("session", e)))

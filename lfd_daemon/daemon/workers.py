@@ -27,20 +27,20 @@ log = logging.getLogger(__name__)
 
 
 class LatestSlot(Generic[T]):
-    """A size-1 queue where a put replaces what is waiting (`dropped` counts replacements)."""
+    """A queue of the newest `depth` items: a put beyond them drops the oldest (`dropped`
+    counts it), `get` takes the oldest kept. Depth 1 is a latest-wins slot."""
 
-    def __init__(self) -> None:
+    def __init__(self, depth: int = 1) -> None:
         self._cond = threading.Condition()
-        self._item: T | None = None
-        self._full = False
+        self._items: collections.deque[T] = collections.deque(maxlen=depth)
         self._closed = False
         self.dropped = 0
 
     def put(self, item: T) -> None:
         with self._cond:
-            if self._full:
+            if len(self._items) == self._items.maxlen:
                 self.dropped += 1
-            self._item, self._full = item, True
+            self._items.append(item)
             self._cond.notify()
 
     def close(self) -> None:
@@ -50,14 +50,11 @@ class LatestSlot(Generic[T]):
             self._cond.notify_all()
 
     def get(self) -> T | None:
-        """The newest item, waiting for one; None after `close` with nothing left."""
+        """The oldest item kept, waiting for one; None after `close` with nothing left."""
         with self._cond:
-            while not self._full and not self._closed:
+            while not self._items and not self._closed:
                 self._cond.wait()
-            if not self._full:
-                return None
-            item, self._item, self._full = self._item, None, False
-            return item
+            return self._items.popleft() if self._items else None
 
 
 @dataclass(frozen=True)
@@ -195,15 +192,16 @@ class Perception:
 
 
 class LatestWorker(Generic[T]):
-    """Calls `fn` on the newest item in a thread of its own: the caller never waits for it,
-    and what it has no time for is dropped and counted (Rerun logging, image encoding).
+    """Calls `fn` on the newest items (up to `depth` waiting) in a thread of its own: the
+    caller never waits for it, and what it has no time for is dropped and counted (Rerun
+    logging, image encoding). A depth above 1 takes in a burst without dropping.
 
     An exception stops the worker and goes to `on_error` (in the worker's thread).
     """
 
     def __init__(self, fn: Callable[[T], None], name: str,
-                 on_error: Callable[[BaseException], None]) -> None:
-        self.slot: LatestSlot[T] = LatestSlot()
+                 on_error: Callable[[BaseException], None], depth: int = 1) -> None:
+        self.slot: LatestSlot[T] = LatestSlot(depth)
         self.done = 0
         self._fn = fn
         self._on_error = on_error

@@ -84,6 +84,14 @@ def test_latest_slot_keeps_the_newest_and_counts_drops():
     assert s.get() == 9 and s.get() is None
 
 
+def test_a_deeper_slot_keeps_the_newest_in_order_and_drops_the_oldest():
+    s: LatestSlot[int] = LatestSlot(depth=3)
+    for i in range(5):
+        s.put(i)
+    s.close()
+    assert [s.get(), s.get(), s.get(), s.get()] == [2, 3, 4, None] and s.dropped == 2
+
+
 def test_latest_slot_get_waits_for_a_put():
     s: LatestSlot[int] = LatestSlot()
     threading.Timer(0.05, s.put, (7,)).start()

@@ -59,6 +59,8 @@ def test_a_stalled_recording_step_delays_no_tracking_and_loses_no_frame(tmp_path
                    "recording stall", gap_s, "s", "< 0.3")
     figures.record("run: longest gap between tracked frames, whole run", float(gaps.max()), "s")
     figures.record("run: frames dropped with the stall", summary.drops, "frames")
+    figures.record("run: Rerun frames dropped with the stall", summary.rerun_frames_dropped,
+                   "frames")
     assert STALLED_FRAME in recorded
     assert gap_s < 0.3
     # every tracked frame was recorded, in order, and is in the run files
