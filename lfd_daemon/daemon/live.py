@@ -302,8 +302,10 @@ class LiveRun:
         apply_retention(out, cfg.paths.keep_sessions, cfg.paths.max_runs_gb)
         rec = self.rec = open_sinks(out / "run.rrd", opts.sink, kind=opts.mode)
         self._push(stack, "flush rerun", rec.flush)
+        logger = self.logger = RunLogger(rec, cfg.rerun, kind=opts.mode)
         if self.teleop:  # the arm in the world, fed from Zenoh's thread (`_robot_state`)
-            self.view = RobotLog(rec, joint_hz=SESSION_JOINT_HZ).start()
+            self.view = RobotLog(rec, joint_hz=SESSION_JOINT_HZ,
+                                 frame_at=logger.frame_at).start()
             self._push(stack, "close robot view", self.view.close)
         node = self.node = DaemonNode(cfg.zenoh, self.keys, teleop=self.teleop,
                                       on_state=self._robot_state if self.teleop else None)
@@ -313,7 +315,6 @@ class LiveRun:
             woken = asyncio.ensure_future(self._wake.wait())
             await asyncio.wait([waiting, woken], return_when=asyncio.FIRST_COMPLETED)
             woken.cancel()
-        logger = self.logger = RunLogger(rec, cfg.rerun, kind=opts.mode)
         feed = None if lib is None else LibraryFeed(
             lib, str(out.resolve()), cfg.calibration.T_base_camera,
             None if self.live_source else absolute_spec(opts.source))

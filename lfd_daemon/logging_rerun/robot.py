@@ -12,6 +12,7 @@ and counted rather than blocking.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -169,10 +170,14 @@ class RobotLog:
 
     def __init__(self, rec: rr.RecordingStream, *, pose_hz: float = 40.0,
                  joint_hz: float | None = None, flush_s: float = 0.5,
-                 max_pending: int = 20_000) -> None:
+                 max_pending: int = 20_000,
+                 frame_at: Callable[[float], int] | None = None) -> None:
         """`joint_hz`: joint angles and torques at most this often (None: every sample; a
-        session passes `SESSION_JOINT_HZ`)."""
+        session passes `SESSION_JOINT_HZ`). `frame_at`: a session's frame at a run time
+        (`RunLogger.frame_at`), so the arm also moves on the `frame` timeline, which the
+        viewer opens on (without it the arm stood still there and its plots were empty)."""
         self.rec = rec
+        self._frame_at = frame_at
         self.m = load_model()
         self.d = mujoco.MjData(self.m)
         self.idx: PandaIndex = index_model(self.m)
@@ -236,6 +241,12 @@ class RobotLog:
         except BaseException as e:  # raised again by close(), on the caller's thread
             self.error = e
 
+    def _times(self, t: np.ndarray) -> list[rr.TimeColumn]:
+        times = [rr.TimeColumn("time", duration=t)]
+        if self._frame_at is not None:
+            times.append(rr.TimeColumn("frame", sequence=[self._frame_at(x) for x in t]))
+        return times
+
     def _send(self, final: bool = False) -> None:
         with self._lock:
             batch, self._pending = self._pending, []
@@ -253,12 +264,12 @@ class RobotLog:
         width = np.array([s.gripper_width_m for s in batch])
         for i in self._joint_rows(t):
             self._joints.append((batch[i].t, batch[i].q, batch[i].tau))
-        times = [rr.TimeColumn("time", duration=t)]
+        times = self._times(t)
         rec.send_columns(paths.GRIPPER, times, rr.Scalars.columns(scalars=width))
         has = np.all(np.isfinite(tgt), axis=1)
         if has.any():
             err = np.linalg.norm(tgt[has] - ee[has], axis=1)
-            rec.send_columns(paths.TRACKING_ERROR, [rr.TimeColumn("time", duration=t[has])],
+            rec.send_columns(paths.TRACKING_ERROR, self._times(t[has]),
                              rr.Scalars.columns(scalars=err))
         self._send_poses(batch, t)
 
@@ -269,7 +280,7 @@ class RobotLog:
         q = np.array([j[1] for j in self._joints], dtype=np.float64)
         tau = np.array([j[2] for j in self._joints], dtype=np.float64)
         self._joints = []
-        times = [rr.TimeColumn("time", duration=t)]
+        times = self._times(t)
         for j, name in enumerate(ARM_JOINTS):
             self.rec.send_columns(f"{paths.ROBOT}/q/{name}", times,
                                   rr.Scalars.columns(scalars=q[:, j]))
@@ -316,7 +327,7 @@ class RobotLog:
             strips.append(np.array([p[1] for p in self._trail] + [np.asarray(
                 s.target, dtype=np.float32)], dtype=np.float32).reshape(-1, 3))
         tk = t[keep]
-        times = [rr.TimeColumn("time", duration=tk)]
+        times = self._times(tk)
         for b, path in enumerate(self.body_paths):
             self.rec.send_columns(path, times, rr.Transform3D.columns(
                 translation=pos[:, b], quaternion=quat[:, b]))
@@ -325,11 +336,11 @@ class RobotLog:
         tgt = np.array([batch[i].target for i in keep], dtype=np.float32)
         ok = np.all(np.isfinite(tgt), axis=1)
         if ok.any():
-            self.rec.send_columns(paths.TARGET, [rr.TimeColumn("time", duration=tk[ok])],
+            self.rec.send_columns(paths.TARGET, self._times(tk[ok]),
                                   rr.Points3D.columns(positions=tgt[ok]))
             kept = [s for s, k in zip(strips, ok, strict=True) if k]
             self.rec.send_columns(
-                paths.TARGET_TRAIL, [rr.TimeColumn("time", duration=tk[ok])],
+                paths.TARGET_TRAIL, self._times(tk[ok]),
                 rr.LineStrips3D.columns(strips=kept).partition([1] * len(kept)))
 
 

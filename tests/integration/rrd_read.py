@@ -51,6 +51,14 @@ def times_s(rrd: Path, entity: str, component: str) -> np.ndarray:
     return pc.cast(table.column("time"), pa.int64()).to_numpy() * 1e-9
 
 
+def frames(rrd: Path, entity: str, component: str) -> np.ndarray:
+    """The `frame` indices at which `entity` has `component` (the timeline the viewer
+    opens on)."""
+    view = rr.dataframe.load_recording(str(rrd)).view(index="frame", contents=entity)
+    table = view.filter_is_not_null(f"{entity}:{component}").select("frame").read_all()
+    return pc.cast(table.column("frame"), pa.int64()).to_numpy()
+
+
 def static_values(rrd: Path, entity: str, component: str) -> list:
     """The static value of `entity`'s `component` ([] when it has none)."""
     view = rr.dataframe.load_recording(str(rrd)).view(index="time", contents=entity)

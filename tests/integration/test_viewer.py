@@ -31,7 +31,7 @@ from lfd_daemon.robot.model import load_model
 from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.skills import learn_task, save_task
 
-from .rrd_read import assert_robot, blueprint_views, columns, static_values, values
+from .rrd_read import assert_robot, blueprint_views, columns, frames, static_values, values
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
 from dmp_synth import pick_and_place  # noqa: E402
@@ -305,6 +305,16 @@ def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, fig
     t_err, err_m = values(rrd, "/world/robot/tracking_error", "Scalar")
     assert t_err.size > 100 and np.median(err_m) < 0.05
     _, target = values(rrd, "/world/robot/target", "Position3D")
+    # the viewer opens on the `frame` timeline: the arm, its target and its tracking error
+    # move there too, over the session's frames
+    for entity, component in (("/world/robot/links/hand", "Translation3D"),
+                              ("/world/robot/target", "Position3D"),
+                              ("/world/robot/tracking_error", "Scalar"),
+                              ("/world/robot/q/joint1", "Scalar")):
+        on_frames = np.unique(frames(rrd, entity, component))
+        figures.record(f"run both: frames with {entity.rsplit('/', 1)[-1]}", on_frames.size,
+                       "frames", f">= 0.8 x {t_frames.size}")
+        assert on_frames.size >= 0.8 * t_frames.size, entity
     lo = np.asarray(load_config(cfg).robot.workspace_min_m)
     hi = np.asarray(load_config(cfg).robot.workspace_max_m)
     assert target and np.all((np.array(target) >= lo - 1e-6) & (np.array(target) <= hi + 1e-6))
