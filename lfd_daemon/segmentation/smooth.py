@@ -2,10 +2,10 @@
 
 The model is the same on each axis and every measurement sees all three (H = [I 0], R
 isotropic), so the 6-D filter is three 2-D filters sharing one covariance: the covariance
-recursion runs once on scalars and the three axes move together as (3,) arrays. Equal to
-filterpy's `batch_filter` + `rts_smoother` on the 6-D model (Joseph-form update; checked in
-`tests/unit/segmentation/test_smooth.py`), about 20× faster: a window is smoothed at each
-grasp and release on the live loop, between two frames.
+recursion and both gains run once on scalars, then each axis's means on Python floats.
+Equal to filterpy's `batch_filter` + `rts_smoother` on the 6-D model (Joseph-form update;
+checked in `tests/unit/segmentation/test_smooth.py`), and 0.4 ms for 150 samples against
+filterpy's 5.6 ms: a window is smoothed at each grasp and release.
 """
 
 from __future__ import annotations
@@ -37,26 +37,24 @@ def rts_smooth(
         measured = np.ones(len(t_s), bool)
     n = len(t_s)
     dts = np.maximum(np.diff(t_s, prepend=t_s[0]), 0.0).tolist()
+    seen, z = measured.tolist(), pos.tolist()
     a2, r = accel_std**2, meas_std_m**2
-    xp, xv = np.empty((n, 3)), np.empty((n, 3))
-    cov = np.empty((n, 3))  # filtered P00, P01, P11 (the means' smoothing needs no other)
-    p, v = pos[int(np.argmax(measured))].copy(), np.zeros(3)
+    # the covariance, the Kalman gains and the RTS gains: once, shared by the three axes
+    k0s, k1s = [0.0] * n, [0.0] * n
+    cov = [(0.0, 0.0, 0.0)] * n  # filtered P00, P01, P11 (the means' smoothing needs no other)
     p00, p01, p11 = (10 * meas_std_m) ** 2, 0.0, INIT_VEL_STD_MPS**2
     for i in range(n):
-        d = dts[i]
-        p = p + d * v
-        p00, p01, p11 = _predicted(p00, p01, p11, d, a2)
-        if measured[i]:  # update with H = [1, 0], Joseph form as filterpy
+        p00, p01, p11 = _predicted(p00, p01, p11, dts[i], a2)
+        if seen[i]:  # update with H = [1, 0], Joseph form as filterpy
             s = p00 + r
-            k0, k1 = p00 / s, p01 / s
-            innov = pos[i] - p
-            p, v = p + k0 * innov, v + k1 * innov
+            k0, k1 = k0s[i], k1s[i] = p00 / s, p01 / s
             m = 1.0 - k0  # (I - KH) = [[m, 0], [-k1, 1]]
             p00, p01, p11 = (m * m * p00 + r * k0 * k0,
                              m * (p01 - k1 * p00) + r * k0 * k1,
                              k1 * k1 * p00 - 2 * k1 * p01 + p11 + r * k1 * k1)
-        xp[i], xv[i], cov[i] = p, v, (p00, p01, p11)
-    for k in range(n - 2, -1, -1):  # RTS gain G = P_k Fᵀ (F P_k Fᵀ + Q)⁻¹, next step's F, Q
+        cov[i] = (p00, p01, p11)
+    gains = [(0.0, 0.0, 0.0, 0.0)] * n
+    for k in range(n - 1):  # RTS gain G = P_k Fᵀ (F P_k Fᵀ + Q)⁻¹, next step's F, Q
         d = dts[k + 1]
         c00, c01, c11 = cov[k]
         q00, q01, q11 = _predicted(c00, c01, c11, d, a2)
@@ -64,9 +62,26 @@ def rts_smooth(
         i00, i01, i11 = q11 / det, -q01 / det, q00 / det
         b00, b01 = c00 + d * c01, c01  # P_k Fᵀ = [[c00 + d c01, c01], [c01 + d c11, c11]]
         b10, b11 = c01 + d * c11, c11
-        g00, g01 = b00 * i00 + b01 * i01, b00 * i01 + b01 * i11
-        g10, g11 = b10 * i00 + b11 * i01, b10 * i01 + b11 * i11
-        e_p, e_v = xp[k + 1] - (xp[k] + d * xv[k]), xv[k + 1] - xv[k]
-        xp[k] += g00 * e_p + g01 * e_v
-        xv[k] += g10 * e_p + g11 * e_v
+        gains[k] = (b00 * i00 + b01 * i01, b00 * i01 + b01 * i11,
+                    b10 * i00 + b11 * i01, b10 * i01 + b11 * i11)
+    # the means, an axis at a time on Python floats: numpy's per-call cost on (3,) arrays
+    # was most of the time (2.0 ms for 150 samples, against filterpy's 5.6 ms)
+    first = seen.index(True)
+    xp, xv = np.empty((n, 3)), np.empty((n, 3))
+    for a in range(3):
+        ps, vs = [0.0] * n, [0.0] * n
+        p, v = z[first][a], 0.0
+        for i in range(n):
+            p = p + dts[i] * v
+            if seen[i]:
+                innov = z[i][a] - p
+                p, v = p + k0s[i] * innov, v + k1s[i] * innov
+            ps[i], vs[i] = p, v
+        for k in range(n - 2, -1, -1):
+            d = dts[k + 1]
+            g00, g01, g10, g11 = gains[k]
+            e_p, e_v = ps[k + 1] - (ps[k] + d * vs[k]), vs[k + 1] - vs[k]
+            ps[k] += g00 * e_p + g01 * e_v
+            vs[k] += g10 * e_p + g11 * e_v
+        xp[:, a], xv[:, a] = ps, vs
     return xp, xv
