@@ -40,8 +40,8 @@ if TYPE_CHECKING:  # rerun is imported only by a sim that records
     from lfd_daemon.logging_rerun.robot import RobotLog
 
 INBOX_MAX = 512  # targets waiting for the loop; beyond it the oldest are dropped and counted
-DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, twice the bucket's)
-TARGET_RATE_HZ = 2000.0  # targets a second the callback passes on (senders: 30-100 Hz) ...
+DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, 4× the bucket's)
+TARGET_RATE_HZ = 1000.0  # targets a second the callback passes on (senders: 30-100 Hz) ...
 TARGET_BURST = 500.0  # ... and at once; the rest are shed: counted, not decoded
 SHED_PAUSE_S = 2e-3  # a shed target holds the callback thread this long (backpressure)
 FAST_BATCH = 10  # steps between inbox drains when free-running

@@ -21,7 +21,7 @@ from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
 
-RATE_HZ = 1250.0  # hostile payloads a second, below the sim's shedding rate (2000/s)
+RATE_HZ = 800.0  # hostile payloads a second, below the sim's shedding rate (1000/s)
 DOWN = (0.0, 1.0, 0.0, 0.0)
 
 
