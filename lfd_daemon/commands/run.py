@@ -42,6 +42,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lfd_daemon import heap
+
+    heap.pause()  # until the session has started (`LiveRun.main`)
     from lfd_daemon.commands.process import figures_table, learn_motion_of_run
     from lfd_daemon.config import load_config
     from lfd_daemon.daemon.sinks import parse_sink

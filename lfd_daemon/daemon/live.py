@@ -45,7 +45,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from lfd_daemon import sdnotify
+from lfd_daemon import heap, sdnotify
 from lfd_daemon.config import Config, expand
 from lfd_daemon.contracts import EndedBy, Health, Summary, TeleopFigures
 from lfd_daemon.daemon.ack import Acknowledger
@@ -343,6 +343,7 @@ class LiveRun:
         self.slot: LoopSlot[Detected] = LoopSlot()
         self._voice_done = asyncio.Event()
         self._push(stack, "stop capture", lambda: self._stop_capture(vs.close))
+        heap.settle()  # before the first frame: what startup made is never walked again
         self.vthread = vs.start_thread(to_loop(loop, self._voice),
                                        to_loop(loop, lambda e: self._fail("voice", e)),
                                        to_loop(loop, self._voice_done.set))
