@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import os
 import queue
 import sys
 import threading
@@ -39,19 +40,23 @@ from lfd_daemon.skills import TaskModel
 from lfd_daemon.sources import FrameSource, open_source
 
 _END = object()
+READER_NICE = 10
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 Detected = tuple[Frame, list[RawHand], float]  # a frame, its hands, MediaPipe's time (s)
 
 
-def _threaded(items: Iterator[T], name: str, depth: int = 4) -> Iterator[T]:
+def _threaded(items: Iterator[T], name: str, depth: int = 4, nice: int = 0) -> Iterator[T]:
     """`items` produced in a thread of their own, `depth` ahead; its error re-raised here (a
     corrupt file fails cleanly). Closing this iterator stops the thread and closes `items`
-    in it, so a chain of these unwinds stage by stage."""
+    in it, so a chain of these unwinds stage by stage. `nice`: added to the thread's own nice
+    value (Linux schedules threads one by one), for a stage that has slack."""
     q: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
 
     def produce() -> None:
+        if nice:
+            os.nice(nice)  # this thread only, on Linux
         try:
             for item in items:
                 if not put_unless_stopped(q, item, stop):
@@ -217,7 +222,10 @@ def process(
         for ev in events:
             session.on_voice(ev)
         progress = _Progress(src.n_frames)
-        detected = _threaded(_detect(_threaded(iter(src), "frame-reader"), detector), "hands")
+        # decoding (7 ms a frame, no GIL) runs `depth` frames ahead, so it can wait: niced, it
+        # gives way to MediaPipe's threads on a shared core (DECISIONS.md)
+        frames = _threaded(iter(src), "frame-reader", nice=READER_NICE)
+        detected = _threaded(_detect(frames, detector), "hands")
         try:
             t_prev = time.perf_counter()
             for frame, hands, hands_s in detected:

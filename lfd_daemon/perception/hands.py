@@ -31,9 +31,9 @@ def contiguous_rgb(rgb: np.ndarray) -> np.ndarray:
 
 class HandDetector:
     def __init__(self, cfg: TrackingConfig, *, static_image_mode: bool = False) -> None:
-        import mediapipe as mp
+        from lfd_daemon.perception.mediapipe_solutions import solutions
 
-        self._hands = mp.solutions.hands.Hands(
+        self._hands = solutions().hands.Hands(
             static_image_mode=static_image_mode,
             max_num_hands=cfg.max_num_hands,
             model_complexity=cfg.model_complexity,

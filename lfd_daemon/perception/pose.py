@@ -39,14 +39,14 @@ class Detector(Protocol):
 
 class PoseDetector:
     def __init__(self, cfg: TrackingConfig, *, static_image_mode: bool = False) -> None:
-        import mediapipe as mp
+        from lfd_daemon.perception.mediapipe_solutions import solutions
 
         if cfg.point not in POSE_POINTS:
             raise InputError(f'[tracking] model = "pose" tracks the palm or the wrist, not '
                              f'point = "{cfg.point}" (Pose has no finger landmarks)')
         self.side = pose_side(cfg.hand, cfg.mirrored)
         self._min_visibility = cfg.min_visibility
-        self._pose = mp.solutions.pose.Pose(
+        self._pose = solutions().pose.Pose(
             static_image_mode=static_image_mode,
             model_complexity=POSE_MODEL_COMPLEXITY,
             min_detection_confidence=cfg.min_detection_confidence,

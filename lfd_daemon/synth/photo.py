@@ -63,9 +63,9 @@ def read_photo(path: Path) -> tuple[np.ndarray, dict | None]:
 def detect_landmarks(rgb: np.ndarray) -> tuple[np.ndarray, int] | None:
     """MediaPipe Hands (static image) on the photo: (21, 2) pixels and the handedness label
     (0 "Left", 1 "Right"), or None if no hand."""
-    import mediapipe as mp
+    from lfd_daemon.perception.mediapipe_solutions import solutions
 
-    with mp.solutions.hands.Hands(static_image_mode=True, max_num_hands=1,
+    with solutions().hands.Hands(static_image_mode=True, max_num_hands=1,
                                   model_complexity=1, min_detection_confidence=0.5) as hands:
         res = hands.process(np.ascontiguousarray(rgb))
     if not res.multi_hand_landmarks:

@@ -4,12 +4,13 @@ every logger call (the real path: the process tests and the byte-identity of run
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 
 import pytest
 
-from lfd_daemon.offline import _FrameLogThread, _threaded
+from lfd_daemon.offline import READER_NICE, _FrameLogThread, _threaded
 
 
 def _alive(prefix: str) -> list[str]:
@@ -50,6 +51,17 @@ def test_closing_the_chain_stops_every_thread_and_closes_the_source() -> None:
     while _alive("c-") and time.monotonic() < deadline:
         time.sleep(0.01)
     assert not _alive("c-")
+
+
+def test_a_niced_stage_runs_at_its_own_lower_priority_and_the_consumer_keeps_its_own() -> None:
+    def niceness():
+        yield os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    assert list(_threaded(niceness(), "n-read", nice=READER_NICE)) == [min(base + READER_NICE,
+                                                                        19)]
+    assert list(_threaded(niceness(), "n-plain")) == [base]
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == base
 
 
 class _Recorder:
