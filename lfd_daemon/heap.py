@@ -10,17 +10,25 @@ collections walk only what the session itself allocates.
 
 from __future__ import annotations
 
+import contextlib
 import gc
+from collections.abc import Iterator
 
 
-def pause() -> None:
-    """No cyclic collection until `settle`: startup allocates, nothing it makes is garbage."""
+@contextlib.contextmanager
+def paused() -> Iterator[None]:
+    """No cyclic collection in the block until `settle` (startup allocates, little of it is
+    garbage); on again at its end whatever happened, so a failed startup leaves it on."""
     gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
 
 
 def settle() -> None:
     """Collect once, move every object alive into the permanent generation, collect again
-    from now on (also when `pause` was never called)."""
+    from now on (also outside `paused`)."""
     gc.collect()
     gc.freeze()
     gc.enable()

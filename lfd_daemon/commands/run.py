@@ -44,7 +44,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from lfd_daemon import heap
 
-    heap.pause()  # until the session has started (`LiveRun.main`)
+    with heap.paused():  # until the session has started (`LiveRun._start`)
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     from lfd_daemon.commands.process import figures_table, learn_motion_of_run
     from lfd_daemon.config import load_config
     from lfd_daemon.daemon.sinks import parse_sink

@@ -56,7 +56,8 @@ _KEYPOINTS = np.arange(21)
 _RADII_2D = np.where(_KEYPOINTS == INDEX_TIP, -5.0, -2.0)
 _LOST_COLOR = (230, 40, 40)
 _PALM = np.array([WRIST, INDEX_MCP, MIDDLE_MCP, 13, 17])  # wrist and the four knuckles
-_TRIAD_M = 0.05
+_TRIAD = rr.Arrows3D(vectors=0.05 * np.eye(3), colors=np.eye(3) * 255)  # x red, y green, z blue
+_RAW_COLOR, _FILTERED_COLOR = (0, 160, 255), (255, 80, 0)
 # what a discrete segment opens: grasp the carrying (split into move and position at release),
 # release the next reach
 _OPENS = {"grasp": "move/position", "release": "reach"}
@@ -107,6 +108,24 @@ class RunLogger:
         self._frame_i: list[int] = []
         self.status = StatusLog(rec, SessionStatus(kind, segment_open="reach" if learns
                                                    else None), frame_at=self.frame_at)
+        self._triad_shown = False
+        self._log_styles()
+
+    def _log_styles(self) -> None:
+        """What every frame's points share, static: a frame then logs only their positions
+        (a Points3D with its styles costs 3× one with positions only). A clear empties the
+        positions and leaves the styles."""
+        rec = self.rec
+        rec.log(paths.LANDMARKS2D, rr.Points2D.from_fields(
+            class_ids=[0], keypoint_ids=_KEYPOINTS, radii=_RADII_2D, show_labels=False),
+            static=True)
+        rec.log(paths.LANDMARKS3D, rr.Points3D.from_fields(
+            class_ids=[0], keypoint_ids=_KEYPOINTS, show_labels=False), static=True)
+        rec.log(paths.TIP_RAW, rr.Points3D.from_fields(radii=[0.005], colors=[_RAW_COLOR]),
+                static=True)
+        rec.log(paths.TIP_FILTERED, rr.Points3D.from_fields(radii=[0.008],
+                                                            colors=[_FILTERED_COLOR]),
+                static=True)
 
     def log_static(self, T_base_cam: np.ndarray) -> None:
         with self._lock:
@@ -160,12 +179,18 @@ class RunLogger:
         palm = obs.xyz[_PALM]
         palm = palm[np.isfinite(palm).all(axis=1)] if obs.detected else palm[:0]
         if q is None or not np.isfinite(q).all() or not len(palm):
-            self.rec.log(paths.HAND_FRAME, rr.Clear(recursive=False))
+            if self._triad_shown:
+                self.rec.log(paths.HAND_FRAME, rr.Clear(recursive=False))
+                self._triad_shown = False
             return
         centre = palm.mean(axis=0)
-        self.rec.log(paths.HAND_FRAME, rr.Transform3D(
-            translation=centre, quaternion=[float(q[1]), float(q[2]), float(q[3]), float(q[0])]),
-            rr.Arrows3D(vectors=_TRIAD_M * np.eye(3), colors=np.eye(3) * 255))
+        pose = rr.Transform3D(translation=centre,
+                              quaternion=[float(q[1]), float(q[2]), float(q[3]), float(q[0])])
+        if self._triad_shown:  # the arrows stand until the next clear
+            self.rec.log(paths.HAND_FRAME, pose)
+        else:
+            self.rec.log(paths.HAND_FRAME, pose, _TRIAD)
+            self._triad_shown = True
 
     def _log_frame(self, frame: Frame, obs: HandObservation, state: HandState,
                    raw_tip: np.ndarray) -> None:
@@ -195,20 +220,16 @@ class RunLogger:
             mm = np.rint(frame.depth * 1000.0).astype(np.uint16)
             rec.log(paths.DEPTH, rr.DepthImage(mm, meter=1000.0))
         if obs.detected:
-            kp = _KEYPOINTS
-            rec.log(paths.LANDMARKS2D, rr.Points2D(obs.px, class_ids=0, keypoint_ids=kp,
-                                                   radii=_RADII_2D, show_labels=False))
-            rec.log(paths.LANDMARKS3D, rr.Points3D(obs.xyz, class_ids=0, keypoint_ids=kp,
-                                                   show_labels=False))
+            rec.log(paths.LANDMARKS2D, rr.Points2D.from_fields(positions=obs.px))
+            rec.log(paths.LANDMARKS3D, rr.Points3D.from_fields(positions=obs.xyz))
         else:
             rec.log(paths.LANDMARKS2D, rr.Clear(recursive=False))
             rec.log(paths.LANDMARKS3D, rr.Clear(recursive=False))
             rec.log(paths.HAND_LOST, rr.Scalars(0.0))  # a red cross on the speed plot
         if np.all(np.isfinite(raw_tip)):
-            rec.log(paths.TIP_RAW, rr.Points3D(raw_tip[None], radii=0.005, colors=(0, 160, 255)))
+            rec.log(paths.TIP_RAW, rr.Points3D.from_fields(positions=raw_tip[None]))
         if state.valid:
-            rec.log(paths.TIP_FILTERED, rr.Points3D(state.pos[None], radii=0.008,
-                                                    colors=(255, 80, 0)))
+            rec.log(paths.TIP_FILTERED, rr.Points3D.from_fields(positions=state.pos[None]))
             rec.log(paths.HAND_SPEED, rr.Scalars(float(np.linalg.norm(state.vel))))
             aperture = aperture_m(state.landmarks)
             if np.isfinite(aperture):
