@@ -301,7 +301,7 @@ def _default_keywords() -> dict[str, dict[str, tuple[str, ...]]]:
 
 def _default_fillers() -> dict[str, tuple[str, ...]]:
     return {"en": ("the", "a", "and", "it", "now", "okay", "this", "that", "here", "there"),
-            "ko": ("네", "아니", "사람", "학교", "그래", "지금", "여기", "이거", "오늘", "시간")}
+            "ko": ("아니", "사람", "학교", "그래", "지금", "여기", "이거", "오늘", "시간")}
 
 
 @dataclass(frozen=True)
