@@ -45,17 +45,23 @@ class KeywordSpotter(ABC):
 
     def feed(self, pcm: np.ndarray, t0_s: float) -> list[VoiceEvent]:
         """Process one chunk whose first sample is at run time `t0_s`."""
+        return self._events(self.hits(pcm, t0_s))
+
+    def flush(self) -> list[VoiceEvent]:
+        """End of audio: whatever the engine still holds."""
+        return self._events(self.final_hits())
+
+    def hits(self, pcm: np.ndarray, t0_s: float) -> list[RawHit]:
+        """`feed` before debouncing: the engine's detections in this chunk."""
         pcm = np.asarray(pcm)
         if pcm.dtype != np.int16 or pcm.ndim != 1:
             raise ValueError(f"expected 1-D int16 at {FS_HZ} Hz, got {pcm.dtype} {pcm.shape}")
         self.timeline.add(len(pcm), t0_s)
-        return self._events(self._accept(pcm))
+        return self._accept(pcm)
 
-    def flush(self) -> list[VoiceEvent]:
-        """End of audio: whatever the engine still holds."""
-        if self.timeline.total == 0:
-            return []
-        return self._events(self._finish())
+    def final_hits(self) -> list[RawHit]:
+        """`flush` before debouncing."""
+        return self._finish() if self.timeline.total else []
 
     @abstractmethod
     def _accept(self, pcm: np.ndarray) -> list[RawHit]: ...

@@ -75,9 +75,20 @@ ENGINES = ("vosk", "pocketsphinx", "enrolled")
 def make_spotter(vc: VoiceConfig, engine: str | None = None, vosk_model: object | None = None
                  ) -> KeywordSpotter:
     """The configured audio engine, loaded and checked (model, vocabulary, dictionary);
-    `vosk_model` reuses an already loaded `vosk.Model`."""
-    kws = keyword_set(vc)
+    `vosk_model` reuses an already loaded `vosk.Model`. With `voice.enrollment` set, a Vosk
+    or pocketsphinx engine's keywords are kept only where the enrollment hears them too."""
     engine = engine or engine_name(vc)
+    spotter = _engine(vc, engine, vosk_model)
+    if engine == "enrolled" or not vc.enrollment:
+        return spotter
+    from lfd_daemon.voice.confirm import ConfirmedSpotter
+
+    log.info("voice: %s keywords are confirmed by the enrollment %s", engine, vc.enrollment)
+    return ConfirmedSpotter(spotter, _engine(vc, "enrolled"), vc.debounce_s, vc.min_conf)
+
+
+def _engine(vc: VoiceConfig, engine: str, vosk_model: object | None = None) -> KeywordSpotter:
+    kws = keyword_set(vc)
     if engine == "vosk":
         from lfd_daemon.voice.engine_vosk import VoskSpotter
 

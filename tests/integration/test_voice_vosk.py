@@ -158,3 +158,38 @@ def test_bad_model_directory_exits_2(tmp_path, what) -> None:
     assert len(lines) == 1 and lines[0].startswith("lfd-daemon: error: ")
     assert str(model) in lines[0] and "lfd-daemon models fetch vosk-en-small" in lines[0]
 
+
+
+def test_an_enrollment_confirms_vosk_keywords_and_silences_narration(speech, model, tmp_path,
+                                                                      figures) -> None:
+    """`voice.enrollment` behind Vosk: this model has no [unk], so everyday speech is forced
+    into the grammar's phrases and lands on keywords; the user's takes veto those."""
+    from lfd_daemon.bench.spotting import KO_NARRATION
+    from lfd_daemon.voice import enrollment, grid
+    from lfd_daemon.voice.stream import keyword_set, make_spotter
+
+    vc = _cfg()
+    forms = dict(keyword_set(vc).forms)
+    path = tmp_path / "ko.json"  # takes at other speeds, pitches and intonation than below
+    enrollment.save(path, enrollment.enroll(grid.enrollment_takes("ko", sorted(forms)), forms,
+                                            "ko"))
+    confirmed = dataclasses.replace(vc, enrollment=str(path))
+    sp = splice([synthesize(s, "ko", 150) for s in KO_NARRATION], [0.8] * 17, lead_s=1.0)
+    narration = add_noise(np.concatenate([sp.pcm, np.zeros(FS_HZ, np.int16)]), 25.0,
+                          np.random.default_rng(12))
+    alone = _run(make_spotter(vc, vosk_model=model), narration, 0.0)
+    both = make_spotter(confirmed, vosk_model=model)
+    vetoed = _run(both, narration, 0.0)
+    minutes = len(narration) / FS_HZ / 60
+    figures.record("vosk on Korean narration: false events / 10 min", 10 * len(alone) / minutes,
+                   "")
+    figures.record("vosk + enrollment on Korean narration: false events / 10 min",
+                   10 * len(vetoed) / minutes, "")
+    assert len(alone) >= 5 and len(vetoed) <= len(alone) // 5
+    assert both.engine == "vosk+enrolled" and both.dropped >= len(alone) - len(vetoed)
+    pcm, starts, _ = speech
+    out = _run(make_spotter(confirmed, vosk_model=model), pcm, 0.0)
+    assert [(e.word, e.spoken) for e, _ in out] == [
+        ("grasp" if w == "잡아" else "release", w) for w, _ in WORDS]
+    assert all(abs(e.t_start - s) <= 0.1 and e.engine == "vosk+enrolled"
+               for (e, _), s in zip(out, starts, strict=True))
