@@ -85,10 +85,17 @@ def _threaded(items: Iterator[T], name: str, depth: int = 4, nice: int = 0) -> I
 
 
 def _detect(frames: Iterator[Frame], detector: Detector) -> Iterator[Detected]:
-    for frame in frames:
-        t0 = time.perf_counter()
-        hands = detector.detect(frame.rgb())
-        yield frame, hands, time.perf_counter() - t0
+    """Closed, it closes `frames` too: the reader stops before the source is released (a
+    `for` loop leaves its iterator open, and `process` holds it, so nothing else would)."""
+    try:
+        for frame in frames:
+            t0 = time.perf_counter()
+            hands = detector.detect(frame.rgb())
+            yield frame, hands, time.perf_counter() - t0
+    finally:
+        close = getattr(frames, "close", None)
+        if close is not None:
+            close()
 
 
 class _FrameLogThread:

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from lfd_daemon.offline import READER_NICE, _FrameLogThread, _threaded
+from lfd_daemon.offline import READER_NICE, _detect, _FrameLogThread, _threaded
 
 
 def _alive(prefix: str) -> list[str]:
@@ -51,6 +51,35 @@ def test_closing_the_chain_stops_every_thread_and_closes_the_source() -> None:
     while _alive("c-") and time.monotonic() < deadline:
         time.sleep(0.01)
     assert not _alive("c-")
+
+
+def test_closing_process_chain_stops_the_reader_though_process_holds_its_frames() -> None:
+    """A write error mid-run closes `detected`; the reader must stop before the source is
+    released, or it decodes from a freed capture (a segfault on a full disk)."""
+    closed = threading.Event()
+
+    def endless():
+        try:
+            i = 0
+            while True:
+                yield i
+                i += 1
+        finally:
+            closed.set()
+
+    class Detector:
+        def detect(self, rgb):
+            return []
+
+    class Frame:
+        def rgb(self):
+            return None
+
+    frames = _threaded((Frame() for _ in endless()), "p-read")  # held, as `process` does
+    detected = _threaded(_detect(frames, Detector()), "p-hands")
+    assert len([next(detected) for _ in range(5)]) == 5
+    detected.close()
+    assert closed.is_set() and not _alive("p-")
 
 
 def test_a_niced_stage_runs_at_its_own_lower_priority_and_the_consumer_keeps_its_own() -> None:
