@@ -57,5 +57,6 @@ def run_benchmarks() -> list[Figure]:
     t2 = iter(np.arange(10**6) * 0.033)
     res.append(timed_ms("kalman21_ms", lambda: kf.step(next(t2), o.xyz, o.meas_std), 2000))
     bgr = frames[0][0]
-    res.append(timed_ms("jpeg_encode_ms", lambda: cv2.imencode(".jpg", bgr), 100))
+    q = [cv2.IMWRITE_JPEG_QUALITY, cfg.rerun.jpeg_quality]  # as the Rerun logger encodes
+    res.append(timed_ms("jpeg_encode_ms", lambda: cv2.imencode(".jpg", bgr, q), 100))
     return res
