@@ -65,9 +65,7 @@ def _threaded(items: Iterator[T], name: str, depth: int = 4, nice: int = 0) -> I
         except BaseException as e:  # handed to the consumer
             q.put(e)
         finally:
-            close = getattr(items, "close", None)
-            if close is not None:
-                close()
+            _close(items)
 
     th = threading.Thread(target=produce, name=name, daemon=True)
     th.start()
@@ -93,9 +91,14 @@ def _detect(frames: Iterator[Frame], detector: Detector) -> Iterator[Detected]:
             hands = detector.detect(frame.rgb())
             yield frame, hands, time.perf_counter() - t0
     finally:
-        close = getattr(frames, "close", None)
-        if close is not None:
-            close()
+        _close(frames)
+
+
+def _close(items: Iterator) -> None:
+    """Close a stage's input if it can be (a generator: its `finally` runs now)."""
+    close = getattr(items, "close", None)
+    if close is not None:
+        close()
 
 
 class _FrameLogThread:

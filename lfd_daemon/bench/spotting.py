@@ -100,15 +100,20 @@ KO_NARRATION = (
 )
 
 
+def ko_narration(wpms: tuple[int, ...], seed: int) -> Corpus:
+    """`KO_NARRATION` at each speed in turn (espeak-ng `ko`), 0.8 s apart, at 25 dB SNR."""
+    pieces = [synthesize(s, "ko", wpm) for wpm in wpms for s in KO_NARRATION]
+    sp = splice(pieces, [0.8] * (len(pieces) - 1), lead_s=1.0)
+    pcm = add_noise(np.concatenate([sp.pcm, np.zeros(FS_HZ, np.int16)]), 25.0,
+                    np.random.default_rng(seed))
+    return Corpus(pcm, (), KO_NARRATION * len(wpms))
+
+
 def _vosk_narration(vc: VoiceConfig) -> Corpus:
     """Speech in the model's language without a keyword (about 100 s): its false events."""
     if vc.language == "en":
         return grid.distractor_corpus("eval", 100.0, seed=3)
-    pieces = [synthesize(s, vc.language, wpm) for wpm in (130, 170) for s in KO_NARRATION]
-    sp = splice(pieces, [0.8] * (len(pieces) - 1), lead_s=1.0)
-    pcm = add_noise(np.concatenate([sp.pcm, np.zeros(FS_HZ, np.int16)]), 25.0,
-                    np.random.default_rng(11))
-    return Corpus(pcm, (), KO_NARRATION * 2)
+    return ko_narration((130, 170), 11)
 
 
 def run_benchmarks() -> list[Figure]:

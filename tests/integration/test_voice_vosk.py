@@ -164,7 +164,7 @@ def test_an_enrollment_confirms_vosk_keywords_and_silences_narration(speech, mod
                                                                       figures) -> None:
     """`voice.enrollment` behind Vosk: this model has no [unk], so everyday speech is forced
     into the grammar's phrases and lands on keywords; the user's takes veto those."""
-    from lfd_daemon.bench.spotting import KO_NARRATION
+    from lfd_daemon.bench.spotting import ko_narration
     from lfd_daemon.voice import enrollment, grid
     from lfd_daemon.voice.stream import keyword_set, make_spotter
 
@@ -174,9 +174,7 @@ def test_an_enrollment_confirms_vosk_keywords_and_silences_narration(speech, mod
     enrollment.save(path, enrollment.enroll(grid.enrollment_takes("ko", sorted(forms)), forms,
                                             "ko"))
     confirmed = dataclasses.replace(vc, enrollment=str(path))
-    sp = splice([synthesize(s, "ko", 150) for s in KO_NARRATION], [0.8] * 17, lead_s=1.0)
-    narration = add_noise(np.concatenate([sp.pcm, np.zeros(FS_HZ, np.int16)]), 25.0,
-                          np.random.default_rng(12))
+    narration = ko_narration((150,), 12).pcm
     alone = _run(make_spotter(vc, vosk_model=model), narration, 0.0)
     both = make_spotter(confirmed, vosk_model=model)
     vetoed = _run(both, narration, 0.0)

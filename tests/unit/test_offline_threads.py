@@ -17,6 +17,17 @@ def _alive(prefix: str) -> list[str]:
     return [t.name for t in threading.enumerate() if t.name.startswith(prefix)]
 
 
+def _endless(closed: threading.Event):
+    """0, 1, 2, ... until closed, which it reports."""
+    try:
+        i = 0
+        while True:
+            yield i
+            i += 1
+    finally:
+        closed.set()
+
+
 def test_a_chain_of_stages_keeps_the_order_and_raises_the_source_error() -> None:
     def source():
         yield from range(50)
@@ -34,16 +45,7 @@ def test_a_chain_of_stages_keeps_the_order_and_raises_the_source_error() -> None
 def test_closing_the_chain_stops_every_thread_and_closes_the_source() -> None:
     closed = threading.Event()
 
-    def endless():
-        try:
-            i = 0
-            while True:
-                yield i
-                i += 1
-        finally:
-            closed.set()
-
-    chain = _threaded((x + 1 for x in _threaded(endless(), "c-read")), "c-detect")
+    chain = _threaded((x + 1 for x in _threaded(_endless(closed), "c-read")), "c-detect")
     assert [next(chain) for _ in range(10)] == list(range(1, 11))
     chain.close()
     assert closed.wait(5.0)
@@ -58,15 +60,6 @@ def test_closing_process_chain_stops_the_reader_though_process_holds_its_frames(
     released, or it decodes from a freed capture (a segfault on a full disk)."""
     closed = threading.Event()
 
-    def endless():
-        try:
-            i = 0
-            while True:
-                yield i
-                i += 1
-        finally:
-            closed.set()
-
     class Detector:
         def detect(self, rgb):
             return []
@@ -75,7 +68,7 @@ def test_closing_process_chain_stops_the_reader_though_process_holds_its_frames(
         def rgb(self):
             return None
 
-    frames = _threaded((Frame() for _ in endless()), "p-read")  # held, as `process` does
+    frames = _threaded((Frame() for _ in _endless(closed)), "p-read")  # held, as `process` does
     detected = _threaded(_detect(frames, Detector()), "p-hands")
     assert len([next(detected) for _ in range(5)]) == 5
     detected.close()
