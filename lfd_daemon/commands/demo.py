@@ -98,22 +98,15 @@ def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
 
 def _robot_rows(learned: Summary, s: ExecuteSummary | None, pick: np.ndarray,
                 place: np.ndarray) -> list[tuple[str, str]]:
-    rows = []
-    tele = learned.teleop
-    if tele:
-        rows.append(("teleop", f"{tele.targets_sent} targets sent, {tele.robot_states} "
-                     f"robot states back, {tele.robot_rejected} rejected"))
     if s is None:
-        rows.append(("execute", "not run: " + ("stopped" if learned.ended_by == EndedBy.SIGNAL
-                                               else "no task learned")))
-    else:
-        rows += [("execute at", f"pick {list(pick)}, place {list(place)} (m, base frame)"),
-                 ("gripper closed", _off(s.close_error_m, "pick")),
-                 ("gripper opened", _off(s.open_error_m, "place")),
-                 ("object placed", _off(s.object_error_m, "place")),
-                 ("arm tracking", f"RMS {s.tracking_error_rms_m * 1e3:.1f} mm over "
-                  f"{s.duration_s:.1f} s")]
-    return rows
+        return [("execute", "not run: " + ("stopped" if learned.ended_by == EndedBy.SIGNAL
+                                           else "no task learned"))]
+    return [("execute at", f"pick {list(pick)}, place {list(place)} (m, base frame)"),
+            ("gripper closed", _off(s.close_error_m, "pick")),
+            ("gripper opened", _off(s.open_error_m, "place")),
+            ("object placed", _off(s.object_error_m, "place")),
+            ("arm tracking", f"RMS {s.tracking_error_rms_m * 1e3:.1f} mm over "
+             f"{s.duration_s:.1f} s")]
 
 
 def _off(v: float | None, point: str) -> str:

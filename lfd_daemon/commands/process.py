@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from lfd_daemon.config import Config
-from lfd_daemon.contracts import Summary
+from lfd_daemon.contracts import Summary, TeleopFigures
 from lfd_daemon.errors import InputError
 from lfd_daemon.messages import Intrinsics
 
@@ -121,6 +121,22 @@ def figures_table(s: Summary, more: list[tuple[str, str]] | None = None) -> str:
                      + ("RMSE n/a" if rmse is None else f"RMSE {rmse * 1e3:.2f} mm")))
     if s.notices:
         rows.append(("notices", ", ".join(f"{k} {v}" for k, v in s.notices.items())))
+    if s.teleop is not None:
+        rows.append(("teleop", teleop_line(s.teleop)))
     rows += more or []
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+def teleop_line(t: TeleopFigures) -> str:
+    """What the robot made of the targets: a link that never came up or was lost is said
+    here, not only in the log lines the run printed while it went on."""
+    if t.robot_states == 0:
+        return f"{t.targets_sent} targets sent, no robot state came back (no robot answered)"
+    line = (f"{t.targets_sent} targets sent, {t.robot_states} robot states back, "
+            f"{t.robot_rejected} rejected")
+    link = t.robot_link
+    if link.lost:
+        line += (f"; link lost {link.lost} time(s), {link.without_states_s:.1f} s without "
+                 "states" + ("" if link.up else ", down at the end"))
+    return line

@@ -91,6 +91,8 @@ def test_sim_killed_and_restarted_is_reported_with_its_gap(tmp_path, figures):
     # the gap lies between the restarted sim being ready and the back line being read
     assert t_ready - t_kill - 0.1 < link["last_gap_s"] < t_back - t_kill + 0.2  # states jitter
     assert link["without_states_s"] == link["last_gap_s"]
+    table = [r for r in "".join(d.stdout).splitlines() if r.startswith("teleop")]
+    assert len(table) == 1 and "link lost 1 time(s)" in table[0], table  # in the figures too
     robots = [h["robot"]["robot_link"] for h in health if h.get("robot")]
     assert any(not r["up"] and r["lost"] == 1 for r in robots)  # down, while it lasted
     assert robots[-1]["up"] and robots[-1]["last_gap_s"] == link["last_gap_s"]
