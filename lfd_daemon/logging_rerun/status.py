@@ -82,17 +82,12 @@ def status_markdown(s: SessionStatus) -> str:
         else:
             at = "" if s.keyword_t is None else f" at {s.keyword_t:.2f} s"
             lines.append(f"**last keyword:** {s.last_keyword} ({s.keyword_source or '?'}){at}")
-    if s.skills:
-        lines += ["", "| skill | demos | verdict |", "| --- | ---: | --- |"]
-        lines += [f"| {k.name} | {k.demos} | {k.verdict or '—'} |" for k in s.skills]
-    elif s.mode != "execute":
-        lines.append("**skills:** none yet")
     if s.robot is not None:
         r = s.robot
         lines += ["", f"**robot:** armed {_yes(r.armed)} · holding {_yes(r.holding)} · "
                   f"following {_yes(r.following)} · deadman {_yes(r.deadman)}"]
-        if r.gripper_width_m is not None:
-            lines.append(f"gripper {r.gripper_width_m * 1e3:.0f} mm")
+        if r.gripper_width_m is not None:  # the sim's fingers may press a little past 0
+            lines.append(f"gripper {max(r.gripper_width_m, 0.0) * 1e3:.0f} mm")
         if r.tracking_error_m is not None:
             lines.append(f"tracking error {r.tracking_error_m * 1e3:.0f} mm")
     rates = []
@@ -102,6 +97,12 @@ def status_markdown(s: SessionStatus) -> str:
         rates.append(f"latency p95 {s.latency_p95_ms:.0f} ms")
     rates.append(f"drops {s.drops}")
     lines += ["", " · ".join(rates)]
+    # last: the table grows with the task, and the panel cuts off what does not fit
+    if s.skills:
+        lines += ["", "| skill | demos | verdict |", "| --- | ---: | --- |"]
+        lines += [f"| {k.name} | {k.demos} | {k.verdict or '—'} |" for k in s.skills]
+    elif s.mode != "execute":
+        lines += ["", "**skills:** none yet"]
     return "  \n".join(lines) + "\n"
 
 

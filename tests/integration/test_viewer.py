@@ -105,7 +105,11 @@ def test_status_markdown_says_what_the_session_does():
                  "armed **yes**", "holding no", "following **yes**", "deadman no",
                  "gripper 41 mm", "30 fps", "latency p95 41 ms", "drops 3"):
         assert part in md, part
+    # the growing skill table last: the panel cuts off the bottom, not the robot or the rates
+    assert md.index("**robot:**") < md.index("drops 3") < md.index("| skill |")
     assert "robot" not in status_markdown(SessionStatus("process"))
+    closed = status_markdown(SessionStatus("teleop", robot=RobotStatus(gripper_width_m=-4e-4)))
+    assert "gripper 0 mm" in closed and "-0" not in closed  # fingers pressed past closed
 
 
 def test_status_is_logged_on_change_and_rates_at_most_once_a_second(tmp_path):
