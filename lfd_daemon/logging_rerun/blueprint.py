@@ -61,7 +61,8 @@ def _hand_panels(robot: bool, skills: bool) -> list[rrb.Container | rrb.View]:
         rrb.Vertical(rrb.Spatial2DView(name="camera", origin=paths.IMAGE), speed,
                      row_shares=[3, 2]),
         world,
-        rrb.Vertical(*right),
+        # the status holds the robot, the rates and a row per skill: most of the column
+        rrb.Vertical(*right, row_shares=[5, 2, 2] if robot else [2, 1]),
     ]
 
 
