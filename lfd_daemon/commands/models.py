@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import http.client
 import shutil
 import tempfile
 import urllib.error
@@ -17,7 +18,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from lfd_daemon.errors import InputError
+from lfd_daemon.errors import DeviceError, InputError
 
 
 @dataclass(frozen=True)
@@ -83,14 +84,35 @@ def fetch(url: str, sha256: str, dest: Path) -> Path:
 
 
 def _download(url: str, out: Path) -> str:
+    """Stream `url` into `out`; its SHA-256. The network failing is "not available now"
+    (exit 69, try again later); a local file that cannot be read is bad input (exit 2); a
+    write error (a full disk) is an OSError naming the file."""
     h = hashlib.sha256()
+    local = url.startswith("file:")
     try:
-        with urllib.request.urlopen(url, timeout=60) as r, open(out, "wb") as f:
-            while block := r.read(1 << 20):
-                h.update(block)
-                f.write(block)
-    except (urllib.error.URLError, OSError, ValueError) as e:
-        raise InputError(f"cannot download {url}: {getattr(e, 'reason', e)}") from None
+        r = urllib.request.urlopen(url, timeout=60)
+    except ValueError as e:
+        raise InputError(f"--url {url!r}: {e}") from None
+    except (urllib.error.URLError, OSError, http.client.HTTPException) as e:
+        reason = getattr(e, "reason", e)
+        if local:
+            raise InputError(f"cannot read {url}: {reason}") from None
+        raise DeviceError(f"cannot download {url}: {reason} (is this machine online?)"
+                          ) from None
+    with r, open(out, "wb") as f:
+        while True:
+            try:
+                block = r.read(1 << 20)
+            except (OSError, http.client.HTTPException) as e:
+                raise DeviceError(f"the download of {url} broke off: {e}") from None
+            if not block:
+                break
+            h.update(block)
+            f.write(block)
+        missing = getattr(r, "length", None)  # http.client returns a short body silently
+        if missing:
+            raise DeviceError(f"the download of {url} broke off {missing} bytes before its "
+                              "end")
     return h.hexdigest()
 
 

@@ -56,14 +56,29 @@ def add_task_arguments(p: argparse.ArgumentParser) -> None:
                    help="task libraries and motions.json here (default <paths.data_dir>/tasks)")
 
 
+def task_root(cfg: Config, args: argparse.Namespace) -> Path:
+    from lfd_daemon.config import expand
+
+    return expand(cfg.paths.data_dir) / "tasks" if args.task_root is None else args.task_root
+
+
+def task_of_run(cfg: Config, args: argparse.Namespace) -> str | None:
+    """--task: where the library the run taught stands now, after the figures."""
+    if args.task is None:
+        return None
+    from lfd_daemon.commands.tasks import library_line
+
+    root = task_root(cfg, args)
+    return f"task {library_line(root, args.task)} → {root / args.task}"
+
+
 def learn_motion_of_run(cfg: Config, args: argparse.Namespace, run_dir: Path) -> str | None:
     """--motion: the run's track absorbed into the motion file; what was learned."""
     if args.motion is None:
         return None
     from lfd_daemon.commands.motion import learn_into
-    from lfd_daemon.config import expand
 
-    root = expand(cfg.paths.data_dir) / "tasks" if args.task_root is None else args.task_root
+    root = task_root(cfg, args)
     try:
         root.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -92,6 +107,9 @@ def run(args: argparse.Namespace) -> int:
                 task_root=args.task_root)
     print(figures_table(s))
     print(f"run files → {args.out}")
+    task = task_of_run(cfg, args)
+    if task is not None:
+        print(task)
     motion = learn_motion_of_run(cfg, args, args.out)
     if motion is not None:
         print(motion)

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from lfd_daemon.commands.process import figures_table, learn_motion_of_run
+    from lfd_daemon.commands.process import figures_table, learn_motion_of_run, task_of_run
     from lfd_daemon.config import load_config
     from lfd_daemon.daemon.sinks import parse_sink
     from lfd_daemon.errors import InputError
@@ -83,6 +83,9 @@ def _run(args: argparse.Namespace) -> int:
         return 0
     print(figures_table(summary))
     print(f"ended by {summary.ended_by}; run files → {summary.session}")
+    task = task_of_run(cfg, args)
+    if task is not None:
+        print(task)
     from pathlib import Path
 
     motion = learn_motion_of_run(cfg, args, Path(summary.session))

@@ -115,18 +115,23 @@ def _export(args: argparse.Namespace, lib: Any) -> int:
     return 0
 
 
-def _list(root: Path) -> int:
+def library_line(root: Path, name: str) -> str:
+    """One library in a line: its demonstrations, those held back, each skill's count."""
     from lfd_daemon.library import TaskLibrary
 
+    lib = TaskLibrary.read(root, name)
+    held = sum(e.status == "held" for e in lib.entries)
+    skills = ", ".join(f"{k} {s.count}" for k, s in lib.task().skills.items())
+    return f"{name}: {len(lib.entries)} demonstrations ({held} held back); {skills}"
+
+
+def _list(root: Path) -> int:
     names = sorted(p.name for p in root.iterdir() if (p / "skills.json").is_file()) \
         if root.is_dir() else []
     if not names:
         print(f"no task libraries in {root}")
     for name in names:
-        lib = TaskLibrary.read(root, name)
-        held = sum(e.status == "held" for e in lib.entries)
-        skills = ", ".join(f"{k} {s.count}" for k, s in lib.task().skills.items())
-        print(f"{name}: {len(lib.entries)} demonstrations ({held} held back); {skills}")
+        print(library_line(root, name))
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -60,7 +61,11 @@ class WebcamSource(FrameSource):
 
     def __init__(self, device: int | str, cam: CameraConfig,
                  intrinsics: Intrinsics | None) -> None:
-        self.cap = cv2.VideoCapture(device)
+        # an index through V4L2 on Linux: with any backend OpenCV first probes for an Orbbec
+        # camera and logs an error line of its own before ours when there is none
+        api = cv2.CAP_V4L2 if isinstance(device, int) and sys.platform == "linux" else (
+            cv2.CAP_ANY)
+        self.cap = cv2.VideoCapture(device, api)
         if not self.cap.isOpened():
             raise DeviceError(f"webcam {device}: cannot open (is it connected and free?)")
         self.cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)

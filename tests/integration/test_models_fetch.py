@@ -1,10 +1,14 @@
-"""`lfd-daemon models fetch` against a local file:// archive: checksum right, wrong, not a zip."""
+"""`lfd-daemon models fetch` against a local file:// archive (checksum right, wrong, not a
+zip) and against local HTTP: no server, a download that breaks off."""
 
 from __future__ import annotations
 
 import hashlib
+import http.server
+import socket
 import subprocess
 import sys
+import threading
 import zipfile
 from pathlib import Path
 
@@ -76,3 +80,45 @@ def test_bad_archives(tmp_path: Path, content: bytes | None, reason: str) -> Non
     r = _run(tmp_path, "--url", z.as_uri(), "--sha256", sha)
     assert r.returncode == 2 and reason in r.stderr and "Traceback" not in r.stderr
     assert _run(tmp_path, "--url", (tmp_path / "missing.zip").as_uri()).returncode == 2
+
+
+def _one_error_line(r: subprocess.CompletedProcess) -> str:
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lfd-daemon: error: "), r.stderr
+    return lines[0]
+
+
+def test_no_network_is_not_available_now(tmp_path: Path) -> None:
+    """A refused connection (as offline, or a proxy down): exit 69, so a script may retry."""
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = _run(tmp_path, "--url", f"http://127.0.0.1:{port}/model.zip")
+    assert r.returncode == 69
+    assert "online" in _one_error_line(r)
+    assert list((tmp_path / "data" / "models").iterdir()) == []
+
+
+def test_a_download_that_breaks_off_installs_nothing(tmp_path: Path) -> None:
+    class Short(http.server.BaseHTTPRequestHandler):
+        def do_GET(self) -> None:  # promises 1 MB, sends 1 kB, hangs up
+            self.send_response(200)
+            self.send_header("Content-Length", str(1 << 20))
+            self.end_headers()
+            self.wfile.write(b"\0" * 1024)
+            self.close_connection = True
+
+        def log_message(self, *args: object) -> None:
+            pass
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), Short)
+    t = threading.Thread(target=server.serve_forever, daemon=True)
+    t.start()
+    try:
+        r = _run(tmp_path, "--url", f"http://127.0.0.1:{server.server_port}/model.zip")
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert r.returncode == 69
+    assert "broke off" in _one_error_line(r)
+    assert list((tmp_path / "data" / "models").iterdir()) == []

@@ -67,9 +67,10 @@ def test_bad_record_arguments(tmp_path, capsys, argv, fragment):
     assert not (tmp_path / "o").exists()
 
 
-def test_no_camera_is_one_line(tmp_path, capsys):
+def test_no_camera_is_one_line(tmp_path, capfd):
+    # capfd: OpenCV's own log lines go to file descriptor 2, past sys.stderr
     assert main(["record", "--source", "webcam:9", "--out", str(tmp_path / "o")]) == 69
-    err = capsys.readouterr().err.strip().splitlines()
+    err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "webcam 9" in err[0]
 
 

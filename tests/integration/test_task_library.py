@@ -4,8 +4,10 @@ demonstration cut short, and every `tasks` verb (with its bad input) through the
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
+import io
 import itertools
 import json
 import shutil
@@ -207,9 +209,14 @@ def two_cycles(shared, tmp_path_factory) -> tuple[Path, Path]:
     assert main(["synth", "--photo", str(shared / "photos" / "11k_m_dorsal_open.jpg"),
                  "--out", str(rec), "--seed", "41", "--cycles", "2"]) == 0
     run, root = tmp_path_factory.mktemp("two_run"), tmp_path_factory.mktemp("two_lib")
-    assert main(["process", "--source", str(rec), "--voice",
-                 str(rec.with_suffix(".transcript.csv")), "--out", str(run), "--task", "pick",
-                 "--task-root", str(root)]) == 0
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main(["process", "--source", str(rec), "--voice",
+                     str(rec.with_suffix(".transcript.csv")), "--out", str(run), "--task",
+                     "pick", "--task-root", str(root)]) == 0
+    # after the figures, where the library stands now
+    assert printed.getvalue().splitlines()[-1] == (
+        f"task pick: 2 demonstrations (0 held back); reach 2, move 2, position 2 → {root / 'pick'}")
     return run, root
 
 
