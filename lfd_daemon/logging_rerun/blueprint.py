@@ -25,7 +25,7 @@ KINDS = ("process", "learn", "teleop", "both", "execute", "sim")
 # the image-space entities (colour, depth cloud, 2-D landmarks) stay in the camera panel; the
 # pinhole itself is kept for the camera's frustum
 EXECUTE_SPLIT = (3, 2)  # execute, sim: the 3-D view | the plots and status
-EXECUTE_ROWS = (2.0, 1.5, 1.2, 1.5)  # torques, tracking error, gripper width, status
+EXECUTE_ROWS = (1.8, 1.4, 1.2, 1.9)  # torques, tracking error, gripper width, status
 _NO_IMAGE = (f"- {paths.IMAGE}/**", f"+ {paths.IMAGE}")
 
 
