@@ -1,5 +1,6 @@
 """The recording bundle of DESIGN.md: a directory with `meta.json`, `color.mp4`, lossless 16-bit
-`depth.mkv`, `timestamps.csv` and optional `audio.wav`, `transcript.csv`, `truth.json`.
+`depth.mkv`, `timestamps.csv` and optional `depth_crc32.csv`, `audio.wav`, `transcript.csv`,
+`truth.json`.
 
 The schema is documented in docs/bundle.md. Readers stream frame by frame; the writer writes
 `meta.json` last and atomically, so a bundle cut off mid-write is recognisably incomplete.
@@ -13,6 +14,7 @@ import json
 import math
 import os
 import shutil
+import zlib
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -30,8 +32,11 @@ from lfd_daemon.sources.imagesize import MAX_SIDE_PX
 FORMAT = "lfd-bundle"
 VERSION = 1
 COLOR, DEPTH, TIMESTAMPS = "color.mp4", "depth.mkv", "timestamps.csv"
+# FFV1 as OpenCV writes it (version 1) has no checksums: a damaged file decodes to other
+# depths without an error, so the writer keeps each frame's CRC-32 beside it
+DEPTH_CRC = "depth_crc32.csv"
 AUDIO, TRANSCRIPT, TRUTH, META = "audio.wav", "transcript.csv", "truth.json", "meta.json"
-FILES = (COLOR, DEPTH, TIMESTAMPS, AUDIO, TRANSCRIPT, TRUTH, META)  # every name a bundle has
+FILES = (COLOR, DEPTH, DEPTH_CRC, TIMESTAMPS, AUDIO, TRANSCRIPT, TRUTH, META)  # every name
 MAX_FRAMES = 10_000_000  # ~93 hours at 30 fps
 MAX_FOCAL_PX = 100_000.0
 MAX_SPAN_S = 1e7  # ~116 days of recording; Rerun's time is int64 ns (~292 years)
@@ -52,6 +57,7 @@ class BundleWriter:
         self.color = cv2.VideoWriter(str(out / COLOR), cv2.CAP_FFMPEG,
                                      cv2.VideoWriter_fourcc(*"mp4v"), self.fps, size)
         self.depth: cv2.VideoWriter | None = None
+        self.crcs: Any = None  # depth_crc32.csv, opened with the first depth frame
         self.stamps = open(out / TIMESTAMPS, "w", newline="")  # noqa: SIM115 - closed in close()
         self.stamps.write("index,t\n")
         self.n = 0
@@ -66,12 +72,17 @@ class BundleWriter:
                 self.depth = cv2.VideoWriter(str(self.out / DEPTH), cv2.CAP_FFMPEG,
                                              cv2.VideoWriter_fourcc(*"FFV1"), self.fps,
                                              (self.k.width, self.k.height), _DEPTH_PARAMS)
+                self.crcs = open(self.out / DEPTH_CRC, "w", newline="")  # noqa: SIM115
+                self.crcs.write("index,crc32\n")
         if (depth_m is not None) != self.has_depth:
             raise ValueError("every frame of a bundle has depth, or none does")
         self.color.write(np.ascontiguousarray(bgr))
         if self.depth is not None and depth_m is not None:
-            raw = np.clip(np.rint(np.nan_to_num(depth_m) / self.depth_scale), 0, 65535)
-            self.depth.write(raw.astype(np.uint16))
+            raw = np.clip(np.rint(np.nan_to_num(depth_m) / self.depth_scale), 0, 65535
+                          ).astype(np.uint16)
+            self.depth.write(raw)
+            with naming(self.out / DEPTH_CRC):
+                self.crcs.write(f"{self.n},{zlib.crc32(raw):08x}\n")
         with naming(self.out / TIMESTAMPS):
             self.stamps.write(f"{self.n},{t!r}\n")
         self.n += 1
@@ -82,6 +93,9 @@ class BundleWriter:
             self.depth.release()
         with naming(self.out / TIMESTAMPS):
             self.stamps.close()
+        if self.crcs is not None:
+            with naming(self.out / DEPTH_CRC):
+                self.crcs.close()
         for name in (COLOR, DEPTH) if self.depth is not None else (COLOR,):
             _check_video(self.out / name, self.n)
         k = self.k
@@ -238,6 +252,9 @@ class BundleSource(FrameSource):
                                            cv2.CAP_PROP_N_THREADS, 1])
             if not self.depth.isOpened():
                 raise InputError(f"{root / DEPTH}: not a readable 16-bit video")
+        # bundles written before the checksums have none: their depth is read unchecked
+        self.crc_path = root / DEPTH_CRC if self.has_depth and (root / DEPTH_CRC).is_file() \
+            else None
         # fewer stamps than frames would end the stream early, silently (30 rows, 97 frames)
         rows = _count_rows(root / TIMESTAMPS)
         in_video = int(self.color.get(cv2.CAP_PROP_FRAME_COUNT))
@@ -245,6 +262,28 @@ class BundleSource(FrameSource):
         if rows < expected:
             self.close()
             raise InputError(f"{root / TIMESTAMPS}: {rows} rows for {expected} frames")
+        if self.crc_path is not None and (crcs := _count_rows(self.crc_path)) < expected:
+            self.close()
+            raise InputError(f"{self.crc_path}: {crcs} rows for {expected} frames")
+
+    def _crcs(self) -> Iterator[int | None]:
+        """Each depth frame's CRC-32 from `depth_crc32.csv`; None for ever without the file."""
+        if self.crc_path is None:
+            while True:
+                yield None
+        path = self.crc_path
+        with open(path, newline="") as f:
+            rows = csv.reader(f)
+            if next(rows, None) != ["index", "crc32"]:
+                raise InputError(f"{path}: header must be 'index,crc32'")
+            for n, row in enumerate(rows, start=2):
+                try:
+                    if len(row) != 2 or int(row[0]) != n - 2 or len(row[1]) != 8:
+                        raise ValueError
+                    yield int(row[1], 16)
+                except ValueError:
+                    raise InputError(f"{path}:{n}: not an 'index,crc32' row for frame {n - 2} "
+                                     "(8 hex digits)") from None
 
     def _stamps(self) -> Iterator[float]:
         path = self.root / TIMESTAMPS
@@ -273,7 +312,7 @@ class BundleSource(FrameSource):
         shape = (self.intrinsics.height, self.intrinsics.width)
         t0 = None
         i = -1
-        for i, t in enumerate(self._stamps()):
+        for i, (t, crc) in enumerate(zip(self._stamps(), self._crcs(), strict=False)):
             ok, img = self.color.read()
             if not ok:
                 return
@@ -286,6 +325,9 @@ class BundleSource(FrameSource):
                 if not (ok and raw.dtype == np.uint16 and raw.shape == shape):
                     raise InputError(f"{self.root / DEPTH}: frame {i} is missing or not "
                                      f"16-bit {shape[1]}x{shape[0]} (truncated?)")
+                if crc is not None and zlib.crc32(raw) != crc:
+                    raise InputError(f"{self.root / DEPTH}: frame {i} does not match its "
+                                     f"checksum in {DEPTH_CRC} (the file is damaged)")
                 depth = clip_depth(raw.astype(np.float32) * self.depth_scale, self.max_depth_m)
             t0 = t if t0 is None else t0
             yield Frame(i, t - t0, img, "bgr", depth, self.intrinsics)

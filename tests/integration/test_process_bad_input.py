@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
 from lfd_daemon.cli import main
+from lfd_daemon.config import REPO_ROOT
 
 
 def _run(capsys, argv):
@@ -135,6 +138,34 @@ def test_bundle_with_truncated_depth(tmp_path, capsys):
     (bundle / "depth.mkv").write_bytes(data[: len(data) // 3])
     rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "depth.mkv")
+
+
+def test_bundle_with_damaged_depth(tmp_path, capsys):
+    """200 flipped bytes in depth.mkv decoded to other depths without an error: the tip
+    error went from 3.8 to 341 mm and `process` exited 0. Each frame's CRC-32 finds it."""
+    bundle = tmp_path / "demo"
+    shutil.copytree(REPO_ROOT / "recordings" / "synth_demo", bundle)
+    data = bytearray((bundle / "depth.mkv").read_bytes())
+    rng = np.random.default_rng(1)
+    for i in rng.integers(10_000, len(data), 200):
+        data[i] ^= 0xFF
+    (bundle / "depth.mkv").write_bytes(bytes(data))
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "does not match its checksum in depth_crc32.csv")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("edit, fragment", [
+    (lambda rows: rows[:5], "depth_crc32.csv: 4 rows for 8 frames"),
+    (lambda rows: [rows[0], "1,310b3eef", *rows[2:]], "depth_crc32.csv:2"),
+    (lambda rows: ["index,crc"] + rows[1:], "header must be 'index,crc32'"),
+])
+def test_bundle_with_a_bad_checksum_file(tmp_path, capsys, edit, fragment):
+    bundle = _bundle(tmp_path)
+    path = bundle / "depth_crc32.csv"
+    path.write_text("\n".join(edit(path.read_text().splitlines())) + "\n")
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, fragment)
 
 
 def test_a_reused_run_directory_keeps_nothing_stale(tmp_path, capsys):

@@ -87,7 +87,8 @@ def made(shared, tmp_path_factory):
 
 def test_same_seed_same_recording_other_seed_another(made):
     a, b, c = made / "a", made / "b", made / "c"
-    for name in ("truth.json", "audio.wav", "transcript.csv", "timestamps.csv"):
+    for name in ("truth.json", "audio.wav", "transcript.csv", "timestamps.csv",
+                 "depth_crc32.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
     assert (a / "truth.json").read_bytes() == (made / "a.truth.json").read_bytes()
     da, db, dc = _depth_frames(a), _depth_frames(b), _depth_frames(c)
