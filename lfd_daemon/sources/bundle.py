@@ -258,7 +258,7 @@ class BundleSource(FrameSource):
         # fewer stamps than frames would end the stream early, silently (30 rows, 97 frames)
         rows = _count_rows(root / TIMESTAMPS)
         in_video = int(self.color.get(cv2.CAP_PROP_FRAME_COUNT))
-        expected = max(self.n_frames or 0, in_video)
+        expected = self.expected = max(self.n_frames or 0, in_video)
         if rows < expected:
             self.close()
             raise InputError(f"{root / TIMESTAMPS}: {rows} rows for {expected} frames")
@@ -315,6 +315,10 @@ class BundleSource(FrameSource):
         for i, (t, crc) in enumerate(zip(self._stamps(), self._crcs(), strict=False)):
             ok, img = self.color.read()
             if not ok:
+                if i < self.expected:  # a frame the decoder lost would pair every later one
+                    # with another frame's time and depth
+                    raise InputError(f"{self.root / COLOR}: only {i} of its {self.expected} "
+                                     "frames decode (the file is damaged)")
                 return
             if img.shape[:2] != shape:
                 raise InputError(f"{self.root / COLOR}: frame size {img.shape[1]}x"

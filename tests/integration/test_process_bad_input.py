@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import random
 import shutil
 
 import numpy as np
@@ -152,6 +153,22 @@ def test_bundle_with_damaged_depth(tmp_path, capsys):
     (bundle / "depth.mkv").write_bytes(bytes(data))
     rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "does not match its checksum in depth_crc32.csv")
+    assert not (tmp_path / "o").exists()
+
+
+def test_bundle_with_damaged_colour(tmp_path, capsys):
+    """200 flipped bytes in color.mp4: the decoder lost a frame, and every later colour frame
+    would have been paired with the next one's time and depth (it processed 96 of 97, exit 0)."""
+    bundle = tmp_path / "demo"
+    shutil.copytree(REPO_ROOT / "recordings" / "synth_demo", bundle)
+    data = bytearray((bundle / "color.mp4").read_bytes())
+    rng = random.Random(1)
+    for _ in range(200):
+        data[rng.randrange(2000, len(data) - 2000)] ^= 0xFF
+    (bundle / "color.mp4").write_bytes(bytes(data))
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    ours = [e for e in err if e.startswith("lfd-daemon")]  # and the session's warnings
+    assert rc == 2 and len(ours) == 1 and "only 96 of its 97 frames decode" in ours[0], err
     assert not (tmp_path / "o").exists()
 
 
