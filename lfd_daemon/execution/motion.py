@@ -32,8 +32,15 @@ import numpy as np
 from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, resample_rollout
-from lfd_daemon.execution.run import ROBOT_HEADER, InProcessRobot, Robot, ZenohRobot, plan_targets
-from lfd_daemon.files import atomic_write_json
+from lfd_daemon.execution.run import (
+    EXECUTE_FILES,
+    ROBOT_HEADER,
+    InProcessRobot,
+    Robot,
+    ZenohRobot,
+    plan_targets,
+)
+from lfd_daemon.files import atomic_write_json, staged_dir
 from lfd_daemon.logging_rerun.logger import open_recording
 from lfd_daemon.logging_rerun.robot import RobotLog, state_sample
 from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLog
@@ -176,18 +183,22 @@ def execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarra
                    config_path: str | None = None) -> dict:
     """Run it; the summary has the motion's tracking RMS, the end error and the peak torque
     against the model's limits."""
-    from lfd_daemon.robot.model import index_model, load_model
-
     r = cfg.robot
     lo, hi = np.asarray(r.workspace_min_m), np.asarray(r.workspace_max_m)
     for name, p in (("--start", start), ("--goal", goal)):
         if np.any(p < lo) or np.any(p > hi):
             raise InputError(f"{name} {p.tolist()} is outside the robot's workspace "
                              f"{lo.tolist()} .. {hi.tolist()} (robot.workspace_min_m/max_m)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+    with staged_dir(out, EXECUTE_FILES) as work:  # a failed execution leaves `out` as it was
+        return _execute_motion(cfg, skill, start, goal, work, fast=fast, robot=robot,
+                               config_path=config_path)
+
+
+def _execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarray, out: Path,
+                    *, fast: bool, robot: str | None, config_path: str | None) -> dict:
+    from lfd_daemon.robot.model import index_model, load_model
+
+    r = cfg.robot
     tau_max = index_model(load_model()).tau_max
     quat = np.asarray(r.gripper_down_quat_wxyz, dtype=float)
     bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)

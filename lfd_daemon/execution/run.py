@@ -25,19 +25,20 @@ from lfd_daemon.config import Config
 from lfd_daemon.contracts import ExecuteSummary, to_json
 from lfd_daemon.errors import DeviceError, InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, place_yaw, plan_task
-from lfd_daemon.files import atomic_write_json
+from lfd_daemon.files import atomic_write_json, staged_dir
 from lfd_daemon.logging_rerun.logger import open_recording
 from lfd_daemon.logging_rerun.robot import RobotLog, log_camera, sim_sample, state_sample
 from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLog, skill_statuses
 from lfd_daemon.messages import RobotState, Target, TargetKind
 from lfd_daemon.robot.sim import OBJECT_HALF_SIZE_M
-from lfd_daemon.skills import load_task
+from lfd_daemon.skills import TaskModel, load_task
 from lfd_daemon.skills.rerun_log import log_skills
 
 log = logging.getLogger(__name__)
 ROBOT_HEADER = ["t", "target_x", "target_y", "target_z", "ee_x", "ee_y", "ee_z",
                 "gripper_width", "phase"]
 SETTLE_S = 0.5  # hold at the end so the released object comes to rest
+EXECUTE_FILES = ("run.rrd", "robot.csv", "summary.json")  # what an execution writes
 
 
 class Robot(Protocol):
@@ -191,10 +192,15 @@ def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out:
             raise InputError(f"{name} {p.tolist()} is outside the robot's workspace "
                              f"{lo.tolist()} .. {hi.tolist()} (robot.workspace_min_m/max_m)")
     task = load_task(skills)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise InputError(f"cannot create output directory {out}: {e.strerror}") from None
+    with staged_dir(out, EXECUTE_FILES) as work:  # a failed execution leaves `out` as it was
+        return _execute(cfg, task, skills, pick, place, work, fast=fast, robot=robot,
+                        config_path=config_path, pick_yaw_deg=pick_yaw_deg,
+                        place_yaw_deg=place_yaw_deg)
+
+
+def _execute(cfg: Config, task: TaskModel, skills: Path, pick: np.ndarray, place: np.ndarray,
+             out: Path, *, fast: bool, robot: str | None, config_path: str | None,
+             pick_yaw_deg: float, place_yaw_deg: float | None) -> ExecuteSummary:
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
     bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
     rec = open_recording(out / "run.rrd", kind="execute")

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import csv
 import json
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,7 @@ import pytest
 from lfd_daemon import quaternion as qt
 from lfd_daemon.cli import main
 from lfd_daemon.config import load_config
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.skills import learn_task, save_task
 
 from .rrd_read import values
@@ -74,6 +77,31 @@ def test_execute_fast_in_process(skills, tmp_path, figures):
     out = tmp_path / "run"
     s = _execute(skills, out, "--fast")
     _check(out, s, figures, "fast")
+
+
+def test_a_sim_lost_mid_execution_leaves_the_last_output_as_it_was(skills, tmp_path):
+    """kill -9 of the sim 2 s into a paced execution: exit 69 with one line. Before, the new
+    run.rrd replaced the last one beside that run's robot.csv and summary.json."""
+    out = tmp_path / "run"
+    _execute(skills, out, "--fast")
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    ep = free_tcp_endpoint()
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text(f'[zenoh]\nlisten = "{ep}"\nconnect = ["{ep}"]\n')
+    with SimProcess(listen=ep, config=cfg) as sim:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "lfd_daemon", "execute", str(skills), "--pick",
+             ",".join(map(str, PICK)), "--place", ",".join(map(str, PLACE)), "--out", str(out),
+             "--config", str(cfg)], stderr=subprocess.PIPE, text=True)
+        time.sleep(2.0)
+        assert sim.proc is not None and proc.poll() is None
+        sim.proc.kill()
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 69, err
+    ours = [ln for ln in err.splitlines() if ln.startswith("lfd-daemon")]
+    assert len(ours) == 1 and "is the sim running?" in ours[0], err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cfg.toml", "run"]  # no staging
 
 
 @pytest.mark.parametrize("argv, fragment", [
