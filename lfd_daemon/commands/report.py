@@ -210,7 +210,11 @@ def _plot_skills(run_dir: Path, task: Any) -> list[Path]:
 def _save(fig: Any, path: Path) -> Path:
     import matplotlib.pyplot as plt
 
+    from lfd_daemon.files import atomic_write
+
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:  # whole or not at all: a full disk leaves no cut-off PNG
+        atomic_write(path, lambda f: fig.savefig(f, dpi=100, format="png"))
+    finally:
+        plt.close(fig)
     return path

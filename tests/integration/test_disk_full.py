@@ -138,3 +138,24 @@ def test_synth_and_record_on_a_full_disk_leave_nothing(tiny_disk, shared, tmp_pa
         assert "Traceback" not in err and len(ours) == 1, err
         assert "No space left on device" in ours[0] and str(tiny_disk / name) in ours[0], ours
         assert os.listdir(tiny_disk) == ["ballast"], argv
+
+
+def test_report_on_a_full_disk_leaves_only_whole_pictures(tiny_disk, tmp_path):
+    """Each PNG goes through a temporary file, so what is left is whole and the line names the
+    picture the disk stopped (before: "No space left on device (errno 28 ENOSPC)" alone)."""
+    run = tmp_path / "run"
+    rc, _, err = _lfd("process", "--source", str(DEMO), "--out", str(run))
+    assert rc == 0, err
+    (run / "run.rrd").unlink()  # not read by report, and too big for the tiny disk
+    (tiny_disk / "ballast").unlink()
+    shutil.copytree(run, tiny_disk / "run")
+    free = shutil.disk_usage(tiny_disk).free  # leave ~100 kB for the figures (~300 kB)
+    (tiny_disk / "ballast").write_bytes(bytes(max(free - 100 * 1024, 0)))
+    rc, ours, err = _lfd("report", str(tiny_disk / "run"))
+    assert rc == 1, err
+    assert len(ours) == 1 and str(tiny_disk / "run") in ours[0], err
+    assert ".png: No space left on device (errno 28 ENOSPC)" in ours[0], ours
+    names = os.listdir(tiny_disk / "run")
+    assert not [n for n in names if n.endswith(".tmp")], names
+    for png in (tiny_disk / "run").glob("*.png"):  # each whole: ends with its IEND chunk
+        assert png.read_bytes()[-8:-4] == b"IEND", png.name
