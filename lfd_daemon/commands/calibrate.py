@@ -99,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
     spec, pose = _board(args), _board_pose(args.board_pose)
     positive("--duration", args.duration)
+    out = Path(args.out)
+    if out.is_dir() or not out.parent.is_dir():  # before the board is shown, not after
+        raise InputError(f"--out {out}: not a file in an existing directory")
     board = spec.board()
     detector = cv2.aruco.CharucoDetector(board)
     views, seen, last = [], 0, None
@@ -149,10 +152,7 @@ def run(args: argparse.Namespace) -> int:
               f"RMS {rms_pose:.2f} px over {len(last.obj)} corners)")
         rows = ",\n".join(f"  {_floats(r)}" for r in T)
         lines += ["[calibration]", f"T_base_camera = [\n{rows},\n]"]
-    try:
-        atomic_write_text(args.out, "\n".join(lines) + "\n")
-    except OSError as e:
-        raise InputError(f"cannot write {args.out}: {e.strerror}") from None
+    atomic_write_text(out, "\n".join(lines) + "\n")  # an OSError: its file and errno, exit 1
     print(f"→ {args.out} (use it with --config, or merge it into your config)")
     return 0
 

@@ -118,11 +118,7 @@ def run(args: argparse.Namespace) -> int:
         logging.getLogger("lfd-daemon.synth").warning(
             "%s: the index fingertip is hidden in this photo; the truth still follows its "
             "annotated landmark", args.photo.name)
-    try:
-        files = write(syn, outs)
-    except OSError as e:  # a read-only or full file system: one line, naming the file
-        raise InputError(f"cannot write {e.filename or ', '.join(map(str, outs))}: "
-                         f"{e.strerror}") from None
+    files = write(syn, outs)  # an OSError mid-way (a full disk): its file and errno, exit 1
     eps = syn.truth["episodes"]
     print(f"{len(syn.t)} frames ({syn.t[-1]:.1f} s, {synth_cfg.width}x{synth_cfg.height} @ "
           f"{synth_cfg.fps:g} fps), hand {hand * 100:.1f} cm from {args.photo.name}, seed "

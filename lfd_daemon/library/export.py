@@ -167,8 +167,9 @@ def write_video(path: Path, frames: Iterator[np.ndarray], fps: int) -> tuple[int
         if proc is not None:
             proc.stdin.close()
             err = proc.stderr.read().decode(errors="replace").strip()
-            if proc.wait() != 0:
-                raise InputError(f"ffmpeg could not write {path}: {err.splitlines()[-1:]}")
+            if (rc := proc.wait()) != 0:
+                last = err.splitlines()[-1] if err else f"exit status {rc}"
+                raise InputError(f"ffmpeg could not write {path}: {last}")
     return n, *shape
 
 

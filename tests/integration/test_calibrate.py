@@ -104,7 +104,7 @@ def test_calibrated_intrinsics_are_used_for_images_and_video(views, tmp_path):
     (["--marker", "0.05"], "--marker"),
     (["--board-pose", "1,2"], "--board-pose"),
     (["--dictionary", "DICT_NOPE"], "--dictionary"),
-    (["--out", "/nonexistent/dir/c.toml"], "cannot write"),
+    (["--out", "/nonexistent/dir/c.toml"], "not a file in an existing directory"),
 ])
 def test_bad_calibrate_arguments(views, tmp_path, capsys, argv, fragment):
     rc = main(["calibrate", "--source", f"images:{views[0]}", "--out", str(tmp_path / "c.toml"),

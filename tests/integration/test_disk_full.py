@@ -159,3 +159,15 @@ def test_report_on_a_full_disk_leaves_only_whole_pictures(tiny_disk, tmp_path):
     assert not [n for n in names if n.endswith(".tmp")], names
     for png in (tiny_disk / "run").glob("*.png"):  # each whole: ends with its IEND chunk
         assert png.read_bytes()[-8:-4] == b"IEND", png.name
+
+
+def test_synth_on_a_full_disk_is_one_line_with_the_errno_and_leaves_nothing(tiny_disk, shared):
+    """It was exit 2 ("cannot write …: No space left on device"): a full disk is not bad
+    input, and the line now carries the errno like every other command's."""
+    out = tiny_disk / "s"
+    rc, ours, err = _lfd("synth", "--photo", str(shared / "photos" / "11k_m_palmar_open.jpg"),
+                         "--out", str(out), "--duration", "3")
+    assert rc == 1, err
+    assert len(ours) == 1 and str(out) in ours[0], ours
+    assert "No space left on device (errno 28 ENOSPC)" in ours[0], ours
+    assert os.listdir(tiny_disk) == ["ballast"]  # the staged bundle went with the error
