@@ -41,18 +41,24 @@ class WavInfo:
 
 
 def _open_wav(path: Path) -> tuple[WavInfo, np.ndarray]:
-    try:
-        with warnings.catch_warnings():  # unknown chunks (LIST, ...) are skipped, fine
-            warnings.simplefilter("ignore", wavfile.WavFileWarning)
+    # scipy warns of unknown chunks (LIST, ...: skipped, fine) and of a file that ends before
+    # its header says (a recording cut off: its samples are still on the right clock)
+    with warnings.catch_warnings(record=True) as said:
+        warnings.simplefilter("always", wavfile.WavFileWarning)
+        try:
             rate, data = wavfile.read(path, mmap=True)
-    except FileNotFoundError:
-        raise InputError(f"audio file not found: {path}") from None
-    except ValueError as e:
-        if "mmap" not in str(e):  # 24-bit PCM cannot be memory-mapped: read it whole
-            raise InputError(f"{path} is not a readable WAV file: {e}") from None
-        rate, data = wavfile.read(path)
-    except OSError as e:
-        raise InputError(f"cannot read {path}: {e}") from None
+        except FileNotFoundError:
+            raise InputError(f"audio file not found: {path}") from None
+        except ValueError as e:
+            # 24-bit PCM, and a file cut off, cannot be memory-mapped: read it whole
+            if "mmap" not in str(e):
+                raise InputError(f"{path} is not a readable WAV file: {e}") from None
+            rate, data = wavfile.read(path)
+        except OSError as e:
+            raise InputError(f"cannot read {path}: {e}") from None
+    if any("EOF prematurely" in str(w.message) for w in said) and rate > 0 and data.size:
+        log.warning("%s ends before its header says (cut off?): using the %.2f s it holds",
+                    path, len(data) / rate)
     if data.ndim == 1:
         data = data[:, None]
     if rate <= 0 or data.shape[1] == 0:

@@ -70,3 +70,17 @@ def test_bad_files(tmp_path, content, msg) -> None:
         p.write_bytes(content)
     with pytest.raises(InputError, match=msg):
         list(wav_chunks(p, 0.0, 0.1))
+
+
+def test_a_cut_off_file_is_read_with_one_warning(tmp_path, caplog, recwarn) -> None:
+    """A recording cut off (killed mid-write) keeps its samples on the clock; it printed
+    scipy's two-line WavFileWarning and went on silently."""
+    p = tmp_path / "cut.wav"
+    wavfile.write(p, 16000, (_tone(16000, 2.0) * 20000).astype(np.int16))
+    p.write_bytes(p.read_bytes()[: 44 + 2 * 16000])  # 1 s of the 2 s its header states
+    with caplog.at_level(logging.WARNING, logger="lfd_daemon.voice.audio"):
+        pcm, t = _collect(p)
+    assert len(pcm) == 16000 and t[0] == 0.0
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{p} ends before its header says (cut off?): using the 1.00 s it holds"]
+    assert not [w for w in recwarn if issubclass(w.category, wavfile.WavFileWarning)]
