@@ -48,14 +48,45 @@ class _UsageError(Exception):
     pass
 
 
+class _Version(argparse.Action):
+    """--version: one unwrapped line, looked up only when asked for."""
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: object) -> typing.NoReturn:
+        print(version_line())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Teach a robot arm by demonstration.")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="this version and the stack's (for a bug report)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in COMMANDS:
         importlib.import_module(f"lfd_daemon.commands.{name}").add_parser(sub)
     return parser
+
+
+# what a bug report needs: the versions the pins fix (constraints.txt), from the installed
+# metadata, without importing them (MediaPipe alone takes 0.3 s)
+STACK = ("mediapipe", "numpy", "opencv-python-headless", "rerun-sdk", "mujoco", "eclipse-zenoh",
+         "pocketsphinx", "pyrealsense2")
+
+
+def version_line() -> str:
+    from importlib import metadata
+
+    from lfd_daemon import __version__
+
+    def have(name: str) -> str:
+        try:
+            return f"{name} {metadata.version(name)}"
+        except metadata.PackageNotFoundError:
+            return f"{name} not installed"
+
+    return f"{PROG} {__version__} ({', '.join(have(n) for n in STACK)}; Python " \
+        f"{sys.version.split()[0]})"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
