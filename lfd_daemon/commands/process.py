@@ -96,6 +96,10 @@ def run(args: argparse.Namespace) -> int:
         intr = Intrinsics(fx, fy, cx, cy, 0, 0)
     positive("--max-depth", args.max_depth)
     positive("--fps", args.fps)
+    spec = args.source.removeprefix("images:")
+    if Path(args.out).resolve() == Path(spec).resolve():
+        raise InputError(f"--out {args.out} is the recording itself: give the run a directory "
+                         "of its own")
     if args.motion is not None:
         from lfd_daemon.commands.motion import check_name
 

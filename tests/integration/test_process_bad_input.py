@@ -254,3 +254,12 @@ def test_a_huge_image_is_refused_from_its_header(tmp_path, capsys):
     rc, err = _run(capsys, ["process", "--source", f"images:{tmp_path / 'imgs'}",
                             "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "000.png: 16000x12000 px is beyond the 8192 px a side")
+
+
+def test_out_that_is_the_recording_itself(tmp_path, capsys):
+    """It mixed the run files into the recording's directory, exit 0."""
+    bundle = _bundle(tmp_path)
+    before = sorted(p.name for p in bundle.iterdir())
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", f"{bundle}/"])
+    _assert_one_line(rc, err, "is the recording itself")
+    assert sorted(p.name for p in bundle.iterdir()) == before
