@@ -16,6 +16,7 @@ import typing
 from collections.abc import Sequence
 
 from lfd_daemon.errors import EXIT_UNAVAILABLE, DeviceError, LfdError, StageError
+from lfd_daemon.signals import term_interrupts
 
 COMMANDS = (
     "process",
@@ -100,7 +101,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(asctime)s %(name)s %(levelname)s: %(message)s",
     )
     try:
-        return int(args.func(args) or 0)
+        with term_interrupts():
+            return int(args.func(args) or 0)
     except DeviceError as e:  # may come later: a service retries it
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return EXIT_UNAVAILABLE

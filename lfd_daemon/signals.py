@@ -3,16 +3,20 @@
 The first signal asks to stop: the command finishes what it has (files flushed, exit 0).
 The second means something is stuck: one stderr line and `os._exit(130)` at once. Every file
 that matters is line-buffered or written atomically, so what is on disk stays consistent.
+Every other command (`term_interrupts`) takes SIGTERM as it takes Ctrl-C.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import ctypes
 import logging
 import os
 import signal
+import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from types import FrameType
 
 log = logging.getLogger(__name__)
@@ -64,3 +68,38 @@ class StopSignals:
             if self._loop is not None:
                 self._loop.remove_signal_handler(sig)
             signal.signal(sig, old)  # type: ignore[arg-type]
+
+
+@contextlib.contextmanager
+def term_interrupts() -> Iterator[None]:
+    """SIGTERM raises KeyboardInterrupt in the main thread, as Ctrl-C does. Python's default
+    ends the process at once: `execute` left the sim it had started running and its staging
+    directory behind, `process` its staging directory. Unwound, their `finally` blocks and
+    exit stacks clean up. A StopSignals inside replaces it while it lasts."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _interrupt(signum: int, frame: FrameType | None) -> None:  # noqa: ARG001
+    raise KeyboardInterrupt
+
+
+PARENT_ENV = "LFD_DIE_WITH_PARENT"  # a child's parent pid, for `die_with_parent`
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Linux: the kernel sends this process SIGTERM when the thread that started it ends,
+    so a child does not outlive a parent killed with kill -9. Given `parent_pid`, a parent
+    that is already gone ends it now."""
+    if sys.platform != "linux":
+        return
+    ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    if parent_pid is not None and os.getppid() != parent_pid:
+        os.kill(os.getpid(), signal.SIGTERM)

@@ -60,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
     if learned is None:  # a signal before the daemon's session began
         return 130
     print(figures_table(learned, _robot_rows(learned, s, pick, place)))
-    print(f"run files → {run_dir} and {out / 'execute'} (open run.rrd in each with rerun)")
+    if s is None:
+        print(f"run files → {run_dir} (open run.rrd with rerun)")
+    else:
+        print(f"run files → {run_dir} and {out / 'execute'} (open run.rrd in each with rerun)")
     if s is None and learned.ended_by == EndedBy.SIGNAL:
         return 130
     if s is None:
@@ -82,16 +85,18 @@ def _live(cfg: Config, config_path: str | None, out: Path, pick: np.ndarray,
     zc = dataclasses.replace(cfg.zenoh, listen=endpoint, connect=(endpoint,))
     cfg = dataclasses.replace(cfg, zenoh=zc,
                               paths=dataclasses.replace(cfg.paths, runs_dir=str(out)))
-    with SimProcess(listen=endpoint, robot=zc.robot, config=config_path), StopSignals() as stop:
-        learned = run_live(cfg, RunOptions(str(DEMO)), Keys(zc.prefix, zc.robot),
-                           on_started=lambda d: print(f"lfd-daemon demo: daemon session {d}",
-                                                      flush=True))
+    with SimProcess(listen=endpoint, robot=zc.robot, config=config_path):
+        with StopSignals() as stop:
+            learned = run_live(cfg, RunOptions(str(DEMO)), Keys(zc.prefix, zc.robot),
+                               on_started=lambda d: print(
+                                   f"lfd-daemon demo: daemon session {d}", flush=True))
         if learned is None:
             return None, out, None
         run_dir = Path(learned.session)
         if (stop.is_set() or learned.ended_by == EndedBy.SIGNAL
                 or not (run_dir / "skills.json").is_file()):
             return learned, run_dir, None  # stopped by a signal, or nothing learned
+        # outside StopSignals, a signal interrupts the execution (it went on to the end)
         s = execute(cfg, run_dir / "skills.json", pick, place, out / "execute")
     return learned, run_dir, s
 

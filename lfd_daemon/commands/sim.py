@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import os
 import sys
 from pathlib import Path
 
@@ -36,9 +37,12 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.logging_rerun.robot import RobotLog
     from lfd_daemon.robot.node import SimNode
     from lfd_daemon.robot.sim import PandaSim
-    from lfd_daemon.signals import StopSignals
+    from lfd_daemon.signals import PARENT_ENV, StopSignals, die_with_parent
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
+
+    if parent := os.environ.pop(PARENT_ENV, None):  # started by SimProcess: go with it
+        die_with_parent(int(parent))
 
     # Zenoh's callback threads take the GIL for every message; at the default 5 ms switch
     # interval a flood of them starves the 1 kHz loop in bursts. Hand the GIL back sooner.

@@ -10,11 +10,9 @@ one) and the live stream connects to it.
 
 from __future__ import annotations
 
-import ctypes
 import ipaddress
 import logging
 import re
-import signal
 import subprocess
 import sys
 import uuid
@@ -29,6 +27,7 @@ import rerun as rr
 from lfd_daemon.errors import InputError
 from lfd_daemon.logging_rerun.blueprint import blueprint_for
 from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.signals import die_with_parent
 
 log = logging.getLogger(__name__)
 
@@ -136,14 +135,9 @@ def _serve(host: str, port: int) -> subprocess.Popen[bytes]:
             [str(rerun), "--serve-grpc", "--bind", host, "--port", str(port),
              "--server-memory-limit", SERVER_MEMORY_LIMIT],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            preexec_fn=_die_with_parent)
+            preexec_fn=die_with_parent)
     except OSError as e:
         raise InputError(f"--rerun serve: cannot start {rerun}: {e.strerror}") from None
-
-
-def _die_with_parent() -> None:
-    PR_SET_PDEATHSIG = 1
-    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _stop(server: subprocess.Popen[bytes], live: rr.RecordingStream) -> None:

@@ -20,6 +20,7 @@ from collections import deque
 from pathlib import Path
 
 from lfd_daemon.errors import DeviceError
+from lfd_daemon.signals import PARENT_ENV
 
 READY_PREFIX = "lfd-daemon sim: ready on "
 
@@ -63,9 +64,12 @@ class SimProcess:
 
     def start(self) -> str:
         """Spawn and block until the readiness line (returned); DeviceError on failure."""
+        # the sim goes with this process, even killed with kill -9 (signals.die_with_parent;
+        # with the thread that calls this, so call it from one that lives as long)
+        env = {**os.environ, PARENT_ENV: str(os.getpid())}
         self.proc = subprocess.Popen(
             self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-            start_new_session=True,
+            start_new_session=True, env=env,
         )
         threading.Thread(target=self._pump, args=(self.proc.stdout, False), daemon=True).start()
         threading.Thread(target=self._pump, args=(self.proc.stderr, True), daemon=True).start()
