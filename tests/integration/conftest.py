@@ -3,11 +3,17 @@ expensive part: each recording is made and processed once)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from lfd_daemon.cli import main
+from lfd_daemon.skills import learn_task, save_task
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
+from dmp_synth import pick_and_place  # noqa: E402
 
 # the run helpers' asserts (run files checked) report their values as a test's own do
 pytest.register_assert_rewrite(f"{__package__}.daemon_run")
@@ -93,3 +99,15 @@ def library_teaching(shared, tmp_path_factory) -> tuple[dict[int, Path], Path]:
 def library_runs(library_teaching) -> dict[int, Path]:
     """The run directories of `library_teaching` (what `tasks add` teaches from)."""
     return library_teaching[0]
+
+
+@pytest.fixture(scope="session")
+def skills(tmp_path_factory) -> Path:
+    """A task learned from a synthetic demonstration at another pick and place than the
+    tests execute it at (test_rollout_cli has a skills file of its own)."""
+    segs = pick_and_place(np.array([0.3, 0.0, 0.35]), np.array([0.45, -0.15, 0.02]),
+                          np.array([0.5, 0.2, 0.02]))
+    task, _ = learn_task(segs, np.eye(4))
+    path = tmp_path_factory.mktemp("skills") / "skills.json"
+    save_task(task, path)
+    return path

@@ -28,17 +28,6 @@ from dmp_synth import pick_and_place, profile, turning  # noqa: E402
 PICK, PLACE = np.array([0.5, -0.1, 0.02]), np.array([0.45, 0.15, 0.02])
 
 
-@pytest.fixture(scope="module")
-def skills(tmp_path_factory) -> Path:
-    """A task learned from a demonstration at another pick and place."""
-    segs = pick_and_place(np.array([0.3, 0.0, 0.35]), np.array([0.45, -0.15, 0.02]),
-                          np.array([0.5, 0.2, 0.02]))
-    task, _ = learn_task(segs, np.eye(4))
-    path = tmp_path_factory.mktemp("skills") / "skills.json"
-    save_task(task, path)
-    return path
-
-
 def _execute(skills: Path, out: Path, *extra: str) -> dict:
     rc = main(["execute", str(skills), "--pick", ",".join(map(str, PICK)),
                "--place", ",".join(map(str, PLACE)), "--out", str(out), *extra])

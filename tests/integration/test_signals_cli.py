@@ -11,14 +11,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from lfd_daemon.config import REPO_ROOT
-from lfd_daemon.skills import learn_task, save_task
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
-from dmp_synth import pick_and_place  # noqa: E402
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="prctl and /proc: Linux")
@@ -42,16 +37,6 @@ def _alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
     except FileNotFoundError:
         return False
-
-
-@pytest.fixture(scope="module")
-def skills(tmp_path_factory) -> Path:
-    segs = pick_and_place(np.array([0.3, 0.0, 0.35]), np.array([0.45, -0.15, 0.02]),
-                          np.array([0.5, 0.2, 0.02]))
-    task, _ = learn_task(segs, np.eye(4))
-    path = tmp_path_factory.mktemp("skills") / "skills.json"
-    save_task(task, path)
-    return path
 
 
 def _execute(skills: Path, out: Path) -> tuple[subprocess.Popen, int]:

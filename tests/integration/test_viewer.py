@@ -29,12 +29,8 @@ from lfd_daemon.logging_rerun.status import (
 )
 from lfd_daemon.robot.model import load_model
 from lfd_daemon.robot.process import free_tcp_endpoint
-from lfd_daemon.skills import learn_task, save_task
 
 from .rrd_read import assert_robot, blueprint_views, columns, frames, static_values, values
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "unit" / "skills"))
-from dmp_synth import pick_and_place  # noqa: E402
 
 PICK, PLACE = np.array([0.5, -0.1, 0.02]), np.array([0.45, 0.15, 0.02])
 TCP_IN_HAND_M = np.array([0.0, 0.0, 0.1034])  # panda.xml's tcp site
@@ -176,16 +172,6 @@ def test_every_kind_has_a_layout(kind):
     assert blueprint_for(kind) is not None
     with pytest.raises(ValueError, match="unknown kind"):
         blueprint_for("teleoperation")
-
-
-@pytest.fixture(scope="module")
-def skills(tmp_path_factory) -> Path:
-    segs = pick_and_place(np.array([0.3, 0.0, 0.35]), np.array([0.45, -0.15, 0.02]),
-                          np.array([0.5, 0.2, 0.02]))
-    task, _ = learn_task(segs, np.eye(4))
-    path = tmp_path_factory.mktemp("skills") / "skills.json"
-    save_task(task, path)
-    return path
 
 
 def check_execute_rrd(rrd: Path, duration_s: float, *, in_process: bool) -> None:
