@@ -17,6 +17,7 @@ import shutil
 import zlib
 from collections.abc import Iterator
 from datetime import UTC, datetime
+from itertools import repeat
 from pathlib import Path
 from typing import Any
 
@@ -266,12 +267,8 @@ class BundleSource(FrameSource):
             self.close()
             raise InputError(f"{self.crc_path}: {crcs} rows for {expected} frames")
 
-    def _crcs(self) -> Iterator[int | None]:
-        """Each depth frame's CRC-32 from `depth_crc32.csv`; None for ever without the file."""
-        if self.crc_path is None:
-            while True:
-                yield None
-        path = self.crc_path
+    def _crcs(self, path: Path) -> Iterator[int]:
+        """Each depth frame's CRC-32 from `depth_crc32.csv`."""
         with open(path, newline="") as f:
             rows = csv.reader(f)
             if next(rows, None) != ["index", "crc32"]:
@@ -312,7 +309,8 @@ class BundleSource(FrameSource):
         shape = (self.intrinsics.height, self.intrinsics.width)
         t0 = None
         i = -1
-        for i, (t, crc) in enumerate(zip(self._stamps(), self._crcs(), strict=False)):
+        crcs = repeat(None) if self.crc_path is None else self._crcs(self.crc_path)
+        for i, (t, crc) in enumerate(zip(self._stamps(), crcs, strict=False)):
             ok, img = self.color.read()
             if not ok:
                 if i < self.expected:  # a frame the decoder lost would pair every later one
