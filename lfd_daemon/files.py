@@ -1,13 +1,20 @@
-"""Atomic file writes: a run file or skills file is either the old one or the new one."""
+"""Atomic file writes: a run file or skills file is either the old one or the new one.
+
+A writer holds an exclusive `flock` on its temporary file or staging directory while it works,
+so a later write to the same place can tell what a killed process (kill -9, a power loss) left
+behind: unlocked and older than `STALE_S`, it is removed.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import os
 import re
 import shutil
 import tempfile
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -30,6 +37,43 @@ def _umask() -> int:
 
 
 _UMASK = _umask()
+STALE_S = 60.0  # far longer than between creating a staging place and locking it
+
+
+def _lock(fd: int) -> None:
+    """Mark `fd`'s file as being written by this process, until it exits. Where the file
+    system has no flock for it (NFS emulates it by fcntl locks, which need write access, so a
+    directory is refused) it stays unmarked, and sweeps there leave everything."""
+    with contextlib.suppress(OSError):
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def _sweep(parent: Path, prefix: str, suffix: str) -> None:
+    """Remove the entries `prefix*suffix` of `parent` whose writer is gone: older than
+    `STALE_S` and their lock free (a live writer holds it; a dead one's went with it)."""
+    try:
+        names = [n for n in os.listdir(parent) if n.startswith(prefix) and n.endswith(suffix)]
+    except OSError:
+        return
+    now = time.time()
+    for name in names:
+        path = parent / name
+        try:
+            if now - os.lstat(path).st_mtime < STALE_S:
+                continue
+            fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            continue  # held, or a file system that cannot tell: leave it
+        finally:
+            os.close(fd)
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
 
 
 @contextlib.contextmanager
@@ -52,8 +96,10 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
 
 
 def _atomic_write(path: Path, write: Callable[[IO[bytes]], None]) -> None:
+    _sweep(path.parent, f".{path.name}.", ".tmp")
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        _lock(fd)
         os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would hide run files from other users
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -111,30 +157,21 @@ def staged_dir(out: Path, replaces: tuple[str, ...]) -> Iterator[Path]:
     entries move into `out` (each name of `replaces` a new run did not write is removed from
     `out`), when it fails it is removed: a failed command leaves `out` as it was."""
     out = Path(out)
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".partial"))
-    except OSError as e:
-        raise InputError(f"cannot write {out}: {e.strerror}") from None
-    try:
+    with _staging(out.parent, f".{out.name}.", out) as tmp:
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp's 0700 would hide the run from other users
         yield tmp
-    except BaseException as e:
-        shutil.rmtree(tmp, ignore_errors=True)
-        _name_final(e, tmp, out)
-        raise
-    if not out.exists():
-        os.rename(tmp, out)  # the whole run appears at once
-    else:
-        for name in {*replaces, *os.listdir(tmp)}:
-            old = out / name
-            if old.is_dir() and not old.is_symlink():
-                shutil.rmtree(old)
-            else:
-                old.unlink(missing_ok=True)
-        for name in os.listdir(tmp):
-            os.rename(tmp / name, out / name)
-        tmp.rmdir()
+        if not out.exists():
+            os.rename(tmp, out)  # the whole run appears at once
+        else:
+            for name in {*replaces, *os.listdir(tmp)}:
+                old = out / name
+                if old.is_dir() and not old.is_symlink():
+                    shutil.rmtree(old)
+                else:
+                    old.unlink(missing_ok=True)
+            for name in os.listdir(tmp):
+                os.rename(tmp / name, out / name)
+            tmp.rmdir()
     _fsync_dir(out.parent)
     _fsync_dir(out)
 
@@ -146,21 +183,35 @@ def staged_files(directory: Path) -> Iterator[Path]:
     name), when it fails it is removed: for outputs that are files beside others (`X.db3`
     with its sidecars), where a sibling directory may not be writable."""
     directory = Path(directory)
+    with _staging(directory, ".staged.", directory) as tmp:
+        yield tmp
+        for name in os.listdir(tmp):
+            os.replace(tmp / name, directory / name)
+        tmp.rmdir()
+    _fsync_dir(directory)
+
+
+@contextlib.contextmanager
+def _staging(parent: Path, prefix: str, final: Path) -> Iterator[Path]:
+    """A new directory `parent/prefix*.partial`, locked for the block (which moves its
+    entries into place at the end) and removed if the block fails; what killed writers
+    left under the same prefix is swept first."""
     try:
-        directory.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(dir=directory, prefix=".staged.", suffix=".partial"))
+        parent.mkdir(parents=True, exist_ok=True)
+        _sweep(parent, prefix, ".partial")
+        tmp = Path(tempfile.mkdtemp(dir=parent, prefix=prefix, suffix=".partial"))
+        fd = os.open(tmp, os.O_RDONLY | os.O_DIRECTORY)
     except OSError as e:
-        raise InputError(f"cannot write {directory}: {e.strerror}") from None
+        raise InputError(f"cannot write {final}: {e.strerror}") from None
     try:
+        _lock(fd)
         yield tmp
     except BaseException as e:
         shutil.rmtree(tmp, ignore_errors=True)
-        _name_final(e, tmp, directory)
+        _name_final(e, tmp, final)
         raise
-    for name in os.listdir(tmp):
-        os.replace(tmp / name, directory / name)
-    tmp.rmdir()
-    _fsync_dir(directory)
+    finally:
+        os.close(fd)
 
 
 def _name_final(e: BaseException, tmp: Path, final: Path) -> None:

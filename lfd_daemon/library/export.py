@@ -19,10 +19,8 @@ annotate each frame (-1: none; names in the feature's "categories").
 
 from __future__ import annotations
 
+import contextlib
 import json
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from lfd_daemon.errors import InputError
+from lfd_daemon.files import staged_dir
 from lfd_daemon.library.library import Entry, TaskLibrary
 from lfd_daemon.teleop import Gripper
 
@@ -254,7 +253,7 @@ def export_lerobot(lib: TaskLibrary, out: Path, task_text: str, gripper: Gripper
     entries = _learned(lib)
     fps = frame_rate(entries)
     episodes = [episode(e, gripper) for e in entries]
-    with _staging(out) as tmp:
+    with _new_dir(out) as tmp:
         (tmp / "data" / CHUNK).mkdir(parents=True)
         (tmp / "videos" / CHUNK / VIDEO_KEY).mkdir(parents=True)
         (tmp / "meta").mkdir()
@@ -310,7 +309,7 @@ def export_rerun(lib: TaskLibrary, out: Path, gripper: Gripper,
     entries = _learned(lib)
     fps = frame_rate(entries)
     total = 0
-    with _staging(out) as tmp:
+    with _new_dir(out) as tmp:
         for i, e in enumerate(entries):
             ep = episode(e, gripper)
             video = tmp / f"episode_{i:06d}.mp4"
@@ -342,26 +341,9 @@ def export_rerun(lib: TaskLibrary, out: Path, gripper: Gripper,
     return {"episodes": len(entries), "frames": total, "fps": fps}
 
 
-class _staging:
-    """A temporary directory beside `out`, renamed to `out` only when the export completed;
-    `out` must not exist (an export never mixes with or overwrites older files)."""
-
-    def __init__(self, out: Path) -> None:
-        self.out = Path(out)
-
-    def __enter__(self) -> Path:
-        if self.out.exists():
-            raise InputError(f"{self.out} exists; export into a new directory")
-        try:
-            self.tmp = Path(tempfile.mkdtemp(dir=self.out.parent, prefix=f".{self.out.name}."))
-        except OSError as e:
-            raise InputError(f"cannot create {self.out}: {e.strerror}") from None
-        return self.tmp
-
-    def __exit__(self, exc_type: object, *_: object) -> None:
-        if exc_type is None:
-            os.chmod(self.tmp, 0o755)
-            os.replace(self.tmp, self.out)
-        else:
-            shutil.rmtree(self.tmp, ignore_errors=True)
-
+def _new_dir(out: Path) -> contextlib.AbstractContextManager[Path]:
+    """`out`, written whole through a staging directory; it must not exist (an export never
+    mixes with or overwrites older files)."""
+    if out.exists():
+        raise InputError(f"{out} exists; export into a new directory")
+    return staged_dir(out, ())

@@ -1,10 +1,12 @@
 """SIGTERM and kill -9 of the commands that do not stop on their own. SIGTERM unwinds like
 Ctrl-C: exit 130, no staging directory, and the sim `execute` started is stopped (before,
 Python's default ended the process at once and left both). kill -9 cannot be unwound, but
-the sim goes with its parent all the same (the kernel's parent-death signal)."""
+the sim goes with its parent all the same (the kernel's parent-death signal), and what it
+left is swept by the next run."""
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -13,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from lfd_daemon import files
 from lfd_daemon.config import REPO_ROOT
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
@@ -86,6 +89,27 @@ def test_sigterm_of_process_leaves_no_staging_directory(tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 130 and "Traceback" not in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_what_a_kill_9_of_process_left_goes_with_the_next_run(tmp_path):
+    """kill -9 runs no cleanup: its staging directory (a whole run.rrd) stayed for ever."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "lfd_daemon", "process", "--source", str(DEMO), "--out",
+           str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not any(p.name.endswith(".partial") for p in tmp_path.iterdir()):  # mid-run
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.01)
+    proc.kill()
+    proc.communicate(timeout=30)
+    (left,) = tmp_path.iterdir()
+    assert left.name.endswith(".partial")
+    old = time.time() - 2 * files.STALE_S  # as after a minute: a writer just starting is
+    os.utime(left, (old, old))             # not yet locked, so a young one is kept
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
 def test_ctrl_c_of_demo_during_its_execution_stops_it(tmp_path):
