@@ -84,7 +84,7 @@ def status_markdown(s: SessionStatus) -> str:
             lines.append(f"**last keyword:** {s.last_keyword} ({s.keyword_source or '?'}){at}")
     if s.robot is not None:
         r = s.robot
-        lines += ["", f"**robot:** armed {_yes(r.armed)} · holding {_yes(r.holding)} · "
+        lines += ["", f"**robot:** armed {_yes(r.armed)} · holding pose {_yes(r.holding)} · "
                   f"following {_yes(r.following)} · deadman {_yes(r.deadman)}"]
         if r.gripper_width_m is not None:  # the sim's fingers may press a little past 0
             lines.append(f"gripper {max(r.gripper_width_m, 0.0) * 1e3:.0f} mm")

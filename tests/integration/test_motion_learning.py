@@ -183,7 +183,7 @@ def test_execute_motion_paced_over_zenoh_tracks_it_on_the_robots_clock(demos, tm
     assert {(c, n) for c, n, _ in blueprint_views(rrd)} == EXECUTE_VIEWS
     _, text = values(rrd, "/status", "Text")
     doc = "".join(text)
-    assert text[0].startswith("## execute") and "holding no" in doc
+    assert text[0].startswith("## execute") and "holding pose no" in doc
     assert all(f"**phase:** {p}" in doc for p in ("approach", "motion", "hold"))
 
 

@@ -98,7 +98,7 @@ def test_status_markdown_says_what_the_session_does():
     md = status_markdown(s)
     for part in ("## both", "**segment open:** move", "**last segment:** reach",
                  "grasp (transcript) at 3.25 s", "| reach | 2 | ok |", "| move | 1 | — |",
-                 "armed **yes**", "holding no", "following **yes**", "deadman no",
+                 "armed **yes**", "holding pose no", "following **yes**", "deadman no",
                  "gripper 41 mm", "30 fps", "latency p95 41 ms", "drops 3"):
         assert part in md, part
     # the growing skill table last: the panel cuts off the bottom, not the robot or the rates
@@ -196,7 +196,7 @@ def check_execute_rrd(rrd: Path, duration_s: float, *, in_process: bool) -> None
     assert all(f"**phase:** {p}" in "".join(text) for p in ("reach", "move", "release"))
     assert "| reach |" in text[0]  # the skills with their demonstration counts
     assert "following **yes**" in text[0] and "deadman no" in text[0]  # the plan streams
-    assert "holding **yes**" in text[-1] and "following no" in text[-1]  # then it settles
+    assert "holding pose **yes**" in text[-1] and "following no" in text[-1]  # then it settles
     views = {(c, n) for c, n, _ in blueprint_views(rrd)}
     assert views == EXECUTE_VIEWS  # the execute layout: no camera, voice or hand panels
     for name in ("reach", "move", "position"):  # the skills view: demos beside rollouts
@@ -389,7 +389,7 @@ def test_a_live_teleop_or_learn_session_file_has_its_kinds_layout(mode, tmp_path
         assert views == HAND_VIEWS - {("3D", "skills: demonstrations and rollouts (W)")} | {
             ("3D", "world: hand, camera, robot"), ("TimeSeries", "tracking error (m)")}
         assert not any(p.startswith("/world/skills") for p in columns(rrd))
-        for part in ("armed **yes**", "following **yes**", "holding no", "deadman no",
+        for part in ("armed **yes**", "following **yes**", "holding pose no", "deadman no",
                      "tracking error"):
             assert part in doc, part
     else:
