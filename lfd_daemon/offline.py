@@ -28,7 +28,7 @@ from lfd_daemon.errors import InputError
 from lfd_daemon.files import staged_dir
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
-from lfd_daemon.logging_rerun.logger import RunLogger, open_recording
+from lfd_daemon.logging_rerun.logger import RunLogger, saved_recording
 from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics, Segment, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
 from lfd_daemon.perception.observe import RawHand
@@ -220,11 +220,11 @@ def process(
             feed = LibraryFeed(lib, str(out.resolve()), cfg.calibration.T_base_camera,
                                absolute_spec(source))
         work = stack.enter_context(staged_dir(out, RUN_FILES + ("run.rrd", "demos")))
-        rec = open_recording(work / "run.rrd", kind="process")
-        stack.callback(rec.flush)  # before the staged files move (callbacks run in reverse)
+        # closed and checked before the staged files move (the stack unwinds in reverse)
+        rec = stack.enter_context(saved_recording(work / "run.rrd", kind="process"))
         run_logger = RunLogger(rec, cfg.rerun, kind="process")
         logger = _FrameLogThread(run_logger)
-        stack.callback(logger.close)  # before rec.flush
+        stack.callback(logger.close)  # before the recording closes
         session = Session(cfg, work, logger, source=source, mode="learn",
                           hand_template=template, truth_path=src.truth_path, name=out,
                           library=feed)

@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon import sdnotify
     from lfd_daemon.config import load_config
     from lfd_daemon.errors import InputError
-    from lfd_daemon.logging_rerun.logger import open_recording
+    from lfd_daemon.logging_rerun.logger import saved_recording
     from lfd_daemon.logging_rerun.robot import RobotLog
     from lfd_daemon.robot.node import SimNode
     from lfd_daemon.robot.sim import PandaSim
@@ -60,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         sim = PandaSim(cfg.robot)
         view = None
         if args.rerun is not None:
-            view = stack.enter_context(RobotLog(open_recording(args.rerun, kind="sim")))
+            rec = stack.enter_context(saved_recording(args.rerun, kind="sim"))
+            view = stack.enter_context(RobotLog(rec))
         with open_session(zcfg) as session:
             node = SimNode(
                 sim, session, keys, state_hz=zc.state_hz, health_hz=zc.health_hz,

@@ -64,7 +64,7 @@ from lfd_daemon.daemon.workers import (
 from lfd_daemon.errors import InputError, StageError
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
-from lfd_daemon.logging_rerun.logger import RunLogger
+from lfd_daemon.logging_rerun.logger import RunLogger, finish_recording
 from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, state_sample
 from lfd_daemon.logging_rerun.status import RobotStatus
 from lfd_daemon.messages import RobotState, Target, VoiceEvent
@@ -301,7 +301,7 @@ class LiveRun:
                              f"{e.strerror}") from None
         apply_retention(out, cfg.paths.keep_sessions, cfg.paths.max_runs_gb)
         rec = self.rec = open_sinks(out / "run.rrd", opts.sink, kind=opts.mode)
-        self._push(stack, "flush rerun", rec.flush)
+        self._push(stack, "flush rerun", lambda: finish_recording(rec, out / "run.rrd"))
         logger = self.logger = RunLogger(rec, cfg.rerun, kind=opts.mode)
         if self.teleop:  # the arm in the world, fed from Zenoh's thread (`_robot_state`)
             self.view = RobotLog(rec, joint_hz=SESSION_JOINT_HZ,

@@ -26,7 +26,7 @@ from lfd_daemon.contracts import ExecuteSummary, to_json
 from lfd_daemon.errors import DeviceError, InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, place_yaw, plan_task
 from lfd_daemon.files import atomic_write_json, staged_dir
-from lfd_daemon.logging_rerun.logger import open_recording
+from lfd_daemon.logging_rerun.logger import saved_recording
 from lfd_daemon.logging_rerun.robot import RobotLog, log_camera, sim_sample, state_sample
 from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLog, skill_statuses
 from lfd_daemon.messages import RobotState, Target, TargetKind
@@ -203,39 +203,38 @@ def _execute(cfg: Config, task: TaskModel, skills: Path, pick: np.ndarray, place
              pick_yaw_deg: float, place_yaw_deg: float | None) -> ExecuteSummary:
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
     bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
-    rec = open_recording(out / "run.rrd", kind="execute")
-    log_camera(rec, task.T_base_cam, cfg.camera)
-    log_skills(rec, task)  # where the demonstrations were, beside the new execution
-    status = StatusLog(rec, SessionStatus("execute", skills=skill_statuses(task)))
-    rows: list[list] = []
-    try:
-        bot.view = view = RobotLog(rec).start()
-        pick_rad = math.radians(pick_yaw_deg)
-        place_rad = None if place_yaw_deg is None else math.radians(place_yaw_deg)
-        start = bot.reset(pick, pick_rad)  # home: the gripper down at yaw 0
-        plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
-        plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
-        close_at = open_at = None
-        for i, (t, target, phase) in enumerate(plan_targets(plan, quat, SETTLE_S)):
-            s = bot.send(target, t)
-            rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
-            if phase == "grasp" and close_at is None:
-                close_at = s.ee_position.copy()
-            if phase == "release" and open_at is None:
-                open_at = s.ee_position.copy()
-            err = float(np.linalg.norm(target.position - s.ee_position))
-            status.set(t, phase=phase, drops=s.dropped + view.dropped,
-                       robot=RobotStatus(  # after the plan its last pose is held (settling)
-                           armed=True, holding=i >= plan.t.size, following=i < plan.t.size,
-                           deadman=False, gripper_width_m=s.gripper_width,
-                           tracking_error_m=err))
-        pose = bot.object_pose()
-        obj = pose[:3]
-    finally:
-        bot.close()
-        if bot.view is not None:
-            bot.view.close()
-        rec.flush()
+    with saved_recording(out / "run.rrd", kind="execute") as rec:  # closed, checked whole
+        log_camera(rec, task.T_base_cam, cfg.camera)
+        log_skills(rec, task)  # where the demonstrations were, beside the new execution
+        status = StatusLog(rec, SessionStatus("execute", skills=skill_statuses(task)))
+        rows: list[list] = []
+        try:
+            bot.view = view = RobotLog(rec).start()
+            pick_rad = math.radians(pick_yaw_deg)
+            place_rad = None if place_yaw_deg is None else math.radians(place_yaw_deg)
+            start = bot.reset(pick, pick_rad)  # home: the gripper down at yaw 0
+            plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
+            plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
+            close_at = open_at = None
+            for i, (t, target, phase) in enumerate(plan_targets(plan, quat, SETTLE_S)):
+                s = bot.send(target, t)
+                rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
+                if phase == "grasp" and close_at is None:
+                    close_at = s.ee_position.copy()
+                if phase == "release" and open_at is None:
+                    open_at = s.ee_position.copy()
+                err = float(np.linalg.norm(target.position - s.ee_position))
+                status.set(t, phase=phase, drops=s.dropped + view.dropped,
+                           robot=RobotStatus(  # after the plan its last pose is held (settling)
+                               armed=True, holding=i >= plan.t.size, following=i < plan.t.size,
+                               deadman=False, gripper_width_m=s.gripper_width,
+                               tracking_error_m=err))
+            pose = bot.object_pose()
+            obj = pose[:3]
+        finally:
+            bot.close()
+            if bot.view is not None:
+                bot.view.close()
     with open(out / "robot.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(ROBOT_HEADER)

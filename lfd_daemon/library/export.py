@@ -20,7 +20,9 @@ annotate each frame (-1: none; names in the feature's "categories").
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from lfd_daemon.errors import InputError
-from lfd_daemon.files import staged_dir
+from lfd_daemon.files import naming, staged_dir
 from lfd_daemon.library.library import Entry, TaskLibrary
 from lfd_daemon.teleop import Gripper
 
@@ -166,9 +168,10 @@ def write_video(path: Path, frames: Iterator[np.ndarray], fps: int) -> tuple[int
         if proc is not None:
             proc.stdin.close()
             err = proc.stderr.read().decode(errors="replace").strip()
-            if (rc := proc.wait()) != 0:
+            if (rc := proc.wait()) != 0:  # our frames are valid: its output failed
                 last = err.splitlines()[-1] if err else f"exit status {rc}"
-                raise InputError(f"ffmpeg could not write {path}: {last}")
+                code = errno.ENOSPC if os.strerror(errno.ENOSPC) in err else errno.EIO
+                raise OSError(code, f"ffmpeg: {last}", str(path)) from None
     return n, *shape
 
 
@@ -270,7 +273,9 @@ def export_lerobot(lib: TaskLibrary, out: Path, task_text: str, gripper: Gripper
                                  f"{size[1]}x{size[0]}; one dataset has one size")
             size = (h, w)
             table = _table(ep, i, total, fps)
-            pq.write_table(table, tmp / "data" / CHUNK / f"{name}.parquet")
+            parquet = tmp / "data" / CHUNK / f"{name}.parquet"
+            with naming(parquet):  # pyarrow's OSError names no file
+                pq.write_table(table, parquet)
             ep_lines.append({"episode_index": i, "tasks": [task_text], "length": n,
                              "lfd_demo": ep.entry.id, "session": ep.entry.cycle.session})
             stats = {k: _jsonable(_stats(table.column(k).to_numpy(zero_copy_only=False)
@@ -291,11 +296,13 @@ def export_lerobot(lib: TaskLibrary, out: Path, task_text: str, gripper: Gripper
                           "episode_{episode_index:06d}.mp4",
             "features": _features(*size, fps),
         }
-        (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=4) + "\n")
-        (tmp / "meta" / "tasks.jsonl").write_text(
-            json.dumps({"task_index": 0, "task": task_text}) + "\n")
-        for fname, lines in (("episodes.jsonl", ep_lines), ("episodes_stats.jsonl", stat_lines)):
-            (tmp / "meta" / fname).write_text("".join(json.dumps(x) + "\n" for x in lines))
+        meta = {"info.json": json.dumps(info, indent=4) + "\n",
+                "tasks.jsonl": json.dumps({"task_index": 0, "task": task_text}) + "\n",
+                "episodes.jsonl": "".join(json.dumps(x) + "\n" for x in ep_lines),
+                "episodes_stats.jsonl": "".join(json.dumps(x) + "\n" for x in stat_lines)}
+        for fname, text in meta.items():
+            with naming(tmp / "meta" / fname):  # a buffered write's error names no file
+                (tmp / "meta" / fname).write_text(text)
     return {"episodes": len(episodes), "frames": total, "fps": fps}
 
 
@@ -305,6 +312,8 @@ def export_lerobot(lib: TaskLibrary, out: Path, task_text: str, gripper: Gripper
 def export_rerun(lib: TaskLibrary, out: Path, gripper: Gripper,
                  frames_of: Callable[[Entry], Iterator[np.ndarray]]) -> dict[str, Any]:
     import rerun as rr
+
+    from lfd_daemon.logging_rerun.logger import finish_recording
 
     entries = _learned(lib)
     fps = frame_rate(entries)
@@ -334,8 +343,7 @@ def export_rerun(lib: TaskLibrary, out: Path, gripper: Gripper,
             rec.send_columns("segment", indexes=idx,
                              columns=rr.TextLog.columns(text=labels))
             rec.log("task", rr.TextDocument(f"demonstration {e.id} of {lib.name}"), static=True)
-            rec.flush()
-            rec.disconnect()
+            finish_recording(rec, tmp / f"episode_{i:06d}.rrd")
             video.unlink()
             total += n
     return {"episodes": len(entries), "frames": total, "fps": fps}

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import bisect
 import collections
+import contextlib
 import os
 import threading
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -23,6 +26,7 @@ from lfd_daemon.config import RerunConfig
 from lfd_daemon.contracts import Health
 from lfd_daemon.logging_rerun import paths
 from lfd_daemon.logging_rerun.blueprint import blueprint_for
+from lfd_daemon.logging_rerun.rrdfile import check_whole
 from lfd_daemon.logging_rerun.status import SessionStatus, StatusLog, skill_statuses
 from lfd_daemon.messages import (
     Frame,
@@ -78,6 +82,28 @@ def open_recording(save_path: Path | None, *, kind: str = "process", app_id: str
     if save_path is not None:
         rec.save(str(save_path), default_blueprint=blueprint_for(kind))
     return rec
+
+
+def finish_recording(rec: Any, save_path: Path) -> None:
+    """Flush `rec` (a RecordingStream, or a Tee with one), close its file (the stream's end
+    message is written now, not when the stream is collected) and check the file is whole."""
+    rec.flush()
+    rec.disconnect()
+    check_whole(save_path)
+
+
+@contextlib.contextmanager
+def saved_recording(save_path: Path, *, kind: str) -> Iterator[rr.RecordingStream]:
+    """`open_recording` for a block; the file is closed after it, and checked whole when the
+    block succeeded (a failed block keeps its own error)."""
+    rec = open_recording(save_path, kind=kind)
+    try:
+        yield rec
+    except BaseException:
+        rec.flush()
+        rec.disconnect()
+        raise
+    finish_recording(rec, save_path)
 
 
 def _hand_skeleton() -> pa.Array:

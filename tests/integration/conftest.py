@@ -3,6 +3,9 @@ expensive part: each recording is made and processed once)."""
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
 import sys
 from pathlib import Path
 
@@ -111,3 +114,21 @@ def skills(tmp_path_factory) -> Path:
     path = tmp_path_factory.mktemp("skills") / "skills.json"
     save_task(task, path)
     return path
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 2 MB tmpfs with 256 kB free (root only; skipped with the reason otherwise)."""
+    if os.geteuid() != 0 or shutil.which("mount") is None:
+        pytest.skip("mounting a 2 MB tmpfs needs root and mount(8)")
+    mnt = tmp_path / "tiny"
+    mnt.mkdir()
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)],
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
+    try:  # the demo's run takes ~1.8 MB; leave it 256 kB so it surely runs out mid-way
+        (mnt / "ballast").write_bytes(bytes(2048 * 1024 - 256 * 1024))
+        yield mnt
+    finally:
+        subprocess.run(["umount", "-l", str(mnt)], check=True)

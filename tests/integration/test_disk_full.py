@@ -18,23 +18,6 @@ from lfd_daemon.session.runfiles import TRAJECTORY_COLUMNS
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 
 
-@pytest.fixture
-def tiny_disk(tmp_path):
-    if os.geteuid() != 0 or shutil.which("mount") is None:
-        pytest.skip("mounting a 2 MB tmpfs needs root and mount(8)")
-    mnt = tmp_path / "tiny"
-    mnt.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(mnt)],
-                       capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here: {r.stderr.strip()}")
-    try:  # the demo's run takes ~1.8 MB; leave it 256 kB so it surely runs out mid-way
-        (mnt / "ballast").write_bytes(bytes(2048 * 1024 - 256 * 1024))
-        yield mnt
-    finally:
-        subprocess.run(["umount", "-l", str(mnt)], check=True)
-
-
 def _lfd(*argv, env=None):
     r = subprocess.run([sys.executable, "-m", "lfd_daemon", *argv], capture_output=True,
                        text=True, timeout=240, env=env)
@@ -171,3 +154,39 @@ def test_synth_on_a_full_disk_is_one_line_with_the_errno_and_leaves_nothing(tiny
     assert len(ours) == 1 and str(out) in ours[0], ours
     assert "No space left on device (errno 28 ENOSPC)" in ours[0], ours
     assert os.listdir(tiny_disk) == ["ballast"]  # the staged bundle went with the error
+
+
+def _fsize_limit(n_bytes: int):
+    import resource
+
+    def limit() -> None:  # Python ignores SIGXFSZ: a write past it fails with EFBIG
+        resource.setrlimit(resource.RLIMIT_FSIZE, (n_bytes, n_bytes))
+    return limit
+
+
+RRD_ONLY_LIMIT = 400_000  # the demo's run.rrd takes ~720 kB, every other run file < 250 kB
+
+
+@pytest.mark.parametrize("command", ["process", "run", "execute"])
+def test_a_run_rrd_that_alone_cannot_be_written_is_an_error(tmp_path, skills, command):
+    """Rerun's file sink prints its write error and carries on: with only run.rrd too big for
+    the disk (here a file size limit, so no root is needed), `process`, `run` and `execute`
+    exited 0 with a cut-off run.rrd."""
+    out = tmp_path / "out"
+    argv = {"process": ["process", "--source", str(DEMO), "--out", str(out)],
+            "run": ["run", "--source", str(DEMO), "--mode", "learn"],
+            "execute": ["execute", str(skills), "--pick", "0.5,-0.1,0.02", "--place",
+                        "0.45,0.15,0.02", "--fast", "--out", str(out)]}[command]
+    limit = RRD_ONLY_LIMIT if command != "execute" else 200_000  # its run.rrd ~1.8 MB
+    r = subprocess.run([sys.executable, "-m", "lfd_daemon", *argv], capture_output=True,
+                       text=True, timeout=240, preexec_fn=_fsize_limit(limit),
+                       env=dict(os.environ, LFD_RUNS_DIR=str(tmp_path / "runs")))
+    ours = [ln for ln in r.stderr.splitlines() if ln.startswith("lfd-daemon: error")]
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert len(ours) == 1 and "run.rrd: Input/output error: Rerun wrote it whole only up to " \
+        "byte" in ours[0] and ".partial" not in ours[0], ours
+    if command == "run":  # the session keeps what it flushed; the rest of it is whole
+        (session,) = (tmp_path / "runs").iterdir()
+        assert json.loads((session / "summary.json").read_text())["frames"] == 97
+    else:  # all or nothing
+        assert os.listdir(tmp_path) == []

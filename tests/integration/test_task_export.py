@@ -4,6 +4,7 @@ own LeRobot loader reads, and as one .rrd per episode, from seeded recordings.""
 from __future__ import annotations
 
 import json
+import shutil
 import socket
 import subprocess
 import sys
@@ -173,3 +174,26 @@ def test_export_without_the_source_recording_is_one_line_and_writes_nothing(
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "gone.db3" in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.parametrize(("fmt", "fails"), [("lerobot", "video"), ("lerobot", "parquet"),
+                                            ("rerun", "video")])
+def test_export_on_a_full_disk_is_one_line_naming_the_final_file(exported, tiny_disk, capsys,
+                                                                  fmt, fails):
+    """ffmpeg's failure was exit 2 ("bad input") naming the hidden staging path, and pyarrow's
+    named no file."""
+    root, done = exported
+    room = 24 * 1024  # the first video (~270 kB) does not fit
+    if fails == "parquet":  # the first video fits, its table (~8 kB) does not
+        video = done / "videos" / "chunk-000" / VIDEO / "episode_000000.mp4"
+        room = -(-video.stat().st_size // 4096) * 4096 + 4096
+    (tiny_disk / "ballast").unlink()
+    (tiny_disk / "ballast").write_bytes(bytes(shutil.disk_usage(tiny_disk).free - room))
+    out = tiny_disk / "dataset"
+    capsys.readouterr()
+    assert tasks(root, "export", "pick", "--format", fmt, "--out", str(out)) == 1
+    (line,) = capsys.readouterr().err.splitlines()
+    where = {"video": "/" if fmt == "rerun" else "/videos/", "parquet": "/data/"}[fails]
+    assert line.startswith(f"lfd-daemon: error: {out}{where}"), line
+    assert ".partial" not in line and "(errno 28 ENOSPC)" in line, line
+    assert sorted(p.name for p in tiny_disk.iterdir()) == ["ballast"]

@@ -1,0 +1,60 @@
+"""Whether a `.rrd` file is whole. Rerun 0.23.1's file sink reports a failed write (a full
+disk) on stderr only and carries on, so a run.rrd cut short looked like a good one.
+
+The file's framing tells (`re_log_encoding`, 0.23): a stream is a 12-byte header (`RRF2`, four
+version bytes, four option bytes), then messages, each a 16-byte header (kind and payload
+length, u64 little-endian) and its payload; kind 0 ends the stream and carries nothing. A
+file may hold several streams back to back. Only the headers are read, so a long session's
+file is walked in a fraction of a second.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import shutil
+import struct
+from pathlib import Path
+
+MAGIC = b"RRF2"
+STREAM_HEADER_BYTES = 12
+MESSAGE_HEADER = struct.Struct("<QQ")
+END = 0  # the message kind that ends a stream
+FULL_BYTES = 1 << 20  # free space below this after a cut: the disk was full
+
+
+def cut_at(path: Path) -> int | None:
+    """The offset from which `path` is not whole (a stream or message cut short, or no end
+    message), or None when every stream in it ends."""
+    size = os.path.getsize(path)
+    if size == 0:
+        return 0
+    with open(path, "rb") as f:
+        pos = 0
+        while pos < size:
+            f.seek(pos)
+            if f.read(STREAM_HEADER_BYTES)[:4] != MAGIC or pos + STREAM_HEADER_BYTES > size:
+                return pos
+            pos += STREAM_HEADER_BYTES
+            while True:
+                f.seek(pos)
+                head = f.read(MESSAGE_HEADER.size)
+                if len(head) < MESSAGE_HEADER.size:
+                    return pos
+                kind, length = MESSAGE_HEADER.unpack(head)
+                if pos + MESSAGE_HEADER.size + length > size:
+                    return pos
+                pos += MESSAGE_HEADER.size + length
+                if kind == END:
+                    break
+    return None
+
+
+def check_whole(path: Path) -> None:
+    """OSError naming `path` (ENOSPC when the disk is full, else EIO) unless it is whole."""
+    at = cut_at(path)
+    if at is not None:
+        code = errno.ENOSPC if shutil.disk_usage(Path(path).parent).free < FULL_BYTES \
+            else errno.EIO
+        raise OSError(code, f"{os.strerror(code)}: Rerun wrote it whole only up to byte {at:,}",
+                      str(path))

@@ -1,0 +1,67 @@
+"""A .rrd file cut short is told from a whole one by its framing (Rerun's file sink only
+prints its write errors). Files written by the real SDK, then cut, joined and damaged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from lfd_daemon.logging_rerun.logger import finish_recording, open_recording
+from lfd_daemon.logging_rerun.rrdfile import (
+    MESSAGE_HEADER,
+    STREAM_HEADER_BYTES,
+    check_whole,
+    cut_at,
+)
+
+
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rrd") / "run.rrd"
+    rec = open_recording(path, kind="execute")
+    rng = np.random.default_rng(0)
+    for i in range(40):
+        rec.set_time("time", duration=0.1 * i)
+        rec.log("world/points", rr.Points3D(rng.random((300, 3))))
+    finish_recording(rec, path)  # the end message is written here, not at collection
+    return path.read_bytes()
+
+
+def _message_ends(data: bytes) -> list[int]:
+    pos, ends = STREAM_HEADER_BYTES, []
+    while pos < len(data):
+        _, n = MESSAGE_HEADER.unpack_from(data, pos)
+        pos += MESSAGE_HEADER.size + n
+        ends.append(pos)
+    return ends
+
+
+def test_a_file_the_sdk_closed_is_whole_and_every_cut_is_found(whole, tmp_path):
+    p = tmp_path / "x.rrd"
+    p.write_bytes(whole)
+    assert cut_at(p) is None
+    check_whole(p)
+    ends = _message_ends(whole)
+    assert ends[-1] == len(whole) and len(ends) > 5
+    cuts = sorted({1, 4, STREAM_HEADER_BYTES, STREAM_HEADER_BYTES + 7, *ends[:-1],
+                   *(e - 1 for e in ends), len(whole) - MESSAGE_HEADER.size} - {len(whole)})
+    for n in cuts:  # mid-header, mid-message, at a message boundary, the end message gone
+        p.write_bytes(whole[:n])
+        at = cut_at(p)
+        assert at is not None and at <= n, n
+        with pytest.raises(OSError) as e:
+            check_whole(p)
+        assert e.value.filename == str(p) and "byte" in e.value.strerror
+
+
+def test_streams_back_to_back_are_whole_and_damage_or_emptiness_is_not(whole, tmp_path):
+    p = tmp_path / "x.rrd"
+    p.write_bytes(whole + whole)
+    assert cut_at(p) is None
+    p.write_bytes(whole + whole[:100])
+    assert len(whole) <= cut_at(p) < len(whole) + 100
+    p.write_bytes(b"")
+    assert cut_at(p) == 0
+    p.write_bytes(b"RRF1" + whole[4:])
+    assert cut_at(p) == 0
