@@ -63,12 +63,16 @@ class Accuracy:
 
 @dataclass(frozen=True)
 class LinkFigures:
-    """The robot link: states arriving now; losses (no state for 0.5 s) and their time."""
+    """The robot link: states arriving now; losses (no state for 0.5 s) and their time; the
+    stretches in which the robot followed another stream of targets than ours, and their
+    time."""
 
     up: bool
     lost: int
     without_states_s: float
     last_gap_s: float | None
+    other_stream: int = 0
+    other_stream_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -161,4 +161,7 @@ def teleop_line(t: TeleopFigures) -> str:
     if link.lost:
         line += (f"; link lost {link.lost} time(s), {link.without_states_s:.1f} s without "
                  "states" + ("" if link.up else ", down at the end"))
+    if link.other_stream:
+        line += (f"; followed another stream {link.other_stream} time(s), "
+                 f"{link.other_stream_s:.1f} s")
     return line

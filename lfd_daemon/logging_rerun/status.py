@@ -35,6 +35,7 @@ class RobotStatus:
     deadman: bool | None = None  # the deadman tripped: targets stopped arriving in time
     gripper_width_m: float | None = None
     tracking_error_m: float | None = None
+    other_stream: bool = False  # the robot follows another daemon's targets, not ours
 
 
 @dataclass(frozen=True)
@@ -86,6 +87,8 @@ def status_markdown(s: SessionStatus) -> str:
         r = s.robot
         lines += ["", f"**robot:** armed {_yes(r.armed)} · holding pose {_yes(r.holding)} · "
                   f"following {_yes(r.following)} · deadman {_yes(r.deadman)}"]
+        if r.other_stream:
+            lines.append("**it follows another stream of targets; ours are dropped**")
         if r.gripper_width_m is not None:  # the sim's fingers may press a little past 0
             lines.append(f"gripper {max(r.gripper_width_m, 0.0) * 1e3:.0f} mm")
         if r.tracking_error_m is not None:

@@ -3,13 +3,17 @@
 Zenoh calls back on its own threads. A state is decoded and validated there and kept as the
 latest (a reader wants the newest state, never a backlog), and a thread can wait for a
 condition on it. Malformed states are counted, never raised in Zenoh's thread. A `LinkWatch`
-follows the states' arrival: the shell polls it for a loss, a state ends it (both logged).
+follows the states' arrival: the shell polls it for a loss, a state ends it (both logged). A
+`StreamWatch` follows the sequence number they echo: a robot that follows another daemon's
+targets, not ours, is logged too.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -22,10 +26,11 @@ from lfd_daemon.errors import DeviceError, ProtocolError
 from lfd_daemon.messages import RobotState, Target
 from lfd_daemon.transport.codec import decode_state, encode_target
 from lfd_daemon.transport.keys import Keys
-from lfd_daemon.transport.linkwatch import LinkWatch
+from lfd_daemon.transport.linkwatch import LinkWatch, StreamWatch
 
 log = logging.getLogger(__name__)
 LINK_LOST_AFTER_S = 0.5  # the sim publishes 250 states a second by default
+OTHER_STREAM_AFTER_S = 1.0  # far longer than the sim takes to adopt a new stream
 
 
 class RobotLink:
@@ -43,6 +48,8 @@ class RobotLink:
         self.bad_states = 0
         self.states = 0
         self._watch = LinkWatch(LINK_LOST_AFTER_S)
+        self._stream = StreamWatch(OTHER_STREAM_AFTER_S)
+        self._seq, self._t_sent = 0, -math.inf  # our newest target, for the StreamWatch
         # DROP + express: a late target is worth less than the next one; never queue behind
         self._pub = session.declare_publisher(
             keys.target, congestion_control=zenoh.CongestionControl.DROP,
@@ -63,6 +70,8 @@ class RobotLink:
     def send(self, target: Target) -> None:
         """Encode (validating first: ProtocolError for a bad target) and publish."""
         self._pub.put(encode_target(target))
+        with self._cond:
+            self._seq, self._t_sent = max(self._seq, target.seq), time.monotonic()
 
     def latest(self) -> tuple[RobotState | None, float]:
         """The newest state and its local receive time (time.monotonic)."""
@@ -77,9 +86,17 @@ class RobotLink:
             log.warning("robot link lost: no state on %s for %g s", self.keys.state,
                         LINK_LOST_AFTER_S)
 
+    @property
+    def other_stream(self) -> bool:
+        """Whether the robot follows another stream of targets than ours now."""
+        with self._cond:
+            return self._stream.on
+
     def link_figures(self) -> LinkFigures:
         with self._cond:
-            return self._watch.figures(time.monotonic())
+            t = time.monotonic()
+            n, s = self._stream.figures(t)
+            return dataclasses.replace(self._watch.figures(t), other_stream=n, other_stream_s=s)
 
     def wait_for(
         self, pred: Callable[[RobotState], bool], timeout_s: float
@@ -122,9 +139,18 @@ class RobotLink:
             self._state, self._t_state = state, t_recv
             self.states += 1
             gap = self._watch.state(t_recv)
+            change = self._stream.state(state.last_seq, self._seq, self._t_sent, t_recv)
+            seq = self._seq
             self._cond.notify_all()
         if gap is not None:
             log.warning("robot link back: %.2f s without states on %s", gap, self.keys.state)
+        if change is not None and change.began:
+            log.warning("robot %s follows another stream of targets: it echoes sequence "
+                        "number %d, ours are at %d and dropped as old (another daemon "
+                        "driving it?)", self.keys.robot, state.last_seq, seq)
+        elif change is not None:
+            log.warning("robot %s: our targets were dropped for another stream's for %.1f s",
+                        self.keys.robot, change.s)
         if self._on_state_cb is not None:
             self._on_state_cb(state, t_recv)
 

@@ -1,5 +1,7 @@
-"""Whether the robot's states still arrive (pure): the link is lost once no state came for
-`lost_after_s` and back at the next state; losses and the time without states are counted."""
+"""Whether the robot's states still arrive, and whether it follows our targets (pure): the
+link is lost once no state came for `lost_after_s` and back at the next state; losses and the
+time without states are counted, and so are the stretches in which the robot followed
+another daemon's stream."""
 
 from __future__ import annotations
 
@@ -45,3 +47,50 @@ class LinkWatch:
         """At `t`: a loss still going on counts up to now."""
         ongoing = t - self.t_last if self.lost and not self.up else 0.0
         return LinkFigures(self.up, self.lost, self.gaps_s + ongoing, self.last_gap_s)
+
+
+@dataclass(frozen=True)
+class StreamChange:
+    """The robot was just found following another stream (`began`), or no longer; `s`: how
+    long it had been (the grace included)."""
+
+    began: bool
+    s: float
+
+
+@dataclass
+class StreamWatch:
+    """Whether the robot follows this daemon's targets (pure). The sim echoes the sequence
+    number of the target it follows; one ahead of every target this daemon sent, for
+    `after_s` while it sends, belongs to another stream: another daemon drives the robot,
+    and this one's targets are dropped as old. (After a restart the sim echoes the old
+    stream's number until it adopts ours, within a target period: hence the grace.)"""
+
+    after_s: float
+    on: bool = False  # another stream is followed now
+    times: int = 0
+    ended_s: float = 0.0  # the stretches that have ended
+    t_since: float = math.nan  # first state of the current stretch ahead of ours
+
+    def state(self, last_seq: int, our_seq: int, t_sent: float, t: float
+              ) -> StreamChange | None:
+        """A state received at `t` echoing `last_seq`; our newest target was `our_seq`, sent
+        at `t_sent` (same clock)."""
+        if t - t_sent < self.after_s and last_seq > our_seq:
+            if math.isnan(self.t_since):
+                self.t_since = t
+            if not self.on and t - self.t_since >= self.after_s:
+                self.on = True
+                self.times += 1
+                return StreamChange(True, t - self.t_since)
+            return None
+        since, self.t_since = self.t_since, math.nan
+        if self.on:
+            self.on = False
+            self.ended_s += t - since
+            return StreamChange(False, t - since)
+        return None
+
+    def figures(self, t: float) -> tuple[int, float]:
+        """Stretches and their seconds at `t`, one still going on counted up to now."""
+        return self.times, self.ended_s + (t - self.t_since if self.on else 0.0)

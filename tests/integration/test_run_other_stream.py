@@ -1,0 +1,91 @@
+"""Two daemons on one robot: the sim follows one stream of targets (its sequence gate drops
+the other's, whose numbers are lower, as old). The daemon whose targets are dropped said
+nothing; now it logs it, its status panel says it, and its summary and terminal table count
+it. Real processes: a sim, `run --mode teleop` on the demo, and a second stream of targets
+from this test's own Zenoh session, as another daemon would send them."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+
+from lfd_daemon.config import load_config
+from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
+from lfd_daemon.session.runfiles import read_trajectory
+from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import RobotLink
+from lfd_daemon.transport.session import open_session, session_config
+
+from .daemon_run import DEMO, T_TELEOP, Daemon, write_config
+from .rrd_read import values
+
+FOREIGN_SEQ = 1_000_000  # another daemon that has been teaching for a while
+
+
+def _other_daemon(link: RobotLink, cfg, stop: threading.Event) -> None:
+    """Targets at 50 Hz holding the workspace's centre, numbered far ahead of the demo's."""
+    centre = (np.asarray(cfg.robot.workspace_min_m) + np.asarray(cfg.robot.workspace_max_m)) / 2
+    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+    seq = FOREIGN_SEQ
+    while not stop.is_set():
+        seq += 1
+        link.send(Target(seq, time.monotonic(), TargetKind.POSE, centre, quat, np.zeros(3),
+                         float("nan")))
+        time.sleep(0.02)
+
+
+def test_a_robot_that_follows_another_daemon_is_reported(tmp_path):
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    stop = threading.Event()
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+        other = threading.Thread(target=_other_daemon, args=(link, cfg, stop), daemon=True)
+        other.start()
+        try:
+            link.wait_for(lambda s: s.last_seq > FOREIGN_SEQ, 10.0)  # the sim follows it
+            d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+            out = d.session()
+            rc, err = d.wait()
+        finally:
+            stop.set()
+            other.join(2.0)
+    assert rc == 0, err
+    assert "Traceback" not in err
+    began = [ln for ln in err.splitlines() if "follows another stream of targets" in ln]
+    assert len(began) == 1 and "dropped as old" in began[0], err[-3000:]
+    teleop = json.loads((out / "summary.json").read_text())["teleop"]
+    link_figures = teleop["robot_link"]
+    assert link_figures["other_stream"] == 1
+    # a target every frame for the whole demo (6.5 s), and every one went unheeded
+    span_s = float(np.ptp(read_trajectory(out / "trajectory.csv")[:, 0]))
+    assert span_s - 0.5 <= link_figures["other_stream_s"] <= span_s + 1.5, (link_figures, span_s)
+    assert teleop["robot_last_seq"] > FOREIGN_SEQ
+    table = [r for r in "".join(d.stdout).splitlines() if r.startswith("teleop")]
+    assert len(table) == 1 and "followed another stream 1 time(s)" in table[0], table
+    _, text = values(out / "run.rrd", "/status", "Text")  # and the viewer's status panel
+    assert any("follows another stream of targets; ours are dropped" in x for x in text)
+
+
+def test_a_daemon_whose_targets_are_followed_says_nothing_of_another_stream(tmp_path):
+    """The check's other side: alone on the sim, a run never reports another stream, even
+    though the sim echoes the previous run's higher numbers until it adopts the new ones."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    with SimProcess(listen=ep, config=cfg_path):
+        outs, errs = [], []
+        for _ in range(2):  # the second run starts at sequence 1 again
+            d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+            outs.append(d.session())
+            rc, err = d.wait()
+            assert rc == 0, err
+            errs.append(err)
+    for out, err in zip(outs, errs, strict=True):
+        assert "another stream" not in err
+        link_figures = json.loads((out / "summary.json").read_text())["teleop"]["robot_link"]
+        assert link_figures["other_stream"] == 0 and link_figures["other_stream_s"] == 0.0
