@@ -4,31 +4,40 @@ disk) on stderr only and carries on, so a run.rrd cut short looked like a good o
 The file's framing tells (`re_log_encoding`, 0.23): a stream is a 12-byte header (`RRF2`, four
 version bytes, four option bytes), then messages, each a 16-byte header (kind and payload
 length, u64 little-endian) and its payload; kind 0 ends the stream and carries nothing. A
-file may hold several streams back to back. Only the headers are read, so a long session's
-file is walked in a fraction of a second.
+file may hold several streams back to back. Only the headers are read: 1.6 µs a message of
+~2 kB, a second for a 1 GB file (about half an hour of `run`). A day-long session's file
+would take a minute and read all over the disk, so the walk stops at `WALK_BUDGET_S` and
+says that it did not finish. The file's end alone cannot tell: a stream's last Arrow
+message ends in zeros, like the end message.
 """
 
 from __future__ import annotations
 
 import errno
+import logging
 import os
 import shutil
 import struct
+import time
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 MAGIC = b"RRF2"
 STREAM_HEADER_BYTES = 12
 MESSAGE_HEADER = struct.Struct("<QQ")
 END = 0  # the message kind that ends a stream
 FULL_BYTES = 1 << 20  # free space below this after a cut: the disk was full
+WALK_BUDGET_S = 3.0  # ~2 million messages, ~3.5 GB of run.rrd in the page cache
 
 
 def cut_at(path: Path) -> int | None:
     """The offset from which `path` is not whole (a stream or message cut short, or no end
-    message), or None when every stream in it ends."""
+    message), or None when every stream in it ends. TimeoutError past `WALK_BUDGET_S`."""
     size = os.path.getsize(path)
     if size == 0:
         return 0
+    deadline, n = time.monotonic() + WALK_BUDGET_S, 0
     with open(path, "rb") as f:
         pos = 0
         while pos < size:
@@ -47,12 +56,21 @@ def cut_at(path: Path) -> int | None:
                 pos += MESSAGE_HEADER.size + length
                 if kind == END:
                     break
+                n += 1
+                if not n % 4096 and time.monotonic() > deadline:
+                    raise TimeoutError(f"{path}: not walked within {WALK_BUDGET_S:g} s")
     return None
 
 
 def check_whole(path: Path) -> None:
-    """OSError naming `path` (ENOSPC when the disk is full, else EIO) unless it is whole."""
-    at = cut_at(path)
+    """OSError naming `path` (ENOSPC when the disk is full, else EIO) unless it is whole (or
+    too large to walk in time: then a warning says so)."""
+    try:
+        at = cut_at(path)
+    except TimeoutError:
+        log.warning("%s: %.1f GB, not checked whole within %g s", path,
+                    os.path.getsize(path) / 1e9, WALK_BUDGET_S)
+        return
     if at is not None:
         code = errno.ENOSPC if shutil.disk_usage(Path(path).parent).free < FULL_BYTES \
             else errno.EIO

@@ -65,3 +65,16 @@ def test_streams_back_to_back_are_whole_and_damage_or_emptiness_is_not(whole, tm
     assert cut_at(p) == 0
     p.write_bytes(b"RRF1" + whole[4:])
     assert cut_at(p) == 0
+
+
+def test_a_file_too_large_to_walk_in_time_is_left_with_a_warning(whole, tmp_path, monkeypatch,
+                                                                   caplog):
+    from lfd_daemon.logging_rerun import rrdfile
+
+    p = tmp_path / "x.rrd"
+    p.write_bytes(whole * 300)  # 300 streams of ~14 messages
+    monkeypatch.setattr(rrdfile, "WALK_BUDGET_S", 0.0)
+    with pytest.raises(TimeoutError):
+        cut_at(p)
+    check_whole(p)  # no error: not known
+    assert "not checked whole" in caplog.text
