@@ -47,7 +47,7 @@ def _hand_panels(robot: bool, skills: bool) -> list[rrb.Container | rrb.View]:
                                          f"{paths.SEGMENTS}/**"])
     right: list[rrb.View] = [_status(), rrb.TextLogView(name="voice", origin="voice")]
     if robot:
-        right.insert(1, rrb.TimeSeriesView(name="tracking error (m)", origin="/",
+        right.insert(1, rrb.TimeSeriesView(name="tracking error (mm)", origin="/",
                                            contents=[paths.TRACKING_ERROR]))
     world: rrb.Container | rrb.View = _world(
         "world: hand, camera, robot" if robot else "world: hand and camera", robot=robot)
@@ -74,9 +74,9 @@ def blueprint_for(kind: str) -> rrb.Blueprint:
     elif kind in ("execute", "sim"):
         plots = rrb.Vertical(
             rrb.TimeSeriesView(name="joint torques (Nm)", origin=f"{paths.ROBOT}/tau"),
-            rrb.TimeSeriesView(name="tracking error (m)", origin="/",
+            rrb.TimeSeriesView(name="tracking error (mm)", origin="/",
                                contents=[paths.TRACKING_ERROR]),
-            rrb.TimeSeriesView(name="gripper width (m)", origin="/", contents=[paths.GRIPPER]),
+            rrb.TimeSeriesView(name="gripper width (mm)", origin="/", contents=[paths.GRIPPER]),
             _status(), row_shares=list(EXECUTE_ROWS))
         root = rrb.Horizontal(_world("robot", robot=True), plots,
                               column_shares=list(EXECUTE_SPLIT))

@@ -261,16 +261,17 @@ class RobotLog:
         t = np.array([s.t for s in batch])
         ee = np.array([s.ee for s in batch], dtype=np.float64)
         tgt = np.array([s.target for s in batch], dtype=np.float64)
-        width = np.array([s.gripper_width_m for s in batch])
+        width_mm = 1e3 * np.array([s.gripper_width_m for s in batch])
         for i in self._joint_rows(t):
             self._joints.append((batch[i].t, batch[i].q, batch[i].tau))
         times = self._times(t)
-        rec.send_columns(paths.GRIPPER, times, rr.Scalars.columns(scalars=width))
+        # plotted in mm: the viewer's short plots drop y labels as long as "0.005"
+        rec.send_columns(paths.GRIPPER, times, rr.Scalars.columns(scalars=width_mm))
         has = np.all(np.isfinite(tgt), axis=1)
         if has.any():
-            err = np.linalg.norm(tgt[has] - ee[has], axis=1)
+            err_mm = 1e3 * np.linalg.norm(tgt[has] - ee[has], axis=1)
             rec.send_columns(paths.TRACKING_ERROR, self._times(t[has]),
-                             rr.Scalars.columns(scalars=err))
+                             rr.Scalars.columns(scalars=err_mm))
         self._send_poses(batch, t)
 
     def _send_joints(self) -> None:
@@ -351,8 +352,8 @@ def log_robot_style(rec: rr.RecordingStream) -> None:
             static=True)
     rec.log(paths.TARGET_TRAIL, rr.LineStrips3D.from_fields(radii=0.002, colors=[TARGET_COLOR]),
             static=True)
-    rec.log(paths.TRACKING_ERROR, rr.SeriesLines(names=["tracking error (m)"]), static=True)
-    rec.log(paths.GRIPPER, rr.SeriesLines(names=["gripper width (m)"]), static=True)
+    rec.log(paths.TRACKING_ERROR, rr.SeriesLines(names=["tracking error (mm)"]), static=True)
+    rec.log(paths.GRIPPER, rr.SeriesLines(names=["gripper width (mm)"]), static=True)
     for name in ARM_JOINTS:
         rec.log(f"{paths.ROBOT}/q/{name}", rr.SeriesLines(names=[f"q {name}"]), static=True)
         rec.log(f"{paths.ROBOT}/tau/{name}", rr.SeriesLines(names=[f"tau {name}"]), static=True)

@@ -35,7 +35,7 @@ from .rrd_read import assert_robot, blueprint_views, columns, frames, static_val
 PICK, PLACE = np.array([0.5, -0.1, 0.02]), np.array([0.45, 0.15, 0.02])
 TCP_IN_HAND_M = np.array([0.0, 0.0, 0.1034])  # panda.xml's tcp site
 EXECUTE_VIEWS = {("3D", "robot"), ("TimeSeries", "joint torques (Nm)"),
-                 ("TimeSeries", "tracking error (m)"), ("TimeSeries", "gripper width (m)"),
+                 ("TimeSeries", "tracking error (mm)"), ("TimeSeries", "gripper width (mm)"),
                  ("TextDocument", "status")}
 
 
@@ -292,8 +292,8 @@ def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, fig
     t, _ = values(rrd, "/world/robot/q/joint1", "Scalar")
     assert np.diff(t).min() >= 1 / SESSION_JOINT_HZ - 1e-6  # joints decimated for the file
     assert (t.size - 1) / (t[-1] - t[0]) >= 30.0  # yet still plotted densely
-    t_err, err_m = values(rrd, "/world/robot/tracking_error", "Scalar")
-    assert t_err.size > 100 and np.median(err_m) < 0.05
+    t_err, err_mm = values(rrd, "/world/robot/tracking_error", "Scalar")
+    assert t_err.size > 100 and np.median(err_mm) < 50.0  # plotted in mm
     _, target = values(rrd, "/world/robot/target", "Position3D")
     # the viewer opens on the `frame` timeline: the arm, its target and its tracking error
     # move there too, over the session's frames
@@ -322,7 +322,7 @@ def test_a_live_both_session_shows_the_robot_status_and_its_layout(tmp_path, fig
                    f"< 4 x {t_frames.size} frames")
     views = {(c, n) for c, n, _ in blueprint_views(rrd)}
     assert views == HAND_VIEWS | {("3D", "world: hand, camera, robot"),
-                                  ("TimeSeries", "tracking error (m)")}
+                                  ("TimeSeries", "tracking error (mm)")}
     for entity in ("/world/camera/image/landmarks2d", "/world/camera/hand/landmarks3d"):
         _, shown = values(rrd, entity, "ShowLabels")
         assert shown and not any(shown), entity
@@ -387,7 +387,7 @@ def test_a_live_teleop_or_learn_session_file_has_its_kinds_layout(mode, tmp_path
         assert np.ptp(np.array(hand), axis=0).max() > 0.05  # the arm moved with the hand
         # teleop learns nothing: no skills view (it would be empty)
         assert views == HAND_VIEWS - {("3D", "skills: demonstrations and rollouts (W)")} | {
-            ("3D", "world: hand, camera, robot"), ("TimeSeries", "tracking error (m)")}
+            ("3D", "world: hand, camera, robot"), ("TimeSeries", "tracking error (mm)")}
         assert not any(p.startswith("/world/skills") for p in columns(rrd))
         for part in ("armed **yes**", "following **yes**", "holding pose no", "deadman no",
                      "tracking error"):
