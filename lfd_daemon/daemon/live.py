@@ -30,9 +30,11 @@ import collections
 import contextlib
 import copy
 import dataclasses
+import errno
 import functools
 import logging
 import math
+import os
 import shutil
 import threading
 import time
@@ -66,6 +68,7 @@ from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
 from lfd_daemon.logging_rerun.logger import RunLogger, finish_recording
 from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, state_sample
+from lfd_daemon.logging_rerun.rrdfile import GrowthWatch
 from lfd_daemon.logging_rerun.status import RobotStatus
 from lfd_daemon.messages import RobotState, Target, VoiceEvent
 from lfd_daemon.perception.hands import load_hand_template
@@ -83,6 +86,7 @@ log = logging.getLogger(__name__)
 R = TypeVar("R")
 
 HEALTH_PERIOD_S = 1.0
+RRD_STALL_S = 10.0  # ten health periods, each logged to run.rrd
 LINK_POLL_S = 0.1
 DISK_POLL_S = 0.5  # at ~36 MB a minute, 0.3 MB between two looks
 SIM_WAIT_S = 5.0
@@ -378,7 +382,7 @@ class LiveRun:
                          tg.create_task(self._watch())]
                 if self.node.link is not None:
                     tasks.append(tg.create_task(self._robot_link(self.node.link)))
-                tasks.append(tg.create_task(self._free_space()))
+                tasks.append(tg.create_task(self._disk_watch()))
                 await self._wake.wait()
                 for t in tasks:
                     t.cancel()
@@ -551,10 +555,18 @@ class LiveRun:
             await asyncio.sleep(LINK_POLL_S)
             link.poll_link()
 
-    async def _free_space(self) -> None:
-        """Stop cleanly while the disk still holds the last segments, landmarks, summary."""
+    async def _disk_watch(self) -> None:
+        """Stop cleanly while the disk still holds the last segments, landmarks, summary; fail
+        when run.rrd stopped growing (Rerun's writer gave up, saying so on stderr only)."""
         min_b = self.cfg.paths.min_free_mb * 1e6
+        rrd, growth = self.out / "run.rrd", GrowthWatch(RRD_STALL_S)
         while True:
+            with contextlib.suppress(FileNotFoundError):
+                if growth.stalled(time.monotonic(), os.path.getsize(rrd)):
+                    raise StageError("rerun file", OSError(
+                        errno.EIO, f"{os.strerror(errno.EIO)}: not grown for {RRD_STALL_S:g} s "
+                        "while the session logs to it every second (Rerun's own line above "
+                        "says why)", str(rrd)))
             free_b = shutil.disk_usage(self.out).free
             if free_b < min_b:
                 log.warning("%.1f MB free on the disk of %s, below paths.min_free_mb = %g: "

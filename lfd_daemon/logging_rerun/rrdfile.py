@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import errno
 import logging
+import math
 import os
 import shutil
 import struct
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 log = logging.getLogger(__name__)
@@ -76,3 +78,21 @@ def check_whole(path: Path) -> None:
             else errno.EIO
         raise OSError(code, f"{os.strerror(code)}: Rerun wrote it whole only up to byte {at:,}",
                       str(path))
+
+
+@dataclass
+class GrowthWatch:
+    """Whether a file being logged to has stopped growing (pure). `run` logs its health to
+    run.rrd every second and the SDK flushes every 0.25 s, so a file that stays the same size
+    for `stall_s` is one Rerun's writer gave up on: its error went to stderr only, and the
+    session would otherwise learn of it at its end."""
+
+    stall_s: float
+    size: int = -1
+    t_grew: float = math.nan
+
+    def stalled(self, t: float, size: int) -> bool:
+        if size != self.size:
+            self.size, self.t_grew = size, t
+            return False
+        return t - self.t_grew >= self.stall_s

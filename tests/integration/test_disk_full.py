@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -190,3 +191,33 @@ def test_a_run_rrd_that_alone_cannot_be_written_is_an_error(tmp_path, skills, co
         assert json.loads((session / "summary.json").read_text())["frames"] == 97
     else:  # all or nothing
         assert os.listdir(tmp_path) == []
+
+
+def test_run_stops_when_its_run_rrd_stops_growing(tmp_path):
+    """Rerun's writer gave up ~1 s into a 20 s session (the file size limit) and `run` went
+    on to the end, learning of it only then. Its health goes into run.rrd every second, so a
+    file that stops growing for 10 s is reported as the session's error, and it stops."""
+    import cv2
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    (tmp_path / "imgs" / "rgb").mkdir(parents=True)
+    for i in range(300):  # 20 s at 15 fps; noise makes the run.rrd grow fast
+        cv2.imwrite(str(tmp_path / "imgs" / "rgb" / f"{i:04d}.png"),
+                    (rng.random((120, 160, 3)) * 255).astype(np.uint8))
+    cfg = tmp_path / "cfg.toml"
+    cfg.write_text("[camera]\nfps = 15.0\n")
+    t0 = time.monotonic()
+    r = subprocess.run([sys.executable, "-m", "lfd_daemon", "run", "--config", str(cfg),
+                        "--source", f"images:{tmp_path / 'imgs'}", "--voice", "none",
+                        "--mode", "learn"], capture_output=True, text=True, timeout=120,
+                       preexec_fn=_fsize_limit(150_000),
+                       env=dict(os.environ, LFD_RUNS_DIR=str(tmp_path / "runs")))
+    took_s = time.monotonic() - t0
+    ours = [ln for ln in r.stderr.splitlines() if ln.startswith("lfd-daemon: error")]
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert len(ours) == 1 and "run.rrd: Input/output error: not grown for 10 s" in ours[0], ours
+    assert took_s < 18.0  # stopped, not played to the end
+    (session,) = (tmp_path / "runs").iterdir()
+    summary = json.loads((session / "summary.json").read_text())
+    assert summary["ended_by"] == "error" and 0 < summary["frames"] < 300

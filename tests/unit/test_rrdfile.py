@@ -78,3 +78,14 @@ def test_a_file_too_large_to_walk_in_time_is_left_with_a_warning(whole, tmp_path
         cut_at(p)
     check_whole(p)  # no error: not known
     assert "not checked whole" in caplog.text
+
+
+def test_a_file_that_stops_growing_is_found_after_its_stall_time():
+    from lfd_daemon.logging_rerun.rrdfile import GrowthWatch
+
+    w = GrowthWatch(10.0)
+    sizes = [0, 0, 100, 100, 100, 5000]  # a pause shorter than the stall time is no stall
+    assert not any(w.stalled(t, s) for t, s in zip([0, 5, 6, 9, 15.9, 16], sizes, strict=True))
+    assert not w.stalled(25.9, 5000)
+    assert w.stalled(26.0, 5000) and w.stalled(30.0, 5000)
+    assert not w.stalled(30.5, 5001)  # grew again
