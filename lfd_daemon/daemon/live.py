@@ -66,7 +66,7 @@ from lfd_daemon.daemon.workers import (
 from lfd_daemon.errors import InputError, StageError
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
-from lfd_daemon.logging_rerun.logger import RunLogger, finish_recording
+from lfd_daemon.logging_rerun.logger import RunLogger, finish_recording, flush_tick_s
 from lfd_daemon.logging_rerun.robot import SESSION_JOINT_HZ, RobotLog, state_sample
 from lfd_daemon.logging_rerun.rrdfile import GrowthWatch
 from lfd_daemon.logging_rerun.status import RobotStatus
@@ -559,12 +559,13 @@ class LiveRun:
         """Stop cleanly while the disk still holds the last segments, landmarks, summary; fail
         when run.rrd stopped growing (Rerun's writer gave up, saying so on stderr only)."""
         min_b = self.cfg.paths.min_free_mb * 1e6
-        rrd, growth = self.out / "run.rrd", GrowthWatch(RRD_STALL_S)
+        stall_s = max(RRD_STALL_S, 4 * flush_tick_s())  # a user's slower batcher too
+        rrd, growth = self.out / "run.rrd", GrowthWatch(stall_s)
         while True:
             with contextlib.suppress(FileNotFoundError):
                 if growth.stalled(time.monotonic(), os.path.getsize(rrd)):
                     raise StageError("rerun file", OSError(
-                        errno.EIO, f"{os.strerror(errno.EIO)}: not grown for {RRD_STALL_S:g} s "
+                        errno.EIO, f"{os.strerror(errno.EIO)}: not grown for {stall_s:g} s "
                         "while the session logs to it every second (Rerun's own line above "
                         "says why)", str(rrd)))
             free_b = shutil.disk_usage(self.out).free

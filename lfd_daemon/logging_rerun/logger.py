@@ -84,6 +84,14 @@ def open_recording(save_path: Path | None, *, kind: str = "process", app_id: str
     return rec
 
 
+def flush_tick_s() -> float:
+    """The SDK batcher's period in effect (the environment's, else ours)."""
+    try:
+        return float(os.environ["RERUN_FLUSH_TICK_SECS"])
+    except (KeyError, ValueError):
+        return FLUSH_TICK_S
+
+
 def finish_recording(rec: Any, save_path: Path) -> None:
     """Flush `rec` (a RecordingStream, or a Tee with one), close its file (the stream's end
     message is written now, not when the stream is collected) and check the file is whole."""
