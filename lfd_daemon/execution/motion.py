@@ -32,16 +32,8 @@ import numpy as np
 from lfd_daemon.config import Config
 from lfd_daemon.errors import InputError
 from lfd_daemon.execution.plan import Plan, PlanConfig, resample_rollout
-from lfd_daemon.execution.run import (
-    EXECUTE_FILES,
-    ROBOT_HEADER,
-    InProcessRobot,
-    Robot,
-    ZenohRobot,
-    plan_targets,
-)
+from lfd_daemon.execution.run import EXECUTE_FILES, ROBOT_HEADER, plan_targets, robot_run
 from lfd_daemon.files import atomic_write_json, staged_dir
-from lfd_daemon.logging_rerun.logger import saved_recording
 from lfd_daemon.logging_rerun.robot import RobotLog, state_sample
 from lfd_daemon.logging_rerun.status import RobotStatus, SessionStatus, StatusLog
 from lfd_daemon.messages import Target
@@ -201,37 +193,31 @@ def _execute_motion(cfg: Config, skill: Skill, start: np.ndarray, goal: np.ndarr
     r = cfg.robot
     tau_max = index_model(load_model()).tau_max
     quat = np.asarray(r.gripper_down_quat_wxyz, dtype=float)
-    bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
-    with saved_recording(out / "run.rrd", kind="execute") as rec:  # closed, checked whole
+    run = robot_run(cfg, out, fast=fast, robot=robot, config_path=config_path)
+    with run as (bot, rec, view):  # the arm, target and tracking error drawn
         status = StatusLog(rec, SessionStatus("execute"))
-        try:
-            bot.view = view = RobotLog(rec).start()  # the arm, target and tracking error
-            at = bot.reset(np.asarray(r.object_pos_m, float))
-            plan = plan_motion(skill, at, start, goal, r.max_speed_mps, r.max_accel_mps2)
-            targets = plan_targets(plan, quat, 0.0)
-            t = np.array([x[0] for x in targets])
-            lead_s = None
-            if fast:
-                states = [bot.send(target, tt) for tt, target, _ in targets]
-                ee = np.array([s.ee_position for s in states])
-                width = np.array([s.gripper_width for s in states])
-                tau = np.array([s.tau for s in states])
-            else:
-                got = stream_on_robot_clock(bot.link, targets,
-                                            float(plan.t[plan.phase == "approach"][-1]), view)
-                ee = at_times(t, got.t_s, got.ee)
-                width = at_times(t, got.t_s, got.gripper_width_m[:, None])[:, 0]
-                tau = got.tau
-                lead_s = got.lead_s
-            tau_ratio = float(np.max(np.abs(tau) / tau_max))
-            for i, (tt, target, phase) in enumerate(targets):  # the stream never stops: no hold
-                status.set(tt, phase=phase, drops=view.dropped, robot=RobotStatus(
-                    armed=True, holding=False, following=True, gripper_width_m=float(width[i]),
-                    tracking_error_m=float(np.linalg.norm(target.position - ee[i]))))
-        finally:
-            bot.close()
-            if bot.view is not None:
-                bot.view.close()
+        at = bot.reset(np.asarray(r.object_pos_m, float))
+        plan = plan_motion(skill, at, start, goal, r.max_speed_mps, r.max_accel_mps2)
+        targets = plan_targets(plan, quat, 0.0)
+        t = np.array([x[0] for x in targets])
+        lead_s = None
+        if fast:
+            states = [bot.send(target, tt) for tt, target, _ in targets]
+            ee = np.array([s.ee_position for s in states])
+            width = np.array([s.gripper_width for s in states])
+            tau = np.array([s.tau for s in states])
+        else:
+            got = stream_on_robot_clock(bot.link, targets,
+                                        float(plan.t[plan.phase == "approach"][-1]), view)
+            ee = at_times(t, got.t_s, got.ee)
+            width = at_times(t, got.t_s, got.gripper_width_m[:, None])[:, 0]
+            tau = got.tau
+            lead_s = got.lead_s
+        tau_ratio = float(np.max(np.abs(tau) / tau_max))
+        for i, (tt, target, phase) in enumerate(targets):  # the stream never stops: no hold
+            status.set(tt, phase=phase, drops=view.dropped, robot=RobotStatus(
+                armed=True, holding=False, following=True, gripper_width_m=float(width[i]),
+                tracking_error_m=float(np.linalg.norm(target.position - ee[i]))))
     rows = [[tt, *target.position, *ee[i], width[i], phase]
             for i, (tt, target, phase) in enumerate(targets)]
     with open(out / "robot.csv", "w", newline="") as f:

@@ -15,10 +15,12 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+import rerun as rr
 
 from lfd_daemon import quaternion as qt
 from lfd_daemon.config import Config
@@ -181,6 +183,23 @@ def object_yaw(quat_wxyz: np.ndarray) -> float:
     return float(qt.swing_twist(quat_wxyz, np.array([0.0, 0.0, 1.0]))[0])
 
 
+@contextlib.contextmanager
+def robot_run(cfg: Config, out: Path, *, fast: bool, robot: str | None,
+              config_path: str | None) -> Iterator[tuple[Robot, rr.RecordingStream, RobotLog]]:
+    """One execution's robot (in this process, or the sim over Zenoh) and `out/run.rrd`, the
+    arm drawn into it from the robot's states; the robot and the drawing are closed after the
+    block, and the file checked whole when the block succeeded."""
+    bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
+    with saved_recording(out / "run.rrd", kind="execute") as rec:
+        try:
+            bot.view = view = RobotLog(rec).start()
+            yield bot, rec, view
+        finally:
+            bot.close()
+            if bot.view is not None:
+                bot.view.close()
+
+
 def execute(cfg: Config, skills: Path, pick: np.ndarray, place: np.ndarray, out: Path, *,
             fast: bool = False, robot: str | None = None, config_path: str | None = None,
             pick_yaw_deg: float = 0.0, place_yaw_deg: float | None = None) -> ExecuteSummary:
@@ -202,39 +221,33 @@ def _execute(cfg: Config, task: TaskModel, skills: Path, pick: np.ndarray, place
              out: Path, *, fast: bool, robot: str | None, config_path: str | None,
              pick_yaw_deg: float, place_yaw_deg: float | None) -> ExecuteSummary:
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
-    bot: Robot = InProcessRobot(cfg) if fast else ZenohRobot(cfg, robot, config_path)
-    with saved_recording(out / "run.rrd", kind="execute") as rec:  # closed, checked whole
+    run = robot_run(cfg, out, fast=fast, robot=robot, config_path=config_path)
+    with run as (bot, rec, view):
         log_camera(rec, task.T_base_cam, cfg.camera)
         log_skills(rec, task)  # where the demonstrations were, beside the new execution
         status = StatusLog(rec, SessionStatus("execute", skills=skill_statuses(task)))
         rows: list[list] = []
-        try:
-            bot.view = view = RobotLog(rec).start()
-            pick_rad = math.radians(pick_yaw_deg)
-            place_rad = None if place_yaw_deg is None else math.radians(place_yaw_deg)
-            start = bot.reset(pick, pick_rad)  # home: the gripper down at yaw 0
-            plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
-            plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
-            close_at = open_at = None
-            for i, (t, target, phase) in enumerate(plan_targets(plan, quat, SETTLE_S)):
-                s = bot.send(target, t)
-                rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
-                if phase == "grasp" and close_at is None:
-                    close_at = s.ee_position.copy()
-                if phase == "release" and open_at is None:
-                    open_at = s.ee_position.copy()
-                err = float(np.linalg.norm(target.position - s.ee_position))
-                status.set(t, phase=phase, drops=s.dropped + view.dropped,
-                           robot=RobotStatus(  # after the plan its last pose is held (settling)
-                               armed=True, holding=i >= plan.t.size, following=i < plan.t.size,
-                               deadman=False, gripper_width_m=s.gripper_width,
-                               tracking_error_m=err))
-            pose = bot.object_pose()
-            obj = pose[:3]
-        finally:
-            bot.close()
-            if bot.view is not None:
-                bot.view.close()
+        pick_rad = math.radians(pick_yaw_deg)
+        place_rad = None if place_yaw_deg is None else math.radians(place_yaw_deg)
+        start = bot.reset(pick, pick_rad)  # home: the gripper down at yaw 0
+        plan_cfg = PlanConfig(max_angular_speed_radps=0.8 * cfg.robot.max_angular_speed_radps)
+        plan = plan_task(task, start, pick, place, plan_cfg, 0.0, pick_rad, place_rad)
+        close_at = open_at = None
+        for i, (t, target, phase) in enumerate(plan_targets(plan, quat, SETTLE_S)):
+            s = bot.send(target, t)
+            rows.append([t, *target.position, *s.ee_position, s.gripper_width, phase])
+            if phase == "grasp" and close_at is None:
+                close_at = s.ee_position.copy()
+            if phase == "release" and open_at is None:
+                open_at = s.ee_position.copy()
+            err = float(np.linalg.norm(target.position - s.ee_position))
+            status.set(t, phase=phase, drops=s.dropped + view.dropped,
+                       robot=RobotStatus(  # after the plan its last pose is held (settling)
+                           armed=True, holding=i >= plan.t.size, following=i < plan.t.size,
+                           deadman=False, gripper_width_m=s.gripper_width,
+                           tracking_error_m=err))
+        pose = bot.object_pose()
+        obj = pose[:3]
     with open(out / "robot.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(ROBOT_HEADER)
