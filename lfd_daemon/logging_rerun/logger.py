@@ -95,9 +95,13 @@ def flush_tick_s() -> float:
 def finish_recording(rec: Any, save_path: Path) -> None:
     """Flush `rec` (a RecordingStream, or a Tee with one), close its file (the stream's end
     message is written now, not when the stream is collected) and check the file is whole."""
+    _close(rec)
+    check_whole(save_path)
+
+
+def _close(rec: Any) -> None:
     rec.flush()
     rec.disconnect()
-    check_whole(save_path)
 
 
 @contextlib.contextmanager
@@ -107,11 +111,9 @@ def saved_recording(save_path: Path, *, kind: str) -> Iterator[rr.RecordingStrea
     rec = open_recording(save_path, kind=kind)
     try:
         yield rec
-    except BaseException:
-        rec.flush()
-        rec.disconnect()
-        raise
-    finish_recording(rec, save_path)
+    finally:
+        _close(rec)
+    check_whole(save_path)
 
 
 def _hand_skeleton() -> pa.Array:
