@@ -91,6 +91,16 @@ def version_line() -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """A signal while the command modules load (0.3 s) ends it as one later would: exit 130,
+    no traceback."""
+    try:
+        with term_interrupts():
+            return _main(argv)
+    except KeyboardInterrupt:
+        return 130
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         args = build_parser().parse_args(argv)
     except _UsageError as e:
@@ -101,8 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(asctime)s %(name)s %(levelname)s: %(message)s",
     )
     try:
-        with term_interrupts():
-            return int(args.func(args) or 0)
+        return int(args.func(args) or 0)
     except DeviceError as e:  # may come later: a service retries it
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return EXIT_UNAVAILABLE
@@ -118,8 +127,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         logging.getLogger(PROG).debug("OS error", exc_info=True)
         print(f"{PROG}: error: {os_error_line(e)}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        return 130
     except Exception:
         logging.getLogger(PROG).exception("internal error")
         return 1

@@ -8,7 +8,6 @@ Every other command (`term_interrupts`) takes SIGTERM as it takes Ctrl-C.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import ctypes
 import logging
@@ -18,6 +17,10 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 from types import FrameType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # asyncio takes 50 ms to import, before a command's own handlers
+    import asyncio
 
 log = logging.getLogger(__name__)
 

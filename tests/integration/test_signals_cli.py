@@ -132,3 +132,20 @@ def test_ctrl_c_of_demo_during_its_execution_stops_it(tmp_path):
     assert time.monotonic() - t0 < 5.0  # the plan had about 10 s left
     assert not _alive(sim)
     assert [p.name for p in out.iterdir() if "execute" in p.name] == []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
+def test_a_signal_while_the_commands_load_is_exit_130_without_a_traceback(sig):
+    """The parser imports every command module (0.3 s, numpy among them). A Ctrl-C there
+    printed a KeyboardInterrupt traceback. The signal is sent once numpy's core library is
+    mapped, which is inside that import."""
+    proc = subprocess.Popen([sys.executable, "-m", "lfd_daemon", "rollout", "--help"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.002)
+    proc.send_signal(sig)
+    err = proc.communicate(timeout=30)[1]
+    assert "Traceback" not in err, err
+    assert proc.returncode == 130, err
