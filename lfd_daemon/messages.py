@@ -91,7 +91,8 @@ class TargetKind(IntEnum):
 
 @dataclass(frozen=True, eq=False)
 class Target:
-    """A robot target in the base frame W; encoded by `transport.codec` (little-endian v1)."""
+    """A robot target in the base frame W; encoded by `transport.codec` (little-endian v2).
+    `stream`: its sender's id (u32, 0 unnamed); the robot follows one stream at a time."""
 
     seq: int
     t_sent: float
@@ -101,11 +102,13 @@ class Target:
     velocity: np.ndarray  # (3,) m/s
     gripper_width: float  # m; NaN = unchanged
     flags: int = 0
+    stream: int = 0
 
 
 @dataclass(frozen=True, eq=False)
 class RobotState:
-    """What the sim reports on `lfd/<robot>/state`; `last_seq` echoes the last target applied."""
+    """What the sim reports on `lfd/<robot>/state`; `last_seq` and `stream` echo the last
+    target applied."""
 
     last_seq: int
     t: float
@@ -118,6 +121,7 @@ class RobotState:
     accepted: int
     rejected: int
     dropped: int
+    stream: int = 0
 
 
 MTM_LABELS = ("reach", "grasp", "move", "position", "release")

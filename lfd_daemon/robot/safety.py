@@ -5,11 +5,13 @@ Pure (numpy + messages); every time is an argument on the sim clock.
 - `check_target` rejects what must never move the robot: non-finite numbers, wrong shapes,
   unknown kinds, a quaternion far from unit norm, a velocity above `max_target_speed_mps`,
   a position more than `workspace_reject_m` outside the workspace box.
-- `TargetGate` drops what is merely late: received longer than `max_target_age_s` ago, or a
-  sequence number not newer than the last accepted one; it rejects a live stream's sequence
-  number that jumps ahead by more than `max_seq_jump` (one forged 2^64−1 would otherwise
-  lock the stream out). A stream that has been silent for the deadman time may restart its
-  numbering (a new daemon starts at 1).
+- `TargetGate` follows one stream (the senders' ids) at a time: another stream's targets are
+  dropped while it lives, so two daemons never take turns moving the arm. It drops what is
+  merely late: received longer than `max_target_age_s` ago, or a sequence number not newer
+  than the last accepted one; it rejects a live stream's sequence number that jumps ahead by
+  more than `max_seq_jump` (one forged 2^64−1 would otherwise lock the stream out). Once the
+  stream has been silent for the deadman time, any stream may take over and number afresh
+  (a new daemon starts at 1).
 - `ReferenceShaper` moves the Cartesian reference towards the interpolated one within the
   speed, acceleration and jerk limits (below Franka's 1.7 m/s, 13 m/s², 6500 m/s³), brakes
   before each face of the workspace box so that neither it nor the arm's TCP crosses it (a
@@ -89,16 +91,22 @@ class TargetGate:
 
     def reset(self) -> None:
         self.last_seq = 0
+        self.stream = 0  # of the last accepted target
         self.t_last = -math.inf  # receive time of the last accepted target
         self.accepted = 0
         self.rejected = 0
         self.dropped = 0
+        self.other_stream = 0  # of `dropped`: another stream's while this one lived
 
     def judge(self, target: Target, t_recv: float, t_now: float) -> Verdict:
         if check_target(target, self.cfg) is not None or not math.isfinite(t_recv):
             self.rejected += 1
             return Verdict.REJECTED
         stream_alive = t_now - self.t_last < self.cfg.deadman_s
+        if stream_alive and target.stream != self.stream:
+            self.dropped += 1
+            self.other_stream += 1
+            return Verdict.DROPPED
         if stream_alive and target.seq - self.last_seq > self.cfg.max_seq_jump:
             # adopted, it would make every later target of the stream look old
             self.rejected += 1
@@ -108,6 +116,7 @@ class TargetGate:
             self.dropped += 1
             return Verdict.DROPPED
         self.last_seq = int(target.seq)
+        self.stream = int(target.stream)
         self.t_last = min(t_recv, t_now)
         self.accepted += 1
         return Verdict.ACCEPTED

@@ -268,6 +268,7 @@ class PandaSim:
             accepted=self.gate.accepted,
             rejected=self.gate.rejected,
             dropped=self.gate.dropped,
+            stream=self.gate.stream,
         )
 
     def gripper_width(self) -> float:

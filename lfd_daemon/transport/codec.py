@@ -1,4 +1,8 @@
-"""Binary codec for `<prefix>/<robot>/target` and `/state` (DESIGN.md, Zenoh), version 1.
+"""Binary codec for `<prefix>/<robot>/target` and `/state` (DESIGN.md, Zenoh), version 2.
+
+Version 2 is version 1 with a stream id where v1 has its u32 reserved field: a target's
+sender's, a state's that of the target it follows. Version 1 messages still decode, with
+stream 0 (v1 requires those bytes zero).
 
 Little-endian, fixed size, no framing: a Zenoh sample is one message. The same validators run
 before encoding and after decoding, so a sender can never put on the wire what the receiver
@@ -18,15 +22,16 @@ import numpy as np
 from lfd_daemon.errors import ProtocolError
 from lfd_daemon.messages import RobotState, Target, TargetKind
 
-VERSION = 1
+VERSION = 2
+VERSIONS = (1, 2)  # what decodes
 
-# u8 version, u8 kind, u16 flags, u32 reserved, u64 seq, f64 t_sent,
+# u8 version, u8 kind, u16 flags, u32 stream (v1: reserved, 0), u64 seq, f64 t_sent,
 # f64 position[3], f64 quat_wxyz[4], f64 velocity[3], f64 gripper width
 _TARGET = struct.Struct("<BBHIQd3d4d3dd")
 TARGET_SIZE = _TARGET.size  # 112
 
 # u8 version, 7 reserved bytes, u64 last seq, f64 t, f64 q[7] dq[7] tau[7] ee_pos[3]
-# ee_quat[4] gripper, u32 accepted rejected dropped reserved
+# ee_quat[4] gripper, u32 accepted rejected dropped stream (v1: reserved, 0)
 _STATE_HEAD = struct.Struct("<B7xQ")
 _N_STATE_F64 = 1 + 7 + 7 + 7 + 3 + 4 + 1
 _STATE_TAIL = struct.Struct("<4I")
@@ -36,7 +41,7 @@ STATE_SIZE = _STATE_TAIL_OFFSET + _STATE_TAIL.size  # 272
 _STATE = struct.Struct(f"<B7xQ{_N_STATE_F64}d4I")
 
 KINDS = frozenset(TargetKind)
-KNOWN_FLAGS = 0  # v1 defines no flag bits; a set bit means a newer or corrupt sender
+KNOWN_FLAGS = 0  # v1 and v2 define no flag bits; a set bit means a newer or corrupt sender
 
 MAX_ABS_POSITION_M = 10.0  # nothing a tabletop arm reaches; beyond it a value is garbage
 MAX_ABS_VELOCITY_MPS = 10.0
@@ -45,10 +50,13 @@ MAX_ABS_T_S = 1e12  # ~31,000 years: catches garbage doubles, allows any sane cl
 QUAT_NORM_TOL = 1e-3  # |‖q‖ − 1|; float32-rounded unit quaternions pass
 MAX_SEQ = 2**64 - 1
 MAX_COUNT = 2**32 - 1
+MAX_STREAM = 2**32 - 1
 
 
 def validate_target(t: Target) -> None:
-    """Raise ProtocolError(reason) unless `t` is a well-formed v1 target."""
+    """Raise ProtocolError(reason) unless `t` is a well-formed target."""
+    if not _is_uint(t.stream, MAX_STREAM):
+        raise ProtocolError(f"target: stream {t.stream!r} not a u32")
     _check_target_fields(
         t.kind, t.flags, t.seq, t.t_sent, _vec(t.position, 3, "position"),
         _vec(t.quat_wxyz, 4, "quaternion"), _vec(t.velocity, 3, "velocity"), t.gripper_width,
@@ -58,7 +66,7 @@ def validate_target(t: Target) -> None:
 def encode_target(t: Target) -> bytes:
     validate_target(t)
     return _TARGET.pack(
-        VERSION, t.kind, t.flags, 0, t.seq, t.t_sent, *_vec(t.position, 3, "position"),
+        VERSION, t.kind, t.flags, t.stream, t.seq, t.t_sent, *_vec(t.position, 3, "position"),
         *_vec(t.quat_wxyz, 4, "quaternion"), *_vec(t.velocity, 3, "velocity"), t.gripper_width,
     )
 
@@ -68,15 +76,16 @@ def decode_target(buf: bytes | bytearray | memoryview) -> Target:
     if len(buf) != TARGET_SIZE:
         raise ProtocolError(f"target: wrong size {len(buf)} bytes, expected {TARGET_SIZE}")
     v = _TARGET.unpack(buf)
-    if v[0] != VERSION:
-        raise ProtocolError(f"target: wrong version {v[0]}, expected {VERSION}")
-    if v[3] != 0:
+    if v[0] not in VERSIONS:
+        raise ProtocolError(f"target: wrong version {v[0]}, expected one of {VERSIONS}")
+    if v[0] == 1 and v[3] != 0:
         raise ProtocolError("target: reserved bytes not zero")
     pos, quat, vel = v[6:9], v[9:13], v[13:16]
     _check_target_fields(v[1], v[2], v[4], v[5], pos, quat, vel, v[16])
     return Target(
         seq=v[4], t_sent=v[5], kind=TargetKind(v[1]), position=np.array(pos),
         quat_wxyz=np.array(quat), velocity=np.array(vel), gripper_width=v[16], flags=v[2],
+        stream=v[3],
     )
 
 
@@ -84,7 +93,9 @@ def encode_state(s: RobotState) -> bytes:
     f64 = _state_f64(s)
     counts = (s.accepted, s.rejected, s.dropped)
     _check_state_values(f64, s.last_seq, counts)
-    return _STATE.pack(VERSION, s.last_seq, *f64.tolist(), *counts, 0)
+    if not _is_uint(s.stream, MAX_STREAM):
+        raise ProtocolError(f"state: stream {s.stream!r} not a u32")
+    return _STATE.pack(VERSION, s.last_seq, *f64.tolist(), *counts, s.stream)
 
 
 def decode_state(buf: bytes | bytearray | memoryview) -> RobotState:
@@ -92,19 +103,19 @@ def decode_state(buf: bytes | bytearray | memoryview) -> RobotState:
     if len(buf) != STATE_SIZE:
         raise ProtocolError(f"state: wrong size {len(buf)} bytes, expected {STATE_SIZE}")
     version, last_seq = _STATE_HEAD.unpack_from(buf)
-    if version != VERSION:
-        raise ProtocolError(f"state: wrong version {version}, expected {VERSION}")
+    if version not in VERSIONS:
+        raise ProtocolError(f"state: wrong version {version}, expected one of {VERSIONS}")
     if any(bytes(buf[1:8])):
         raise ProtocolError("state: reserved bytes not zero")
     f64 = np.frombuffer(buf, "<f8", _N_STATE_F64, _STATE_F64_OFFSET).astype(np.float64)
-    accepted, rejected, dropped, reserved = _STATE_TAIL.unpack_from(buf, _STATE_TAIL_OFFSET)
-    if reserved != 0:
+    accepted, rejected, dropped, stream = _STATE_TAIL.unpack_from(buf, _STATE_TAIL_OFFSET)
+    if version == 1 and stream != 0:
         raise ProtocolError("state: reserved bytes not zero")
     _check_state_values(f64, last_seq, (accepted, rejected, dropped))
     return RobotState(
         last_seq=last_seq, t=float(f64[0]), q=f64[1:8], dq=f64[8:15], tau=f64[15:22],
         ee_position=f64[22:25], ee_quat_wxyz=f64[25:29], gripper_width=float(f64[29]),
-        accepted=accepted, rejected=rejected, dropped=dropped,
+        accepted=accepted, rejected=rejected, dropped=dropped, stream=stream,
     )
 
 

@@ -4,8 +4,9 @@ Zenoh calls back on its own threads. A state is decoded and validated there and 
 latest (a reader wants the newest state, never a backlog), and a thread can wait for a
 condition on it. Malformed states are counted, never raised in Zenoh's thread. A `LinkWatch`
 follows the states' arrival: the shell polls it for a loss, a state ends it (both logged). A
-`StreamWatch` follows the sequence number they echo: a robot that follows another daemon's
-targets, not ours, is logged too.
+`StreamWatch` follows the stream id they echo: a robot that follows another daemon's
+targets, not ours, is logged too. Every target goes out with this link's stream id, random
+per link, so the sim follows one daemon at a time.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import dataclasses
 import json
 import logging
 import math
+import secrets
 import threading
 import time
 from collections.abc import Callable
@@ -48,8 +50,9 @@ class RobotLink:
         self.bad_states = 0
         self.states = 0
         self._watch = LinkWatch(LINK_LOST_AFTER_S)
+        self.stream_id = secrets.randbits(32) or 1  # 0 is v1's unnamed stream
         self._stream = StreamWatch(OTHER_STREAM_AFTER_S)
-        self._seq, self._t_sent = 0, -math.inf  # our newest target, for the StreamWatch
+        self._t_sent = -math.inf  # our newest target, for the StreamWatch
         # DROP + express: a late target is worth less than the next one; never queue behind
         self._pub = session.declare_publisher(
             keys.target, congestion_control=zenoh.CongestionControl.DROP,
@@ -68,10 +71,11 @@ class RobotLink:
         self._pub.undeclare()
 
     def send(self, target: Target) -> None:
-        """Encode (validating first: ProtocolError for a bad target) and publish."""
-        self._pub.put(encode_target(target))
+        """Encode as this link's stream (validating first: ProtocolError for a bad target) and
+        publish."""
+        self._pub.put(encode_target(dataclasses.replace(target, stream=self.stream_id)))
         with self._cond:
-            self._seq, self._t_sent = max(self._seq, target.seq), time.monotonic()
+            self._t_sent = time.monotonic()
 
     def latest(self) -> tuple[RobotState | None, float]:
         """The newest state and its local receive time (time.monotonic)."""
@@ -139,15 +143,14 @@ class RobotLink:
             self._state, self._t_state = state, t_recv
             self.states += 1
             gap = self._watch.state(t_recv)
-            change = self._stream.state(state.last_seq, self._seq, self._t_sent, t_recv)
-            seq = self._seq
+            change = self._stream.state(state.stream == self.stream_id, self._t_sent, t_recv)
             self._cond.notify_all()
         if gap is not None:
             log.warning("robot link back: %.2f s without states on %s", gap, self.keys.state)
         if change is not None and change.began:
-            log.warning("robot %s follows another stream of targets: it echoes sequence "
-                        "number %d, ours are at %d and dropped as old (another daemon "
-                        "driving it?)", self.keys.robot, state.last_seq, seq)
+            log.warning("robot %s follows another stream of targets (id %d, ours %d); ours "
+                        "are dropped (another daemon driving it?)", self.keys.robot,
+                        state.stream, self.stream_id)
         elif change is not None:
             log.warning("robot %s: our targets were dropped for another stream's for %.1f s",
                         self.keys.robot, change.s)

@@ -60,23 +60,22 @@ class StreamChange:
 
 @dataclass
 class StreamWatch:
-    """Whether the robot follows this daemon's targets (pure). The sim echoes the sequence
-    number of the target it follows; one ahead of every target this daemon sent, for
-    `after_s` while it sends, belongs to another stream: another daemon drives the robot,
-    and this one's targets are dropped as old. (After a restart the sim echoes the old
-    stream's number until it adopts ours, within a target period: hence the grace.)"""
+    """Whether the robot follows this daemon's targets (pure). The sim echoes the stream id of
+    the target it follows; another one, for `after_s` while this daemon sends, means another
+    daemon drives the robot and this one's targets are dropped. (A sim that has just started,
+    or has just lost another stream, echoes the old id until it adopts ours, within a target
+    period: hence the grace.)"""
 
     after_s: float
     on: bool = False  # another stream is followed now
     times: int = 0
     ended_s: float = 0.0  # the stretches that have ended
-    t_since: float = math.nan  # first state of the current stretch ahead of ours
+    t_since: float = math.nan  # first state of the current stretch echoing another stream
 
-    def state(self, last_seq: int, our_seq: int, t_sent: float, t: float
-              ) -> StreamChange | None:
-        """A state received at `t` echoing `last_seq`; our newest target was `our_seq`, sent
-        at `t_sent` (same clock)."""
-        if t - t_sent < self.after_s and last_seq > our_seq:
+    def state(self, ours: bool, t_sent: float, t: float) -> StreamChange | None:
+        """A state received at `t`, echoing our stream (`ours`) or not; our newest target
+        was sent at `t_sent` (same clock)."""
+        if t - t_sent < self.after_s and not ours:
             if math.isnan(self.t_since):
                 self.t_since = t
             if not self.on and t - self.t_since >= self.after_s:

@@ -1,5 +1,5 @@
-"""Two daemons on one robot: the sim follows one stream of targets (its sequence gate drops
-the other's, whose numbers are lower, as old). The daemon whose targets are dropped said
+"""Two daemons on one robot: the sim follows one stream of targets (the stream ids on the
+wire) and drops the other's while it lives. The daemon whose targets are dropped said
 nothing; now it logs it, its status panel says it, and its summary and terminal table count
 it. Real processes: a sim, `run --mode teleop` on the demo, and a second stream of targets
 from this test's own Zenoh session, as another daemon would send them."""
@@ -58,7 +58,7 @@ def test_a_robot_that_follows_another_daemon_is_reported(tmp_path):
     assert rc == 0, err
     assert "Traceback" not in err
     began = [ln for ln in err.splitlines() if "follows another stream of targets" in ln]
-    assert len(began) == 1 and "dropped as old" in began[0], err[-3000:]
+    assert len(began) == 1 and "ours are dropped" in began[0], err[-3000:]
     teleop = json.loads((out / "summary.json").read_text())["teleop"]
     link_figures = teleop["robot_link"]
     assert link_figures["other_stream"] == 1
@@ -89,3 +89,59 @@ def test_a_daemon_whose_targets_are_followed_says_nothing_of_another_stream(tmp_
         assert "another stream" not in err
         link_figures = json.loads((out / "summary.json").read_text())["teleop"]["robot_link"]
         assert link_figures["other_stream"] == 0 and link_figures["other_stream_s"] == 0.0
+
+
+def _send(link: RobotLink, seqs, position, quat, stop: threading.Event) -> None:
+    for seq in seqs:
+        if stop.is_set():
+            return
+        link.send(Target(seq, time.monotonic(), TargetKind.POSE, position, quat, np.zeros(3),
+                         float("nan")))
+        time.sleep(0.02)
+
+
+def test_two_daemons_whose_numbers_cross_never_take_turns_on_the_arm(tmp_path):
+    """Both daemons number from 1 at about the same rate, as when they start together: the
+    sim took whichever target was newer, so the arm turned to one daemon's point and then the
+    other's. Now it follows the first stream while that lives, and the second once the first
+    has been silent for the deadman time."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+    lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
+    p_a, p_b = lo + (hi - lo) * [0.5, 0.3, 0.5], lo + (hi - lo) * [0.5, 0.7, 0.5]
+    states = []
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, \
+            RobotLink(z, Keys(), lambda s, _t: states.append(s)) as a, RobotLink(z, Keys()) as b:
+        stop = threading.Event()
+        first = threading.Thread(target=_send, args=(a, range(1, 200), p_a, quat, stop))
+        first.start()
+        a.wait_for(lambda s: s.stream == a.stream_id
+                   and np.linalg.norm(s.ee_position - p_a) < 0.01, 15.0)
+        n0 = len(states)
+        n = states[-1].last_seq  # b's numbers run 3 ahead of a's for 0.5 s, then 3 behind
+        second = threading.Thread(target=_send, args=(
+            b, [n + i + (3 if i < 25 else -3) for i in range(150)], p_b, quat, stop))
+        second.start()
+        time.sleep(1.6)
+        overlap = states[n0:]
+        assert b.other_stream  # the second daemon knows its targets go unheeded
+        stop.set()
+        first.join()
+        second.join()
+        assert {s.stream for s in overlap} == {a.stream_id}
+        ee = np.array([s.ee_position for s in overlap])
+        assert np.linalg.norm(ee - p_a, axis=1).max() < 0.01  # it never left a's point
+        assert overlap[-1].dropped - overlap[0].dropped >= 50  # b's targets, counted
+        # a silent, b goes on: the sim takes b's stream after the deadman time
+        b_only = threading.Event()
+        third = threading.Thread(target=_send, args=(b, range(1, 200), p_b, quat, b_only))
+        third.start()
+        try:
+            b.wait_for(lambda s: s.stream == b.stream_id
+                       and np.linalg.norm(s.ee_position - p_b) < 0.01, 15.0)
+        finally:
+            b_only.set()
+            third.join()

@@ -39,9 +39,9 @@ def _hostile(rng: np.random.Generator, i: int) -> bytes:
         lambda: rng.bytes(codec.TARGET_SIZE),  # random bytes, the right length
         lambda: good[: int(rng.integers(0, codec.TARGET_SIZE))],  # truncated
         lambda: good + rng.bytes(int(rng.integers(1, 64))),  # trailing garbage
-        lambda: _wire(1, version=int(rng.integers(2, 256))),  # wrong version
+        lambda: _wire(1, version=int(rng.integers(3, 256))),  # wrong version
         lambda: _wire(1, kind=int(rng.choice([0, 4, 255]))),  # unknown kind
-        lambda: _wire(1, reserved=int(rng.integers(1, 2**32))),  # reserved bits set
+        lambda: _wire(1, reserved=int(rng.integers(1, 2**32))),  # v1 with reserved bits set
         lambda: _wire(1, pos=(math.nan, 0.0, 0.3)),  # NaN
         lambda: _wire(1, vel=(0.0, -math.inf, 0.0)),  # inf
         lambda: _wire(1, pos=(float(rng.choice([1e300, -1e30, 1e6])), 0.0, 0.3)),  # huge

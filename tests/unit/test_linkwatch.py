@@ -34,22 +34,22 @@ def test_a_gap_that_ended_between_polls_still_counts():
     assert w.state(0.56) is None and w.figures(0.6).without_states_s == pytest.approx(0.55)
 
 
-def test_a_stream_ahead_of_ours_is_found_after_its_grace_and_its_time_counted():
-    """The sim echoes the sequence number of the target it follows; one ahead of all ours, for
-    `after_s` while we send, is another daemon's (ours are dropped as old)."""
+def test_another_stream_is_found_after_its_grace_and_its_time_counted():
+    """The sim echoes the stream id of the target it follows; another than ours, for
+    `after_s` while we send, is another daemon's (ours are dropped)."""
     w = StreamWatch(1.0)
-    assert w.state(5000, 0, -math.inf, 0.0) is None  # we send nothing: nothing to say
-    assert w.state(5000, 1, 0.0, 0.01) is None  # a restart: the old stream's echo, for now
-    assert w.state(1, 1, 0.0, 0.02) is None  # ours adopted
-    for i, t in enumerate(np.arange(1.0, 1.95, 0.05)):
-        assert w.state(9000 + i, 10 + i, t, t + 0.004) is None  # another stream: grace
-    began = w.state(9100, 40, 2.0, 2.004)
+    assert w.state(False, -math.inf, 0.0) is None  # we send nothing: nothing to say
+    assert w.state(False, 0.0, 0.01) is None  # a restart: the old stream's echo, for now
+    assert w.state(True, 0.0, 0.02) is None  # ours adopted
+    for t in np.arange(1.0, 1.95, 0.05):
+        assert w.state(False, t, t + 0.004) is None  # another stream: grace
+    began = w.state(False, 2.0, 2.004)
     assert began is not None and began.began and began.s == pytest.approx(1.0)
     assert w.on and w.times == 1
-    assert w.state(9101, 41, 2.03, 2.034) is None  # once per stretch
+    assert w.state(False, 2.03, 2.034) is None  # once per stretch
     f = w.figures(3.004)
     assert f == (1, pytest.approx(2.0))  # still going on
-    ended = w.state(42, 42, 3.5, 3.504)  # ours followed again
+    ended = w.state(True, 3.5, 3.504)  # ours followed again
     assert ended is not None and not ended.began and ended.s == pytest.approx(2.5)
     assert not w.on and w.figures(9.0) == (1, pytest.approx(2.5))
 
@@ -57,8 +57,8 @@ def test_a_stream_ahead_of_ours_is_found_after_its_grace_and_its_time_counted():
 def test_a_stretch_ends_when_we_stop_sending():
     w = StreamWatch(1.0)
     for t in np.arange(0.0, 1.2, 0.1):
-        w.state(500, 3, t, t)
+        w.state(False, t, t)
     assert w.on
-    ended = w.state(500, 3, 1.1, 2.5)  # 1.4 s since our last target
+    ended = w.state(False, 1.1, 2.5)  # 1.4 s since our last target
     assert ended is not None and not ended.began and ended.s == pytest.approx(2.5)
-    assert w.state(500, 3, 1.1, 2.6) is None and not w.on
+    assert w.state(False, 1.1, 2.6) is None and not w.on

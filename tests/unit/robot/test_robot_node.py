@@ -66,7 +66,7 @@ def test_a_target_that_waited_out_a_stall_is_dropped_as_stale(node) -> None:
 
 def test_undecodable_payloads_are_counted_in_the_state(node) -> None:
     n, session = node
-    for junk in (b"", b"\x01" * 111, b"\x02" + bytes(111)):
+    for junk in (b"", b"\x01" * 111, b"\x03" + bytes(111)):
         session.put(KEYS.target, junk)
     _wait_received(n, 3)
     s = n.state()

@@ -77,6 +77,24 @@ def test_gate_drops_stale_and_reordered_targets_and_counts_everything() -> None:
     assert g.last_seq == 1
 
 
+def test_gate_follows_one_stream_while_it_lives() -> None:
+    """Two senders whose numbers cross: before the stream ids, each target newer than the
+    last was taken, so the arm went from one daemon's target to the other's and back."""
+    g = TargetGate(CFG)
+    t = 1.0
+    for n in range(1, 40):  # a at 1, 2, 3, ...; b at 10, 11, ... then behind a
+        t += 0.01
+        assert g.judge(_target(n, stream=7), t_recv=t, t_now=t) is Verdict.ACCEPTED
+        assert g.judge(_target(n + 10 - n // 3, stream=9), t_recv=t, t_now=t) \
+            is Verdict.DROPPED
+    assert (g.stream, g.last_seq, g.accepted, g.dropped, g.other_stream) == (7, 39, 39, 39, 39)
+    # the followed stream silent for the deadman time: the other takes over, at any number
+    t += CFG.deadman_s + 0.01
+    assert g.judge(_target(5, stream=9), t_recv=t, t_now=t) is Verdict.ACCEPTED
+    assert (g.stream, g.last_seq) == (9, 5)
+    assert g.judge(_target(40, stream=7), t_recv=t, t_now=t + 0.01) is Verdict.DROPPED
+
+
 def test_clamp_zeroes_the_clamped_axes_velocity_only() -> None:
     lo, hi = np.asarray(CFG.workspace_min_m), np.asarray(CFG.workspace_max_m)
     p, v, a = np.array([0.9, 0.0, -0.1]), np.array([0.1, 0.2, -0.3]), np.ones(3)

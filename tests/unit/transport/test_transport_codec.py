@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import struct
 
@@ -89,8 +90,8 @@ def test_state_round_trip(s: RobotState) -> None:
 def test_target_layout_is_design_md_byte_for_byte() -> None:
     t = _target(seq=0x0102030405060708, gripper_width=0.04, velocity=np.array([0.1, -0.2, 0.3]))
     buf = codec.encode_target(t)
-    assert buf[0] == 1 and buf[1] == TargetKind.POSE
-    assert buf[2:8] == b"\0" * 6  # flags, reserved
+    assert buf[0] == 2 and buf[1] == TargetKind.POSE
+    assert buf[2:8] == b"\0" * 6  # flags, stream 0
     assert struct.unpack_from("<Q", buf, 8)[0] == 0x0102030405060708
     assert buf[8] == 0x08  # little-endian
     f = struct.unpack_from("<12d", buf, 16)
@@ -102,15 +103,15 @@ def test_state_layout_is_design_md_byte_for_byte() -> None:
     s = RobotState(
         last_seq=99, t=1.5, q=np.arange(7.0), dq=np.arange(7.0) + 10, tau=np.arange(7.0) + 20,
         ee_position=np.array([0.4, 0.1, 0.2]), ee_quat_wxyz=np.array([1.0, 0, 0, 0]),
-        gripper_width=0.03, accepted=5, rejected=6, dropped=7,
+        gripper_width=0.03, accepted=5, rejected=6, dropped=7, stream=8,
     )
     buf = codec.encode_state(s)
-    assert buf[0] == 1 and buf[1:8] == b"\0" * 7
+    assert buf[0] == 2 and buf[1:8] == b"\0" * 7
     assert struct.unpack_from("<Q", buf, 8)[0] == 99
     f = struct.unpack_from("<30d", buf, 16)
     assert f[0] == 1.5 and f[1:8] == tuple(range(7)) and f[22:25] == (0.4, 0.1, 0.2)
     assert f[29] == 0.03
-    assert struct.unpack_from("<4I", buf, 16 + 30 * 8) == (5, 6, 7, 0)
+    assert struct.unpack_from("<4I", buf, 16 + 30 * 8) == (5, 6, 7, 8)
 
 
 BAD_TARGETS = [
@@ -163,15 +164,17 @@ def test_wire_only_faults_are_refused() -> None:
         codec.decode_target(good[:-1])
     with pytest.raises(ProtocolError, match="wrong size 113"):
         codec.decode_target(good + b"\0")
-    with pytest.raises(ProtocolError, match="wrong version 2"):
-        codec.decode_target(b"\x02" + good[1:])
-    with pytest.raises(ProtocolError, match="reserved"):
-        codec.decode_target(good[:4] + b"\x01" + good[5:])
+    with pytest.raises(ProtocolError, match="wrong version 3"):
+        codec.decode_target(b"\x03" + good[1:])
+    with pytest.raises(ProtocolError, match="reserved"):  # v1 has no stream
+        codec.decode_target(b"\x01" + good[1:4] + b"\x01" + good[5:])
     state = codec.encode_state(codec.decode_state(_state_bytes()))
     with pytest.raises(ProtocolError, match="wrong version"):
         codec.decode_state(b"\x00" + state[1:])
     with pytest.raises(ProtocolError, match="reserved"):
         codec.decode_state(state[:3] + b"\x01" + state[4:])
+    with pytest.raises(ProtocolError, match="reserved"):  # v1 has no stream
+        codec.decode_state(b"\x01" + state[1:-4] + b"\x01\0\0\0")
     with pytest.raises(ProtocolError, match="NaN"):
         codec.decode_state(state[:16] + struct.pack("<d", math.nan) + state[24:])
     with pytest.raises(ProtocolError, match="wrong size"):
@@ -199,4 +202,21 @@ def test_right_size_random_targets_decode_only_when_valid(raw: bytes) -> None:
     except ProtocolError:
         return
     codec.validate_target(t)
-    assert codec.encode_target(t) == raw
+    assert codec.encode_target(t)[1:] == raw[1:]  # a v1 target is re-encoded as v2
+
+
+def test_a_target_carries_its_stream_and_a_state_the_stream_it_follows() -> None:
+    """Version 2: the stream id where v1 has zeros; v1 messages still decode, as stream 0."""
+    buf = codec.encode_target(_target(stream=0xDEADBEEF))
+    assert buf[0] == 2 and struct.unpack_from("<I", buf, 4)[0] == 0xDEADBEEF
+    assert codec.decode_target(buf).stream == 0xDEADBEEF
+    v1 = b"\x01" + codec.encode_target(_target())[1:]
+    assert codec.decode_target(v1).stream == 0
+    with pytest.raises(ProtocolError, match="stream"):
+        codec.encode_target(_target(stream=2**32))
+    state = codec.decode_state(_state_bytes())  # a v1 state
+    assert state.stream == 0
+    buf = codec.encode_state(dataclasses.replace(state, stream=7))
+    assert buf[0] == 2 and codec.decode_state(buf).stream == 7
+    with pytest.raises(ProtocolError, match="stream"):
+        codec.encode_state(dataclasses.replace(state, stream=-1))
