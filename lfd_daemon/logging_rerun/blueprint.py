@@ -24,8 +24,9 @@ from lfd_daemon.logging_rerun import paths
 KINDS = ("process", "learn", "teleop", "both", "execute", "sim")
 # the image-space entities (colour, depth cloud, 2-D landmarks) stay in the camera panel; the
 # pinhole itself is kept for the camera's frustum
-EXECUTE_SPLIT = (3, 2)  # execute, sim: the 3-D view | the plots and status
-EXECUTE_ROWS = (1.8, 1.4, 1.2, 1.9)  # torques, tracking error, gripper width, status
+EXECUTE_SPLIT = (3, 2)  # execute, sim: the 3-D view over the status | the plots
+EXECUTE_LEFT_ROWS = (2.6, 1.4)  # the 3-D view, the status
+EXECUTE_ROWS = (1.2, 1.3, 0.9)  # torques, tracking error, gripper width
 _NO_IMAGE = (f"- {paths.IMAGE}/**", f"+ {paths.IMAGE}")
 
 
@@ -72,14 +73,20 @@ def blueprint_for(kind: str) -> rrb.Blueprint:
         root = rrb.Horizontal(*_hand_panels(kind in ("teleop", "both"), kind != "teleop"),
                               column_shares=[2, 3, 1.3])
     elif kind in ("execute", "sim"):
+        # a plot of one series needs no legend (its title says it), and one over the curve
+        # hid its right end; the torques' seven fit on the left
         plots = rrb.Vertical(
-            rrb.TimeSeriesView(name="joint torques (Nm)", origin=f"{paths.ROBOT}/tau"),
+            rrb.TimeSeriesView(name="joint torques (Nm)", origin=f"{paths.ROBOT}/tau",
+                               plot_legend=rrb.PlotLegend(rrb.Corner2D.LeftTop)),
             rrb.TimeSeriesView(name="tracking error (mm)", origin="/",
-                               contents=[paths.TRACKING_ERROR]),
-            rrb.TimeSeriesView(name="gripper width (mm)", origin="/", contents=[paths.GRIPPER]),
-            _status(), row_shares=list(EXECUTE_ROWS))
-        root = rrb.Horizontal(_world("robot", robot=True), plots,
-                              column_shares=list(EXECUTE_SPLIT))
+                               contents=[paths.TRACKING_ERROR],
+                               plot_legend=rrb.PlotLegend(visible=False)),
+            rrb.TimeSeriesView(name="gripper width (mm)", origin="/", contents=[paths.GRIPPER],
+                               plot_legend=rrb.PlotLegend(visible=False)),
+            row_shares=list(EXECUTE_ROWS))
+        left = rrb.Vertical(_world("robot", robot=True), _status(),
+                            row_shares=list(EXECUTE_LEFT_ROWS))
+        root = rrb.Horizontal(left, plots, column_shares=list(EXECUTE_SPLIT))
     else:
         raise ValueError(f"unknown kind of run {kind!r}; expected one of {', '.join(KINDS)}")
     return rrb.Blueprint(root, collapse_panels=True)
