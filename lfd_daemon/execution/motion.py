@@ -162,6 +162,7 @@ def stream_on_robot_clock(link: RobotLink, targets: list[tuple[float, Target, st
         for i in range(sent, n):
             t, target, _ = targets[i]
             link.send(dataclasses.replace(target, t_sent=stamp0 + t))
+            link.check_followed()
             if lead == 0.0:
                 pending.append((target.seq, state.t))
         sent = max(sent, n)

@@ -41,6 +41,7 @@ ROBOT_HEADER = ["t", "target_x", "target_y", "target_z", "ee_x", "ee_y", "ee_z",
                 "gripper_width", "phase"]
 SETTLE_S = 0.5  # hold at the end so the released object comes to rest
 EXECUTE_FILES = ("run.rrd", "robot.csv", "summary.json")  # what an execution writes
+IDLE_CHECK_S = 0.25  # above the deadman time (0.2 s): a live stream sends within it
 
 
 class Robot(Protocol):
@@ -113,6 +114,7 @@ class ZenohRobot:
         self._carry: np.ndarray | None = None
 
     def reset(self, object_pos: np.ndarray, object_yaw_rad: float = 0.0) -> np.ndarray:
+        self._check_idle()
         reply = self.link.command("reset", {"object": [float(v) for v in object_pos],
                                             "object_yaw_rad": float(object_yaw_rad)})
         self.link.wait_for(lambda s: s.last_seq == 0 or s.t < 1.0, 5.0)
@@ -126,6 +128,7 @@ class ZenohRobot:
         if wait > 0:
             time.sleep(wait)
         self.link.send(dataclasses.replace(target, t_sent=time.monotonic()))
+        self.link.check_followed()
         state, _ = self.link.latest()
         if state is None:
             raise DeviceError(f"no state on {self.keys.state}")
@@ -133,6 +136,18 @@ class ZenohRobot:
             obj = self._carried(target, state)
             self.view.add(state_sample(state, t_plan, target.position, obj))
         return state
+
+    def _check_idle(self) -> None:
+        """DeviceError when the robot takes another daemon's targets now: a reset would move
+        the arm under it, and ours would be dropped for its stream."""
+        before, _ = self.link.wait_for(lambda _s: True, 5.0)
+        time.sleep(IDLE_CHECK_S)
+        after, _ = self.link.latest()
+        if after.accepted > before.accepted:
+            raise DeviceError(
+                f"robot {self.keys.robot} is following another stream of targets (id "
+                f"{after.stream}; {after.accepted - before.accepted} accepted in "
+                f"{IDLE_CHECK_S:g} s): another daemon drives it, so it is not reset")
 
     def _carried(self, target: Target, s: RobotState) -> np.ndarray:
         """The object for the view only: where the reset put it, then carried rigidly by the

@@ -96,6 +96,17 @@ class RobotLink:
         with self._cond:
             return self._stream.on
 
+    def check_followed(self) -> None:
+        """DeviceError once the robot has followed another stream than ours for
+        `OTHER_STREAM_AFTER_S` while we sent: for a command whose targets must be executed,
+        not merely offered."""
+        with self._cond:
+            on, followed = self._stream.on, self._state.stream if self._state else 0
+        if on:
+            raise DeviceError(f"robot {self.keys.robot} follows another stream of targets "
+                              f"(id {followed}, ours {self.stream_id}) and drops ours: "
+                              "another daemon drives it")
+
     def link_figures(self) -> LinkFigures:
         with self._cond:
             t = time.monotonic()

@@ -6,7 +6,12 @@ from this test's own Zenoh session, as another daemon would send them."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import signal
+import subprocess
+import sys
 import threading
 import time
 
@@ -145,3 +150,75 @@ def test_two_daemons_whose_numbers_cross_never_take_turns_on_the_arm(tmp_path):
         finally:
             b_only.set()
             third.join()
+
+
+def _execute(skills, out, cfg_path) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "lfd_daemon", "execute", str(skills), "--pick", "0.5,-0.1,0.02",
+         "--place", "0.45,0.15,0.02", "--out", str(out), "--config", str(cfg_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _foreign(cfg, link: RobotLink, stop: threading.Event) -> threading.Thread:
+    centre = (np.asarray(cfg.robot.workspace_min_m) + np.asarray(cfg.robot.workspace_max_m)) / 2
+    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+    th = threading.Thread(target=_send, args=(link, range(1, 100_000), centre, quat, stop))
+    th.start()
+    return th
+
+
+def test_execute_refuses_a_robot_another_daemon_drives(tmp_path, skills):
+    """Before, `execute` reset the arm under the other daemon, streamed a plan the sim
+    dropped, and exited 0 with the object 255 mm from its place."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    stop = threading.Event()
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+        th = _foreign(cfg, link, stop)
+        try:
+            link.wait_for(lambda s: s.stream == link.stream_id, 10.0)
+            _, err = (proc := _execute(skills, tmp_path / "ex", cfg_path)).communicate(
+                timeout=120)
+        finally:
+            stop.set()
+            th.join()
+    assert proc.returncode == 69, err
+    assert err.strip().count("\n") == 0 and "another daemon drives it" in err, err
+    assert not (tmp_path / "ex").exists()
+
+
+def test_execute_stops_when_another_daemon_takes_the_robot(tmp_path, skills):
+    """`execute` is stopped (SIGSTOP) for longer than the deadman time while another daemon
+    sends: the sim then follows that one, and `execute` ends with one line instead of
+    streaming a plan nobody follows."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    stop, th = threading.Event(), None
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+        proc = _execute(skills, tmp_path / "ex", cfg_path)
+        try:
+            link.wait_for(lambda s: s.stream not in (0, link.stream_id) and s.accepted > 50,
+                          60.0)  # execute's plan is being followed
+            th = _foreign(cfg, link, stop)
+            time.sleep(0.5)
+            os.kill(proc.pid, signal.SIGSTOP)
+            link.wait_for(lambda s: s.stream == link.stream_id, 5.0)
+            os.kill(proc.pid, signal.SIGCONT)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            stop.set()
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(proc.pid, signal.SIGCONT)
+            if proc.poll() is None:
+                proc.kill()
+            if th is not None:
+                th.join()
+    assert proc.returncode == 69, err
+    lines = [ln for ln in err.splitlines() if "error" in ln]
+    assert len(lines) == 1 and "drops ours: another daemon drives it" in lines[0], err
+    assert "Traceback" not in err
+    assert not (tmp_path / "ex").exists()
