@@ -35,6 +35,7 @@ COMMANDS = (
     "motion",
     "voice",
     "recover",
+    "robot",
 )
 
 PROG = "lfd-daemon"

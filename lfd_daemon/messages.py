@@ -108,7 +108,7 @@ class Target:
 @dataclass(frozen=True, eq=False)
 class RobotState:
     """What the sim reports on `lfd/<robot>/state`; `last_seq` and `stream` echo the last
-    target applied."""
+    target applied; `disarmed`: an operator stopped it, and it drops every target."""
 
     last_seq: int
     t: float
@@ -122,6 +122,7 @@ class RobotState:
     rejected: int
     dropped: int
     stream: int = 0
+    disarmed: bool = False
 
 
 MTM_LABELS = ("reach", "grasp", "move", "position", "release")

@@ -517,7 +517,8 @@ class LiveRun:
 
     def _robot_status(self, t: float, target: Target | None, robot: RobotState | None,
                       now: float) -> None:
-        """The status panel's robot line, when it changed: armed (the sim answers), following
+        """The status panel's robot line, when it changed: armed (the sim answers and is not
+        disarmed), following
         (a target went out with this frame), holding (armed, no target: the sim holds),
         deadman (no target for longer than the sim's deadman), and whether it follows another
         stream of targets than ours."""
@@ -525,7 +526,7 @@ class LiveRun:
             self._target_pos, self._t_target = target.position, now
         else:
             self._target_pos = np.full(3, np.nan)
-        armed = robot is not None
+        armed = robot is not None and not robot.disarmed
         link = self.node.link
         flags = (armed, armed and target is None, target is not None,
                  now - self._t_target > self.cfg.robot.deadman_s,

@@ -141,6 +141,7 @@ class ZenohRobot:
         """DeviceError when the robot takes another daemon's targets now: a reset would move
         the arm under it, and ours would be dropped for its stream."""
         before, _ = self.link.wait_for(lambda _s: True, 5.0)
+        self.link.check_followed()  # disarmed
         time.sleep(IDLE_CHECK_S)
         after, _ = self.link.latest()
         if after.accepted > before.accepted:

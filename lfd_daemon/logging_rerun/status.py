@@ -29,7 +29,7 @@ class SkillStatus:
 class RobotStatus:
     """None: not known to the caller (shown as "—")."""
 
-    armed: bool | None = None  # targets are being sent
+    armed: bool | None = None  # the sim answers and takes targets (not disarmed)
     holding: bool | None = None  # the sim holds its pose (no target stream)
     following: bool | None = None  # the arm follows the hand or a plan
     deadman: bool | None = None  # the deadman tripped: targets stopped arriving in time

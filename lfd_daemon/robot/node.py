@@ -13,6 +13,9 @@ loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of 0.97-1
 1 s window (on a machine that leaves the sim a core); the 1024-deep inbox without shedding
 let it fall to 0.07-0.33.
 
+Commands: `reset` (home pose, the object placed), `hold` (stop; the next target goes on),
+`disarm` (stop and drop every target until `arm`: the operator's stop) and `arm`.
+
 Startup: queryables, subscriber, publishers, liveliness token, then the readiness line.
 Shutdown (reverse): stop taking targets, hold, publish a last state, drop the token, close.
 """
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import threading
 import time
 from collections import deque
@@ -38,6 +42,9 @@ from lfd_daemon.transport.pacing import Pacer, TokenBucket
 
 if TYPE_CHECKING:  # rerun is imported only by a sim that records
     from lfd_daemon.logging_rerun.robot import RobotLog
+
+log = logging.getLogger(__name__)
+VERBS = ("reset", "hold", "arm", "disarm")
 
 INBOX_MAX = 512  # targets waiting for the loop; beyond it the oldest are dropped and counted
 DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, 4× the bucket's)
@@ -61,6 +68,7 @@ class Simulation(Protocol):
               ) -> None: ...
     def submit(self, target: Target, t_recv: float) -> bool: ...
     def hold(self) -> None: ...
+    def arm(self, armed: bool) -> None: ...
     def step(self, n: int) -> None: ...
     def state(self) -> RobotState: ...
     def object_position(self) -> np.ndarray: ...
@@ -95,7 +103,7 @@ class SimNode:
         self.commands_answered = 0  # loop thread only
         self.commands_rejected = 0
         self._cmds = {
-            verb: session.declare_queryable(keys.cmd(verb)) for verb in ("reset", "hold")
+            verb: session.declare_queryable(keys.cmd(verb)) for verb in VERBS
         }
         self._sub = session.declare_subscriber(keys.target, self._on_target)
         self._state_pub = session.declare_publisher(
@@ -223,6 +231,7 @@ class SimNode:
     def _answer(self, verb: str, query: zenoh.Query) -> None:
         try:
             request = _request(query)
+            s0 = self.sim.state()
             if verb == "reset":
                 obj, yaw = request.get("object"), request.get("object_yaw_rad", 0.0)
                 if isinstance(yaw, bool) or not isinstance(yaw, int | float):
@@ -231,11 +240,17 @@ class SimNode:
                                object_yaw_rad=float(yaw))
                 with self._lock:  # the sim's counters restart with the scene; so do these
                     self.codec_rejected = self.inbox_dropped = self.shed = 0
-            else:
+            elif verb == "hold":
                 self.sim.hold()
+            else:
+                armed = verb == "arm"
+                if armed == s0.disarmed:  # a change: said where the sim's operator looks
+                    log.warning("robot %s %s by a command%s", self.keys.robot, verb + "ed",
+                                "" if armed else "; every target is dropped until `arm`")
+                self.sim.arm(armed)
             s = self.sim.state()
             reply = {
-                "ok": True, "verb": verb, "t": s.t,
+                "ok": True, "verb": verb, "t": s.t, "armed": not s.disarmed,
                 "ee_position": s.ee_position.tolist(),
                 "object": np.asarray(self.sim.object_position()).tolist(),
                 "object_quat": np.asarray(self.sim.object_pose()[3:]).tolist(),
@@ -259,8 +274,9 @@ class SimNode:
             "states_sent": self.states_sent, "targets_received": received,
             "accepted": s.accepted, "rejected": s.rejected, "rejected_codec": codec_rejected,
             "dropped": s.dropped, "inbox_dropped": self.inbox_dropped, "shed": shed,
-            "last_seq": s.last_seq, "stream": s.stream,
-            "dropped_other_stream": self.sim.gate.other_stream, "last_reject": last_reject,
+            "armed": not s.disarmed, "last_seq": s.last_seq, "stream": s.stream,
+            "dropped_other_stream": self.sim.gate.other_stream,
+            "dropped_disarmed": self.sim.gate.disarmed, "last_reject": last_reject,
             "tilt_clamped": self.sim.tilt_clamped,
             "commands_answered": self.commands_answered,
             "commands_rejected": self.commands_rejected,

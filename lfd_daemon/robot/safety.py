@@ -11,7 +11,8 @@ Pure (numpy + messages); every time is an argument on the sim clock.
   than the last accepted one; it rejects a live stream's sequence number that jumps ahead by
   more than `max_seq_jump` (one forged 2^64−1 would otherwise lock the stream out). Once the
   stream has been silent for the deadman time, any stream may take over and number afresh
-  (a new daemon starts at 1).
+  (a new daemon starts at 1). Disarmed (an operator's stop), it drops every target until
+  armed again; a reset leaves that as it is.
 - `ReferenceShaper` moves the Cartesian reference towards the interpolated one within the
   speed, acceleration and jerk limits (below Franka's 1.7 m/s, 13 m/s², 6500 m/s³), brakes
   before each face of the workspace box so that neither it nor the arm's TCP crosses it (a
@@ -87,6 +88,7 @@ class TargetGate:
 
     def __init__(self, cfg: RobotConfig) -> None:
         self.cfg = cfg
+        self.armed = True
         self.reset()
 
     def reset(self) -> None:
@@ -97,11 +99,16 @@ class TargetGate:
         self.rejected = 0
         self.dropped = 0
         self.other_stream = 0  # of `dropped`: another stream's while this one lived
+        self.disarmed = 0  # of `dropped`: while disarmed
 
     def judge(self, target: Target, t_recv: float, t_now: float) -> Verdict:
         if check_target(target, self.cfg) is not None or not math.isfinite(t_recv):
             self.rejected += 1
             return Verdict.REJECTED
+        if not self.armed:
+            self.dropped += 1
+            self.disarmed += 1
+            return Verdict.DROPPED
         stream_alive = t_now - self.t_last < self.cfg.deadman_s
         if stream_alive and target.stream != self.stream:
             self.dropped += 1
@@ -120,6 +127,12 @@ class TargetGate:
         self.t_last = min(t_recv, t_now)
         self.accepted += 1
         return Verdict.ACCEPTED
+
+    def arm(self, armed: bool) -> None:
+        """Disarmed, every target is dropped; armed again, the next target of any stream is
+        taken, numbered afresh (the one before was cut off)."""
+        self.armed = armed
+        self.t_last = -math.inf
 
 
 def clip(x: np.ndarray, lo: np.ndarray | float, hi: np.ndarray | float, out: np.ndarray

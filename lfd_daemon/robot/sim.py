@@ -184,6 +184,11 @@ class PandaSim:
         """Stop at the acceleration limit and hold the reached pose."""
         self._tracking = False
 
+    def arm(self, armed: bool) -> None:
+        """Disarmed: stop as `hold` does and drop every target until armed again."""
+        self.gate.arm(armed)
+        self._tracking = False
+
     def apply_external_force(self, f_world: np.ndarray, duration_s: float) -> None:
         """Push the hand with f_world (N, at its centre of mass) for duration_s."""
         self.d.xfrc_applied[self.idx.hand_body, :3] = f_world
@@ -269,6 +274,7 @@ class PandaSim:
             rejected=self.gate.rejected,
             dropped=self.gate.dropped,
             stream=self.gate.stream,
+            disarmed=not self.gate.armed,
         )
 
     def gripper_width(self) -> float:

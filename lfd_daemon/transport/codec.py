@@ -1,8 +1,9 @@
 """Binary codec for `<prefix>/<robot>/target` and `/state` (DESIGN.md, Zenoh), version 2.
 
-Version 2 is version 1 with a stream id where v1 has its u32 reserved field: a target's
-sender's, a state's that of the target it follows. Version 1 messages still decode, with
-stream 0 (v1 requires those bytes zero).
+Version 2 is version 1 with a stream id where v1 has its u32 reserved field (a target's
+sender's, a state's that of the target it follows) and, in a state, a flags byte after the
+version (bit 0: disarmed). Version 1 messages still decode, with stream 0 and no flags (v1
+requires those bytes zero).
 
 Little-endian, fixed size, no framing: a Zenoh sample is one message. The same validators run
 before encoding and after decoding, so a sender can never put on the wire what the receiver
@@ -30,15 +31,16 @@ VERSIONS = (1, 2)  # what decodes
 _TARGET = struct.Struct("<BBHIQd3d4d3dd")
 TARGET_SIZE = _TARGET.size  # 112
 
-# u8 version, 7 reserved bytes, u64 last seq, f64 t, f64 q[7] dq[7] tau[7] ee_pos[3]
-# ee_quat[4] gripper, u32 accepted rejected dropped stream (v1: reserved, 0)
-_STATE_HEAD = struct.Struct("<B7xQ")
+# u8 version, u8 flags (v1: reserved, 0), 6 reserved bytes, u64 last seq, f64 t, f64 q[7]
+# dq[7] tau[7] ee_pos[3] ee_quat[4] gripper, u32 accepted rejected dropped stream (v1: 0)
+_STATE_HEAD = struct.Struct("<BB6xQ")
 _N_STATE_F64 = 1 + 7 + 7 + 7 + 3 + 4 + 1
 _STATE_TAIL = struct.Struct("<4I")
 _STATE_F64_OFFSET = _STATE_HEAD.size
 _STATE_TAIL_OFFSET = _STATE_F64_OFFSET + 8 * _N_STATE_F64
 STATE_SIZE = _STATE_TAIL_OFFSET + _STATE_TAIL.size  # 272
-_STATE = struct.Struct(f"<B7xQ{_N_STATE_F64}d4I")
+_STATE = struct.Struct(f"<BB6xQ{_N_STATE_F64}d4I")
+STATE_DISARMED = 0x01
 
 KINDS = frozenset(TargetKind)
 KNOWN_FLAGS = 0  # v1 and v2 define no flag bits; a set bit means a newer or corrupt sender
@@ -95,18 +97,21 @@ def encode_state(s: RobotState) -> bytes:
     _check_state_values(f64, s.last_seq, counts)
     if not _is_uint(s.stream, MAX_STREAM):
         raise ProtocolError(f"state: stream {s.stream!r} not a u32")
-    return _STATE.pack(VERSION, s.last_seq, *f64.tolist(), *counts, s.stream)
+    flags = STATE_DISARMED if s.disarmed else 0
+    return _STATE.pack(VERSION, flags, s.last_seq, *f64.tolist(), *counts, s.stream)
 
 
 def decode_state(buf: bytes | bytearray | memoryview) -> RobotState:
     """Bytes → validated RobotState; anything else raises ProtocolError with the reason."""
     if len(buf) != STATE_SIZE:
         raise ProtocolError(f"state: wrong size {len(buf)} bytes, expected {STATE_SIZE}")
-    version, last_seq = _STATE_HEAD.unpack_from(buf)
+    version, flags, last_seq = _STATE_HEAD.unpack_from(buf)
     if version not in VERSIONS:
         raise ProtocolError(f"state: wrong version {version}, expected one of {VERSIONS}")
-    if any(bytes(buf[1:8])):
+    if any(bytes(buf[2:8])) or (version == 1 and flags):
         raise ProtocolError("state: reserved bytes not zero")
+    if flags & ~STATE_DISARMED:
+        raise ProtocolError(f"state: unknown flags {flags:#04x}")
     f64 = np.frombuffer(buf, "<f8", _N_STATE_F64, _STATE_F64_OFFSET).astype(np.float64)
     accepted, rejected, dropped, stream = _STATE_TAIL.unpack_from(buf, _STATE_TAIL_OFFSET)
     if version == 1 and stream != 0:
@@ -116,6 +121,7 @@ def decode_state(buf: bytes | bytearray | memoryview) -> RobotState:
         last_seq=last_seq, t=float(f64[0]), q=f64[1:8], dq=f64[8:15], tau=f64[15:22],
         ee_position=f64[22:25], ee_quat_wxyz=f64[25:29], gripper_width=float(f64[29]),
         accepted=accepted, rejected=rejected, dropped=dropped, stream=stream,
+        disarmed=bool(flags & STATE_DISARMED),
     )
 
 

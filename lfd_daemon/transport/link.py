@@ -53,6 +53,7 @@ class RobotLink:
         self.stream_id = secrets.randbits(32) or 1  # 0 is v1's unnamed stream
         self._stream = StreamWatch(OTHER_STREAM_AFTER_S)
         self._t_sent = -math.inf  # our newest target, for the StreamWatch
+        self._disarmed: bool | None = None  # as the newest state said: a change is logged
         # DROP + express: a late target is worth less than the next one; never queue behind
         self._pub = session.declare_publisher(
             keys.target, congestion_control=zenoh.CongestionControl.DROP,
@@ -97,11 +98,15 @@ class RobotLink:
             return self._stream.on
 
     def check_followed(self) -> None:
-        """DeviceError once the robot has followed another stream than ours for
-        `OTHER_STREAM_AFTER_S` while we sent: for a command whose targets must be executed,
-        not merely offered."""
+        """DeviceError when the robot is disarmed, or has followed another stream than ours
+        for `OTHER_STREAM_AFTER_S` while we sent: for a command whose targets must be
+        executed, not merely offered."""
         with self._cond:
-            on, followed = self._stream.on, self._state.stream if self._state else 0
+            on, state = self._stream.on, self._state
+        followed = state.stream if state is not None else 0
+        if state is not None and state.disarmed:
+            raise DeviceError(f"robot {self.keys.robot} is disarmed: it drops every target "
+                              "until `lfd-daemon robot arm`")
         if on:
             raise DeviceError(f"robot {self.keys.robot} follows another stream of targets "
                               f"(id {followed}, ours {self.stream_id}) and drops ours: "
@@ -155,7 +160,13 @@ class RobotLink:
             self.states += 1
             gap = self._watch.state(t_recv)
             change = self._stream.state(state.stream == self.stream_id, self._t_sent, t_recv)
+            arming = self._disarmed is not None and state.disarmed != self._disarmed
+            self._disarmed = state.disarmed
             self._cond.notify_all()
+        if arming:
+            log.warning("robot %s %s", self.keys.robot,
+                        "disarmed: it drops every target until `lfd-daemon robot arm`"
+                        if state.disarmed else "armed: it takes targets again")
         if gap is not None:
             log.warning("robot link back: %.2f s without states on %s", gap, self.keys.state)
         if change is not None and change.began:

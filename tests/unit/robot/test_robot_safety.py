@@ -95,6 +95,20 @@ def test_gate_follows_one_stream_while_it_lives() -> None:
     assert g.judge(_target(40, stream=7), t_recv=t, t_now=t + 0.01) is Verdict.DROPPED
 
 
+def test_a_disarmed_gate_drops_everything_until_armed() -> None:
+    g = TargetGate(CFG)
+    assert g.judge(_target(5, stream=7), t_recv=1.0, t_now=1.0) is Verdict.ACCEPTED
+    g.arm(False)
+    for k, t in enumerate(np.arange(1.01, 2.0, 0.01)):
+        assert g.judge(_target(6 + k, stream=7), t_recv=t, t_now=t) is Verdict.DROPPED
+    g.reset()  # a reset leaves it disarmed
+    assert g.judge(_target(1, stream=9), t_recv=2.0, t_now=2.0) is Verdict.DROPPED
+    assert (g.accepted, g.disarmed) == (0, 1)
+    g.arm(True)  # at once, any stream, numbered afresh (the one before was cut off)
+    assert g.judge(_target(1, stream=9), t_recv=2.01, t_now=2.01) is Verdict.ACCEPTED
+    assert (g.stream, g.last_seq) == (9, 1)
+
+
 def test_clamp_zeroes_the_clamped_axes_velocity_only() -> None:
     lo, hi = np.asarray(CFG.workspace_min_m), np.asarray(CFG.workspace_max_m)
     p, v, a = np.array([0.9, 0.0, -0.1]), np.array([0.1, 0.2, -0.3]), np.ones(3)

@@ -220,3 +220,14 @@ def test_a_target_carries_its_stream_and_a_state_the_stream_it_follows() -> None
     assert buf[0] == 2 and codec.decode_state(buf).stream == 7
     with pytest.raises(ProtocolError, match="stream"):
         codec.encode_state(dataclasses.replace(state, stream=-1))
+
+
+def test_a_state_says_whether_the_robot_is_disarmed() -> None:
+    state = codec.decode_state(_state_bytes())
+    assert not state.disarmed
+    buf = codec.encode_state(dataclasses.replace(state, disarmed=True))
+    assert buf[1] == 0x01 and codec.decode_state(buf).disarmed
+    with pytest.raises(ProtocolError, match="unknown flags"):
+        codec.decode_state(buf[:1] + b"\x03" + buf[2:])
+    with pytest.raises(ProtocolError, match="reserved"):  # v1 has no flags
+        codec.decode_state(b"\x01" + buf[1:-4] + b"\0\0\0\0")

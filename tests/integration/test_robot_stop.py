@@ -1,0 +1,113 @@
+"""The operator's stop: `lfd-daemon robot disarm` from another terminal, against a real sim
+process that a stream of targets is driving. Disarmed, the arm stops within its braking
+distance and stays put while the targets keep coming (each dropped and counted), `execute`
+refuses it, and `robot arm` lets the stream drive it again."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+from lfd_daemon.config import load_config
+from lfd_daemon.messages import Target, TargetKind
+from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
+from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import RobotLink
+from lfd_daemon.transport.session import open_session, session_config
+
+from .daemon_run import write_config
+
+SPEED_MPS = 0.25
+LAG_MM = 5.0  # the TCP behind its reference at this speed (tracking error a few mm)
+
+
+def _cli(*argv: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lfd_daemon", *argv], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def _sweep(link: RobotLink, cfg, stop: threading.Event) -> None:
+    """Targets at 50 Hz sweeping y across the workspace at SPEED_MPS, back and forth."""
+    lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
+    centre, half = (lo + hi) / 2, 0.8 * (hi[1] - lo[1]) / 2
+    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+    t0, seq = time.monotonic(), 0
+    while not stop.is_set():
+        seq += 1
+        d = ((time.monotonic() - t0) * SPEED_MPS) % (4 * half)  # a triangle wave, slope ±v
+        y, v = (d - half, SPEED_MPS) if d < 2 * half else (3 * half - d, -SPEED_MPS)
+        link.send(Target(seq, time.monotonic(), TargetKind.POSE, centre + [0.0, y, 0.0], quat,
+                         np.array([0.0, v, 0.0]), float("nan")))
+        time.sleep(0.02)
+
+
+def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path, skills,
+                                                                        figures, caplog):
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep)
+    cfg = load_config(cfg_path)
+    states: list = []
+    stop = threading.Event()
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, \
+            RobotLink(z, Keys(), lambda s, t: states.append((t, s))) as link:
+        sender = threading.Thread(target=_sweep, args=(link, cfg, stop))
+        sender.start()
+        try:
+            link.wait_for(lambda s: s.stream == link.stream_id and np.linalg.norm(s.dq) > 0.1,
+                          15.0)  # moving
+            time.sleep(1.0)
+            t_cmd = time.monotonic()
+            r = _cli("robot", "disarm", "--config", str(cfg_path))
+            assert r.returncode == 0, r.stderr
+            assert "disarmed; it holds its pose" in r.stdout
+            time.sleep(1.5)
+            st = _cli("robot", "status", "--config", str(cfg_path))
+            assert st.returncode == 0 and "disarmed" in st.stdout, st
+            ex = _cli("execute", str(skills), "--pick", "0.5,-0.1,0.02",
+                      "--place", "0.45,0.15,0.02", "--out", str(tmp_path / "ex"), "--config",
+                      str(cfg_path))
+            r2 = _cli("robot", "arm", "--config", str(cfg_path))
+            assert r2.returncode == 0 and "armed; it follows" in r2.stdout, r2
+            link.wait_for(lambda s: not s.disarmed and np.linalg.norm(s.dq) > 0.1, 10.0)
+        finally:
+            stop.set()
+            sender.join()
+    t = np.array([ts for ts, _ in states])
+    disarmed = np.array([s.disarmed for _, s in states])
+    first = int(np.argmax(disarmed))
+    t_stop = t[first]
+    ee = np.array([s.ee_position for _, s in states])
+    # the TCP comes to rest within its braking distance and stays there while disarmed
+    span = disarmed & (t > t_stop + 0.5)
+    last = np.flatnonzero(disarmed)[-1]
+    travel_mm = 1e3 * np.linalg.norm(ee[first:last + 1] - ee[first], axis=1).max()
+    drift_mm = 1e3 * np.linalg.norm(ee[span] - ee[span][0], axis=1).max()
+    # the braking distance at the braking limit, and the TCP's lag behind its reference
+    limit_mm = 1e3 * SPEED_MPS**2 / (2 * cfg.robot.brake_accel_fraction
+                                     * cfg.robot.max_accel_mps2) + LAG_MM
+    figures.record("disarm: TCP travel after the command", travel_mm, "mm",
+                   f"<= {limit_mm:.1f}")
+    figures.record("disarm: TCP drift while disarmed", drift_mm, "mm", "<= 1")
+    figures.record("disarm: command to disarmed state", 1e3 * (t_stop - t_cmd), "ms", "< 2000")
+    assert travel_mm <= limit_mm and drift_mm <= 1.0
+    assert states[last][1].dropped - states[first][1].dropped >= 50  # the stream, counted
+    assert states[last][1].accepted == states[first][1].accepted
+    assert ex.returncode == 69, ex.stderr  # execute is refused before it resets the arm
+    assert "is disarmed" in ex.stderr and ex.stderr.count("\n") == 1
+    assert not (tmp_path / "ex").exists()
+    said = [r.getMessage() for r in caplog.records if r.name == "lfd_daemon.transport.link"]
+    assert any("disarmed: it drops every target" in m for m in said), said  # a daemon says it
+    assert any("armed: it takes targets again" in m for m in said), said
+
+
+def test_disarm_without_a_sim_is_one_line_and_exit_69(tmp_path):
+    cfg_path = write_config(tmp_path, free_tcp_endpoint())
+    for verb in ("disarm", "status"):
+        r = _cli("robot", verb, "--config", str(cfg_path))
+        assert r.returncode == 69, r.stderr
+        assert r.stderr.count("\n") == 1 and "is the sim running?" in r.stderr, r.stderr
