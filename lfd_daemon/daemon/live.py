@@ -530,13 +530,13 @@ class LiveRun:
         link = self.node.link
         flags = (armed, armed and target is None, target is not None,
                  now - self._t_target > self.cfg.robot.deadman_s,
-                 link is not None and link.other_stream)
+                 link is not None and link.other_stream, robot is not None and robot.disarmed)
         if flags != self._robot_flags:
             self._robot_flags = flags
             robot_status = self.logger.status.status.robot or RobotStatus()
             self.logger.status.set(t, robot=dataclasses.replace(
                 robot_status, armed=flags[0], holding=flags[1], following=flags[2],
-                deadman=flags[3], other_stream=flags[4]))
+                deadman=flags[3], other_stream=flags[4], disarmed=flags[5]))
 
     async def _health(self) -> None:
         watchdog = sdnotify.Watchdog()  # systemd's WatchdogSec: pinged by the event loop only

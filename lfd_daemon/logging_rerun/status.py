@@ -36,6 +36,7 @@ class RobotStatus:
     gripper_width_m: float | None = None
     tracking_error_m: float | None = None
     other_stream: bool = False  # the robot follows another daemon's targets, not ours
+    disarmed: bool = False  # an operator stopped it: it drops every target until armed
 
 
 @dataclass(frozen=True)
@@ -87,6 +88,8 @@ def status_markdown(s: SessionStatus) -> str:
         r = s.robot
         lines += ["", f"**robot:** armed {_yes(r.armed)} · holding pose {_yes(r.holding)} · "
                   f"following {_yes(r.following)} · deadman {_yes(r.deadman)}"]
+        if r.disarmed:
+            lines.append("**disarmed: it drops every target until `lfd-daemon robot arm`**")
         if r.other_stream:
             lines.append("**it follows another stream of targets; ours are dropped**")
         if r.gripper_width_m is not None:  # the sim's fingers may press a little past 0

@@ -5,6 +5,7 @@ refuses it, and `robot arm` lets the stream drive it again."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import threading
@@ -19,7 +20,8 @@ from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink
 from lfd_daemon.transport.session import open_session, session_config
 
-from .daemon_run import write_config
+from .daemon_run import DEMO, T_TELEOP, Daemon, write_config
+from .rrd_read import values
 
 SPEED_MPS = 0.25
 LAG_MM = 5.0  # the TCP behind its reference at this speed (tracking error a few mm)
@@ -111,3 +113,26 @@ def test_disarm_without_a_sim_is_one_line_and_exit_69(tmp_path):
         r = _cli("robot", verb, "--config", str(cfg_path))
         assert r.returncode == 69, r.stderr
         assert r.stderr.count("\n") == 1 and "is the sim running?" in r.stderr, r.stderr
+
+
+def test_a_daemon_on_a_disarmed_robot_shows_it_in_its_status_panel(tmp_path):
+    """`run --mode teleop` on the demo against a disarmed sim: its targets are all dropped,
+    and the viewer's status panel says why, not only "armed no"."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+        link.wait_for(lambda _s: True, 10.0)
+        assert link.command("disarm", {})["armed"] is False
+        home, _ = link.latest()
+        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+        out = d.session()
+        rc, err = d.wait()
+        end, _ = link.latest()
+    assert rc == 0, err
+    sent = json.loads((out / "summary.json").read_text())["teleop"]["targets_sent"]
+    assert end.disarmed and end.accepted == 0 and end.dropped >= sent > 90  # each one dropped
+    assert np.linalg.norm(end.ee_position - home.ee_position) < 1e-3
+    _, text = values(out / "run.rrd", "/status", "Text")
+    assert any("disarmed: it drops every target" in x and "armed no" in x for x in text)

@@ -106,6 +106,10 @@ def test_status_markdown_says_what_the_session_does():
     assert "robot" not in status_markdown(SessionStatus("process"))
     closed = status_markdown(SessionStatus("teleop", robot=RobotStatus(gripper_width_m=-4e-4)))
     assert "gripper 0 mm" in closed and "-0" not in closed  # fingers pressed past closed
+    stopped = status_markdown(SessionStatus("teleop", robot=RobotStatus(armed=False,
+                                                                        disarmed=True)))
+    assert "armed no" in stopped and "disarmed: it drops every target" in stopped
+    assert "disarmed" not in md
 
 
 def test_status_is_logged_on_change_and_rates_at_most_once_a_second(tmp_path):
