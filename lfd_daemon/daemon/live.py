@@ -63,7 +63,7 @@ from lfd_daemon.daemon.workers import (
     Perception,
     to_loop,
 )
-from lfd_daemon.errors import InputError, StageError
+from lfd_daemon.errors import InputError, LfdError, StageError
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
 from lfd_daemon.logging_rerun.logger import RunLogger, finish_recording, flush_tick_s
@@ -332,7 +332,8 @@ class LiveRun:
                                publisher=node,
                                log_frame=lambda *item: self.log_worker.put(item),
                                library=feed,
-                               acknowledge=Acknowledger(cfg.voice.acknowledge))
+                               acknowledge=Acknowledger(cfg.voice.acknowledge),
+                               stop=self._disarm)
         logger.log_static(self.session.T)
         if self.teleop:
             self._push(stack, "send hold", self._hold)
@@ -622,6 +623,25 @@ class LiveRun:
             self.ended_by, drops=self._drops(),
             frames_read=0 if self.perception is None else self.perception.frames_read,
             rerun_frames_dropped=self.log_worker.dropped, teleop=self._teleop_figures())
+
+    def _disarm(self, t: float) -> None:
+        """A spoken "stop": the robot disarmed, from a thread of its own (the command waits
+        for the sim's reply; the session's thread goes on). A failure is a warning: the
+        session goes on either way."""
+        link = self.node.link
+        if link is None:
+            return
+
+        def call() -> None:
+            try:
+                link.command("disarm", {})
+            except LfdError as e:
+                log.warning("stop at t=%.2f s: the robot was not disarmed: %s", t, e)
+                return
+            log.warning("stop at t=%.2f s: robot %s disarmed; `lfd-daemon robot arm` to go on",
+                        t, link.keys.robot)
+
+        threading.Thread(target=call, name="disarm", daemon=True).start()
 
     def _hold(self) -> None:
         link = self.node.link

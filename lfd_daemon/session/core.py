@@ -64,6 +64,7 @@ MODES = ("teleop", "learn", "both")
 FrameLog = Callable[[Frame, HandObservation, HandState, np.ndarray, np.ndarray], None]
 # an accepted grasp/release, at once: word, its time (s, run clock), source (voice | motion)
 Acknowledge = Callable[[str, float, str], None]
+STOP = "stop"  # the keyword event (voice.keywords, opt-in) that disarms a teleop session's robot
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,10 @@ class Session:
         name: Path | None = None,
         library: LibraryFeed | None = None,
         acknowledge: Acknowledge | None = None,
+        stop: Callable[[float], None] | None = None,
     ) -> None:
+        """`stop(t)`: a heard "stop" (at `t`, run clock) in a teleop session; it never reaches
+        the segmenter."""
         if mode not in MODES:
             raise InputError(f"--mode {mode!r}: expected one of {', '.join(MODES)}")
         self.cfg, self.out, self.logger = cfg, out, logger
@@ -110,6 +114,7 @@ class Session:
         self._publisher = publisher
         self._log_frame = logger.log_frame if log_frame is None else log_frame
         self._acknowledge = acknowledge
+        self._stop = stop if self.teleop else None
         self._n_acked = 0  # learner segments looked at for motion-completed events
         self.T = np.asarray(cfg.calibration.T_base_camera, dtype=np.float64)
         self.latency = Latencies()
@@ -231,6 +236,9 @@ class Session:
             return
         if self._acknowledge is not None:
             self._acknowledge(ev.word, ev.t, "voice")
+        if ev.word == STOP and self._stop is not None:
+            self._stop(ev.t)
+            return
         if self.learner is not None:
             self.learner.on_voice(ev)
             self._ack_motion()

@@ -136,3 +136,45 @@ def test_a_daemon_on_a_disarmed_robot_shows_it_in_its_status_panel(tmp_path):
     assert np.linalg.norm(end.ee_position - home.ee_position) < 1e-3
     _, text = values(out / "run.rrd", "/status", "Text")
     assert any("disarmed: it drops every target" in x and "armed no" in x for x in text)
+
+
+STOP_CONFIG = """
+[voice.keywords.en]
+grasp = ["grasp"]
+release = ["release"]
+stop = ["stop"]
+"""
+T_STOP = 3.4  # between the demo's grasp (2.0 s) and release (4.8 s): the arm is moving
+
+
+def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path):
+    """The person teaching says "stop" (an opt-in keyword): the daemon disarms the robot, so
+    it stops within its braking distance however the hand goes on; the segmenter never sees
+    the word, and the cycle's grasp and release still cut the demonstration."""
+    rows = (DEMO / "transcript.csv").read_text().splitlines()
+    transcript = tmp_path / "transcript.csv"
+    words = sorted([*rows[1:], f"{T_STOP},stop"], key=lambda r: float(r.split(",")[0]))
+    transcript.write_text("\n".join([rows[0], *words]) + "\n")
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP, STOP_CONFIG)
+    cfg = load_config(cfg_path)
+    states: list = []
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, \
+            RobotLink(z, Keys(), lambda s, t: states.append(s)) as link:
+        link.wait_for(lambda _s: True, 10.0)
+        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--voice", str(transcript),
+                   "--mode", "both")
+        out = d.session()
+        rc, err = d.wait()
+        time.sleep(0.3)
+    assert rc == 0, err
+    assert "lfd-daemon: stop at t=3.40 s (voice)" in err, err[-2000:]
+    assert f"stop at t={T_STOP:.2f} s: robot panda disarmed" in err, err[-2000:]
+    first = next(i for i, s in enumerate(states) if s.disarmed)
+    assert states[-1].disarmed and states[-1].accepted == states[first].accepted
+    ee = np.array([s.ee_position for s in states[first:]])
+    assert 1e3 * np.linalg.norm(ee - ee[0], axis=1).max() < 20.0  # braked, then held
+    assert states[-1].dropped - states[first].dropped > 30  # the hand's targets after it
+    labels = [s["label"] for s in json.loads((out / "segments.json").read_text())]
+    assert labels == ["reach", "grasp", "move", "position", "release"], labels
