@@ -1,6 +1,6 @@
-"""Fuzzed requests on the sim's command keys (cmd/reset, cmd/hold), over Zenoh from another
-process: every query is answered, every rejection is counted, the sim lives on and its TCP
-stays in the workspace box (+ 2 mm)."""
+"""Fuzzed requests on the sim's command keys (cmd/reset, hold, arm, disarm), over Zenoh from
+another process: every query is answered, every rejection is counted, the sim lives on and its
+TCP stays in the workspace box (+ 2 mm)."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import pytest
 import zenoh
 
 from lfd_daemon.config import RobotConfig, ZenohConfig
+from lfd_daemon.robot.node import VERBS
 from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.transport import codec
 from lfd_daemon.transport.keys import Keys
@@ -83,7 +84,7 @@ def _fuzz(n_per_key: int, figures) -> None:
                 counts["ok" if reply.ok is not None else "err"] += 1
 
         t0 = time.monotonic()
-        for verb in ("reset", "hold"):
+        for verb in VERBS:
             for i in range(n_per_key):
                 window.acquire()
                 payload = _payload(rng, i)
