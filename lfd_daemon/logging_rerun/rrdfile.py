@@ -36,31 +36,61 @@ WALK_BUDGET_S = 3.0  # ~2 million messages, ~3.5 GB of run.rrd in the page cache
 def cut_at(path: Path) -> int | None:
     """The offset from which `path` is not whole (a stream or message cut short, or no end
     message), or None when every stream in it ends. TimeoutError past `WALK_BUDGET_S`."""
+    cut = _walk(path, WALK_BUDGET_S)
+    return None if cut is None else cut[0]
+
+
+def seal(path: Path) -> int | None:
+    """End a file whose writer was killed: cut back to its last whole message, and an end
+    message after it when that is inside a stream. The bytes dropped, or None when it was
+    whole. In place (a copy of gigabytes is not worth it): stopped midway, it is cut at a
+    message boundary, still loadable, and sealed by the next call. ValueError when it does
+    not begin as a Rerun file."""
+    cut = _walk(path, math.inf)
+    if cut is None:
+        return None
+    at, in_stream = cut
+    if at == 0:
+        raise ValueError(f"{path}: not a Rerun file (no {MAGIC.decode()} header)")
+    size = os.path.getsize(path)
+    with open(path, "r+b") as f:
+        f.truncate(at)
+        if in_stream:
+            f.seek(at)
+            f.write(MESSAGE_HEADER.pack(END, 0))
+        f.flush()
+        os.fsync(f.fileno())
+    return size - at
+
+
+def _walk(path: Path, budget_s: float) -> tuple[int, bool] | None:
+    """Where `path` stops being whole and whether that is inside a stream (after its header
+    and whole messages) rather than where a stream should begin; None when whole."""
     size = os.path.getsize(path)
     if size == 0:
-        return 0
-    deadline, n = time.monotonic() + WALK_BUDGET_S, 0
+        return 0, False
+    deadline, n = time.monotonic() + budget_s, 0
     with open(path, "rb") as f:
         pos = 0
         while pos < size:
             f.seek(pos)
             if f.read(STREAM_HEADER_BYTES)[:4] != MAGIC or pos + STREAM_HEADER_BYTES > size:
-                return pos
+                return pos, False
             pos += STREAM_HEADER_BYTES
             while True:
                 f.seek(pos)
                 head = f.read(MESSAGE_HEADER.size)
                 if len(head) < MESSAGE_HEADER.size:
-                    return pos
+                    return pos, True
                 kind, length = MESSAGE_HEADER.unpack(head)
                 if pos + MESSAGE_HEADER.size + length > size:
-                    return pos
+                    return pos, True
                 pos += MESSAGE_HEADER.size + length
                 if kind == END:
                     break
                 n += 1
                 if not n % 4096 and time.monotonic() > deadline:
-                    raise TimeoutError(f"{path}: not walked within {WALK_BUDGET_S:g} s")
+                    raise TimeoutError(f"{path}: not walked within {budget_s:g} s")
     return None
 
 

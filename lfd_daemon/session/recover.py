@@ -1,8 +1,10 @@
 """`lfd-daemon recover SESSION_DIR`: a `run` killed before `finish` (kill -9, power loss)
 leaves its streamed files (trajectory.csv, voice.jsonl, segments.json, skills.json, run.rrd)
 and the landmark spool; this packs landmarks.npz from the rows every spool file holds and
-writes a summary.json from what the files say. Figures only the dead process knew (latency,
-drops, teleop, accuracy) are left empty; `ended_by` says "killed" so nobody mistakes it."""
+writes a summary.json from what the files say, and ends run.rrd where Rerun's writer was
+cut off (the partial message dropped, the end message Rerun writes at a close added).
+Figures only the dead process knew (latency, drops, teleop, accuracy) are left empty;
+`ended_by` says "killed" so nobody mistakes it."""
 
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ from lfd_daemon.config import Config
 from lfd_daemon.contracts import EndedBy, SkillFigures, Summary, TipDepth, to_json
 from lfd_daemon.errors import InputError
 from lfd_daemon.files import atomic_write_json
+from lfd_daemon.logging_rerun.rrdfile import seal
 from lfd_daemon.messages import DEPTH_SOURCES
 from lfd_daemon.session.runfiles import (
     LANDMARK_SPOOL,
@@ -63,6 +66,12 @@ def recover(cfg: Config, session: Path) -> Summary:
                 if v.get("count")},
         notices={}, latency={}, drops=0, rerun_frames_dropped=0,
         wall_s=float(traj[-1, 0] - traj[0, 0]) if n else 0.0)
+    rrd = session / "run.rrd"
+    if rrd.is_file():
+        try:
+            seal(rrd)
+        except ValueError as e:
+            raise InputError(str(e)) from None
     atomic_write_json(session / "summary.json", to_json(summary))
     return summary
 

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from lfd_daemon.cli import main
+from lfd_daemon.logging_rerun.rrdfile import cut_at
 from lfd_daemon.robot.process import free_tcp_endpoint
 from lfd_daemon.session.runfiles import LANDMARK_SPOOL, read_trajectory
 
@@ -36,5 +37,6 @@ def test_recover_after_kill_9(tmp_path, capsys, figures):
     assert summary["ended_by"] == "killed (recovered)"
     assert summary["segments"].get("reach") == 1
     assert summary["valid_rate"] == float(np.mean(traj[: summary["frames"], 7] == 1))
+    assert cut_at(out / "run.rrd") is None  # ended where the killed writer stopped
     assert main(["recover", str(out)]) == 2  # finished now: a second recover refuses
     assert "already finished" in capsys.readouterr().err

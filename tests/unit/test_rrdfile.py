@@ -13,6 +13,7 @@ from lfd_daemon.logging_rerun.rrdfile import (
     STREAM_HEADER_BYTES,
     check_whole,
     cut_at,
+    seal,
 )
 
 
@@ -89,3 +90,33 @@ def test_a_file_that_stops_growing_is_found_after_its_stall_time():
     assert not w.stalled(25.9, 5000)
     assert w.stalled(26.0, 5000) and w.stalled(30.0, 5000)
     assert not w.stalled(30.5, 5001)  # grew again
+
+
+def _rows(path) -> int:
+    try:
+        rec = rr.dataframe.load_recording(str(path))
+    except ValueError:  # no recording in it yet
+        return 0
+    return rec.view(index="time", contents="world/points").select().read_all().num_rows
+
+
+def test_seal_ends_a_cut_file_and_keeps_everything_rerun_could_read(whole, tmp_path):
+    """A killed writer's file: cut back to its last whole message and ended. Rerun reads the
+    same rows from it as from the cut file, and it is whole by the same check."""
+    p = tmp_path / "x.rrd"
+    ends, seen = _message_ends(whole), []
+    for n in (STREAM_HEADER_BYTES + 7, ends[len(ends) // 2] + 5, ends[-2], len(whole) - 3):
+        p.write_bytes(whole[:n])
+        before = _rows(p)
+        dropped = seal(p)
+        assert cut_at(p) is None and dropped == n + MESSAGE_HEADER.size - p.stat().st_size
+        assert _rows(p) == before, n
+        seen.append(before)
+    assert seen == sorted(seen) and seen[0] == 0  # Rerun reads a cut file up to the cut
+    assert before == 40  # only the end message was missing: every row is there
+    p.write_bytes(whole)
+    assert seal(p) is None and p.read_bytes() == whole  # a whole file is left alone
+    p.write_bytes(b"not a rerun file at all")
+    with pytest.raises(ValueError, match="not a Rerun file"):
+        seal(p)
+    assert p.read_bytes() == b"not a rerun file at all"
