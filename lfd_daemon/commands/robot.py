@@ -31,8 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.transport.session import open_session, session_config
 
     zc = load_config(args.config).zenoh
-    if args.robot is not None:
-        zc = dataclasses.replace(zc, robot=args.robot)
+    zc = zc if args.robot is None else dataclasses.replace(zc, robot=args.robot)
     keys = Keys(zc.prefix, zc.robot)
     with open_session(session_config(zc, "node")) as z, RobotLink(z, keys) as link:
         if not wait_alive(z, keys, "sim", STATE_TIMEOUT_S):  # connecting takes a moment

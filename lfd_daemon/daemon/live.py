@@ -519,10 +519,9 @@ class LiveRun:
     def _robot_status(self, t: float, target: Target | None, robot: RobotState | None,
                       now: float) -> None:
         """The status panel's robot line, when it changed: armed (the sim answers and is not
-        disarmed), following
-        (a target went out with this frame), holding (armed, no target: the sim holds),
-        deadman (no target for longer than the sim's deadman), and whether it follows another
-        stream of targets than ours."""
+        disarmed), following (a target went out with this frame), holding (armed, no target:
+        the sim holds), deadman (no target for longer than the sim's deadman), whether it
+        follows another stream of targets than ours, and disarmed."""
         if target is not None:
             self._target_pos, self._t_target = target.position, now
         else:

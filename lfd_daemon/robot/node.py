@@ -231,7 +231,6 @@ class SimNode:
     def _answer(self, verb: str, query: zenoh.Query) -> None:
         try:
             request = _request(query)
-            s0 = self.sim.state()
             if verb == "reset":
                 obj, yaw = request.get("object"), request.get("object_yaw_rad", 0.0)
                 if isinstance(yaw, bool) or not isinstance(yaw, int | float):
@@ -244,7 +243,7 @@ class SimNode:
                 self.sim.hold()
             else:
                 armed = verb == "arm"
-                if armed == s0.disarmed:  # a change: said where the sim's operator looks
+                if armed == self.sim.state().disarmed:  # a change: said where its operator looks
                     log.warning("robot %s %s by a command%s", self.keys.robot, verb + "ed",
                                 "" if armed else "; every target is dropped until `arm`")
                 self.sim.arm(armed)

@@ -31,27 +31,43 @@ from .rrd_read import values
 FOREIGN_SEQ = 1_000_000  # another daemon that has been teaching for a while
 
 
-def _other_daemon(link: RobotLink, cfg, stop: threading.Event) -> None:
-    """Targets at 50 Hz holding the workspace's centre, numbered far ahead of the demo's."""
-    centre = (np.asarray(cfg.robot.workspace_min_m) + np.asarray(cfg.robot.workspace_max_m)) / 2
-    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
-    seq = FOREIGN_SEQ
-    while not stop.is_set():
-        seq += 1
-        link.send(Target(seq, time.monotonic(), TargetKind.POSE, centre, quat, np.zeros(3),
+@contextlib.contextmanager
+def _robot(tmp_path, on_state=None):
+    """A sim process and a Zenoh session with a link on it: (config path, config, session,
+    link)."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, \
+            RobotLink(z, Keys(), on_state) as link:
+        yield cfg_path, cfg, z, link
+
+
+def _send(link: RobotLink, seqs, position, quat, stop: threading.Event) -> None:
+    for seq in seqs:
+        if stop.is_set():
+            return
+        link.send(Target(seq, time.monotonic(), TargetKind.POSE, position, quat, np.zeros(3),
                          float("nan")))
         time.sleep(0.02)
 
 
+def _foreign(cfg, link: RobotLink, stop: threading.Event, first: int = 1) -> threading.Thread:
+    """Another daemon: targets at 50 Hz holding the workspace's centre, numbered from
+    `first`, on a thread of their own (started)."""
+    centre = (np.asarray(cfg.robot.workspace_min_m) + np.asarray(cfg.robot.workspace_max_m)) / 2
+    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+    th = threading.Thread(target=_send, args=(link, range(first, first + 100_000), centre,
+                                              quat, stop), daemon=True)
+    th.start()
+    return th
+
+
 def test_a_robot_that_follows_another_daemon_is_reported(tmp_path):
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
     stop = threading.Event()
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
-        other = threading.Thread(target=_other_daemon, args=(link, cfg, stop), daemon=True)
-        other.start()
+    with _robot(tmp_path) as (cfg_path, cfg, _, link):
+        other = _foreign(cfg, link, stop, FOREIGN_SEQ + 1)  # teaching for a while already
         try:
             link.wait_for(lambda s: s.last_seq > FOREIGN_SEQ, 10.0)  # the sim follows it
             d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
@@ -96,30 +112,18 @@ def test_a_daemon_whose_targets_are_followed_says_nothing_of_another_stream(tmp_
         assert link_figures["other_stream"] == 0 and link_figures["other_stream_s"] == 0.0
 
 
-def _send(link: RobotLink, seqs, position, quat, stop: threading.Event) -> None:
-    for seq in seqs:
-        if stop.is_set():
-            return
-        link.send(Target(seq, time.monotonic(), TargetKind.POSE, position, quat, np.zeros(3),
-                         float("nan")))
-        time.sleep(0.02)
-
 
 def test_two_daemons_whose_numbers_cross_never_take_turns_on_the_arm(tmp_path):
     """Both daemons number from 1 at about the same rate, as when they start together: the
     sim took whichever target was newer, so the arm turned to one daemon's point and then the
     other's. Now it follows the first stream while that lives, and the second once the first
     has been silent for the deadman time."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
-    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
-    lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
-    p_a, p_b = lo + (hi - lo) * [0.5, 0.3, 0.5], lo + (hi - lo) * [0.5, 0.7, 0.5]
     states = []
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, \
-            RobotLink(z, Keys(), lambda s, _t: states.append(s)) as a, RobotLink(z, Keys()) as b:
+    with _robot(tmp_path, lambda s, _t: states.append(s)) as (_, cfg, z, a), \
+            RobotLink(z, Keys()) as b:
+        quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
+        lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
+        p_a, p_b = lo + (hi - lo) * [0.5, 0.3, 0.5], lo + (hi - lo) * [0.5, 0.7, 0.5]
         stop = threading.Event()
         first = threading.Thread(target=_send, args=(a, range(1, 200), p_a, quat, stop))
         first.start()
@@ -159,23 +163,11 @@ def _execute(skills, out, cfg_path) -> subprocess.Popen:
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def _foreign(cfg, link: RobotLink, stop: threading.Event) -> threading.Thread:
-    centre = (np.asarray(cfg.robot.workspace_min_m) + np.asarray(cfg.robot.workspace_max_m)) / 2
-    quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
-    th = threading.Thread(target=_send, args=(link, range(1, 100_000), centre, quat, stop))
-    th.start()
-    return th
-
-
 def test_execute_refuses_a_robot_another_daemon_drives(tmp_path, skills):
     """Before, `execute` reset the arm under the other daemon, streamed a plan the sim
     dropped, and exited 0 with the object 255 mm from its place."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
     stop = threading.Event()
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+    with _robot(tmp_path) as (cfg_path, cfg, _, link):
         th = _foreign(cfg, link, stop)
         try:
             link.wait_for(lambda s: s.stream == link.stream_id, 10.0)
@@ -193,12 +185,8 @@ def test_execute_stops_when_another_daemon_takes_the_robot(tmp_path, skills):
     """`execute` is stopped (SIGSTOP) for longer than the deadman time while another daemon
     sends: the sim then follows that one, and `execute` ends with one line instead of
     streaming a plan nobody follows."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
     stop, th = threading.Event(), None
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+    with _robot(tmp_path) as (cfg_path, cfg, _, link):
         proc = _execute(skills, tmp_path / "ex", cfg_path)
         try:
             link.wait_for(lambda s: s.stream not in (0, link.stream_id) and s.accepted > 50,
