@@ -172,9 +172,12 @@ def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path):
     assert "lfd-daemon: stop at t=3.40 s (voice)" in err, err[-2000:]
     assert f"stop at t={T_STOP:.2f} s: robot panda disarmed" in err, err[-2000:]
     first = next(i for i, s in enumerate(states) if s.disarmed)
-    assert states[-1].disarmed and states[-1].accepted == states[first].accepted
+    end = states[-1]
+    assert end.disarmed and end.accepted == states[first].accepted, (states[first], end)
     ee = np.array([s.ee_position for s in states[first:]])
-    assert 1e3 * np.linalg.norm(ee - ee[0], axis=1).max() < 20.0  # braked, then held
-    assert states[-1].dropped - states[first].dropped > 30  # the hand's targets after it
+    travel_mm = 1e3 * np.linalg.norm(ee - ee[0], axis=1).max()
+    assert travel_mm < 20.0, travel_mm  # braked, then held
+    dropped = end.dropped - states[first].dropped
+    assert dropped > 30, (dropped, err[-2000:])  # the hand's targets after it
     labels = [s["label"] for s in json.loads((out / "segments.json").read_text())]
     assert labels == ["reach", "grasp", "move", "position", "release"], labels
