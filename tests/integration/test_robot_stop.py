@@ -147,7 +147,7 @@ stop = ["stop"]
 T_STOP = 3.4  # between the demo's grasp (2.0 s) and release (4.8 s): the arm is moving
 
 
-def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path):
+def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path, figures):
     """The person teaching says "stop" (an opt-in keyword): the daemon disarms the robot, so
     it stops within its braking distance however the hand goes on; the segmenter never sees
     the word, and the cycle's grasp and release still cut the demonstration."""
@@ -176,8 +176,17 @@ def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path):
     assert end.disarmed and end.accepted == states[first].accepted, (states[first], end)
     ee = np.array([s.ee_position for s in states[first:]])
     travel_mm = 1e3 * np.linalg.norm(ee - ee[0], axis=1).max()
-    assert travel_mm < 20.0, travel_mm  # braked, then held
     dropped = end.dropped - states[first].dropped
+    # the braking distance from the TCP's speed when it was disarmed (over the 20 ms before)
+    k = next(i for i in range(first, -1, -1) if states[first].t - states[i].t >= 0.02)
+    v = np.linalg.norm(states[first].ee_position - states[k].ee_position) \
+        / (states[first].t - states[k].t)
+    limit_mm = 1e3 * v**2 / (2 * cfg.robot.brake_accel_fraction
+                             * cfg.robot.max_accel_mps2) + LAG_MM
+    figures.record("spoken stop: TCP travel after disarm", travel_mm, "mm",
+                   f"<= {limit_mm:.1f} (at {v:.2f} m/s)")
+    figures.record("spoken stop: targets dropped after it", dropped, "", "> 30")
+    assert travel_mm <= limit_mm, (travel_mm, v)  # braked, then held
     assert dropped > 30, (dropped, err[-2000:])  # the hand's targets after it
     labels = [s["label"] for s in json.loads((out / "segments.json").read_text())]
     assert labels == ["reach", "grasp", "move", "position", "release"], labels
