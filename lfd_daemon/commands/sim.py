@@ -1,5 +1,8 @@
 """`lfd-daemon sim`: the headless MuJoCo Panda impedance loop, talking Zenoh.
 
+A disarm (`lfd-daemon robot disarm`) is kept in `<data_dir>/<robot>.disarmed`: a sim
+restarted after it starts disarmed until `robot arm`.
+
 Prints one readiness line on stdout once every key is declared, so a parent process (a test,
 `execute`, `demo`) can wait for it instead of sleeping. SIGTERM or SIGINT stops it in order
 with exit status 0; a second signal aborts.
@@ -41,7 +44,10 @@ def run(args: argparse.Namespace) -> int:
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.session import listen_endpoints, open_session, session_config
 
-    if parent := os.environ.pop(PARENT_ENV, None):  # started by SimProcess: go with it
+    # a sim of its own (a service) keeps an operator's stop across restarts; one that a
+    # command started for itself dies with it, and so does its stop
+    parent = os.environ.pop(PARENT_ENV, None)
+    if parent:
         die_with_parent(int(parent))
 
     # Zenoh's callback threads take the GIL for every message; at the default 5 ms switch
@@ -66,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
             node = SimNode(
                 sim, session, keys, state_hz=zc.state_hz, health_hz=zc.health_hz,
                 fast=args.fast, view=view,
+                latch=None if parent else Path(cfg.paths.data_dir).expanduser()
+                / f"{keys.robot}.disarmed",
             )
             endpoints = " ".join(listen_endpoints(zcfg))
             print(f"lfd-daemon sim: ready on {endpoints} robot={keys.robot}", flush=True)

@@ -14,7 +14,10 @@ loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of 0.97-1
 let it fall to 0.07-0.33.
 
 Commands: `reset` (home pose, the object placed), `hold` (stop; the next target goes on),
-`disarm` (stop and drop every target until `arm`: the operator's stop) and `arm`.
+`disarm` (stop and drop every target until `arm`: the operator's stop) and `arm`. With a
+`latch` file a disarm outlives the process, as a robot's user stop stays engaged until it is
+released: the file is written (atomically) on disarm, removed on arm, and a node started
+while it exists starts disarmed and says why.
 
 Startup: queryables, subscriber, publishers, liveliness token, then the readiness line.
 Shutdown (reverse): stop taking targets, hold, publish a last state, drop the token, close.
@@ -29,12 +32,14 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import zenoh
 
 from lfd_daemon.errors import LfdError, ProtocolError
+from lfd_daemon.files import atomic_write_json
 from lfd_daemon.messages import RobotState, Target
 from lfd_daemon.transport.codec import decode_target, encode_state
 from lfd_daemon.transport.keys import Keys
@@ -81,9 +86,16 @@ class SimNode:
     def __init__(
         self, sim: Simulation, session: zenoh.Session, keys: Keys, *, state_hz: float,
         health_hz: float, fast: bool = False, view: RobotLog | None = None,
+        latch: Path | None = None,
     ) -> None:
-        """`view`: the Rerun robot log fed every step (`sim --rerun`; needs a `PandaSim`)."""
+        """`view`: the Rerun robot log fed every step (`sim --rerun`; needs a `PandaSim`);
+        `latch`: the file that keeps a disarm across restarts (none: it lives in the process)."""
         self.sim = sim
+        self._latch = latch
+        if latch is not None and latch.exists():
+            sim.arm(False)
+            log.warning("robot %s starts disarmed: an operator's stop is still engaged (%s); "
+                        "`lfd-daemon robot arm` releases it", keys.robot, latch)
         self.view = view
         self.keys = keys
         self.fast = fast
@@ -247,6 +259,7 @@ class SimNode:
                     log.warning("robot %s %s by a command%s", self.keys.robot, verb + "ed",
                                 "" if armed else "; every target is dropped until `arm`")
                 self.sim.arm(armed)
+                self._keep(armed)
             s = self.sim.state()
             reply = {
                 "ok": True, "verb": verb, "t": s.t, "armed": not s.disarmed,
@@ -259,6 +272,24 @@ class SimNode:
         except (LfdError, ValueError) as e:
             query.reply_err(json.dumps({"ok": False, "verb": verb, "error": str(e)}))
             self.commands_rejected += 1
+
+    def _keep(self, armed: bool) -> None:
+        """Write or remove the latch. A disarm that cannot be kept still holds the arm now;
+        the operator is told it will not survive a restart."""
+        if self._latch is None:
+            return
+        try:
+            if armed:
+                self._latch.unlink(missing_ok=True)
+            elif not self._latch.exists():
+                self._latch.parent.mkdir(parents=True, exist_ok=True)
+                atomic_write_json(self._latch, {"robot": self.keys.robot,
+                                                "disarmed_at": time.time()})
+        except OSError as e:
+            log.error("robot %s: cannot %s the stop's latch %s (%s): %s now, but a restarted "
+                      "sim starts %s", self.keys.robot, "remove" if armed else "write",
+                      self._latch, e.strerror or e, *(("armed", "disarmed") if armed
+                                                      else ("disarmed", "armed")))
 
     def _publish_health(self, rtf: float, pacer: Pacer, uptime_s: float) -> None:
         s = self.state()

@@ -190,3 +190,93 @@ def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path, figures):
     assert dropped > 30, (dropped, err[-2000:])  # the hand's targets after it
     labels = [s["label"] for s in json.loads((out / "segments.json").read_text())]
     assert labels == ["reach", "grasp", "move", "position", "release"], labels
+
+
+class _ServiceSim:
+    """`lfd-daemon sim` started as a service starts it: by nobody's command (no parent to die
+    with), so its stop is kept across restarts."""
+
+    def __init__(self, cfg_path) -> None:
+        self.argv = [sys.executable, "-m", "lfd_daemon", "sim", "--config", str(cfg_path)]
+
+    def __enter__(self) -> _ServiceSim:
+        self.proc = subprocess.Popen(self.argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, start_new_session=True)
+        line = self.proc.stdout.readline()
+        assert line.startswith("lfd-daemon sim: ready"), (line, self.proc.stderr.read())
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()  # as a crash would: nothing is written on the way out
+        self.proc.wait(10)
+        self.stderr = self.proc.stderr.read()
+        self.proc.stdout.close()
+        self.proc.stderr.close()
+
+
+def _status(cfg_path) -> str:
+    r = _cli("robot", "status", "--config", str(cfg_path))
+    assert r.returncode == 0, r.stderr
+    return r.stdout
+
+
+def test_a_disarm_outlives_a_crashed_sim_until_arm(tmp_path):
+    """A robot's user stop stays engaged until it is released: a sim killed and restarted
+    (systemd's Restart=on-failure) after `robot disarm` starts disarmed, says why, and drops
+    targets; `robot arm` releases it for good."""
+    ep = free_tcp_endpoint()
+    data = tmp_path / "data"
+    cfg_path = write_config(tmp_path, ep, extra=f'[paths]\ndata_dir = "{data}"\n')
+    latch = data / "panda.disarmed"
+    with _ServiceSim(cfg_path) as sim:
+        assert ": armed," in _status(cfg_path)
+        assert _cli("robot", "disarm", "--config", str(cfg_path)).returncode == 0
+        assert latch.is_file()
+    with _ServiceSim(cfg_path) as sim, \
+            open_session(session_config(load_config(cfg_path).zenoh, "node")) as z, \
+            RobotLink(z, Keys()) as link:
+        s0, _ = link.wait_for(lambda s: True, 5.0)
+        assert s0.disarmed
+        quat = np.array([0.0, 1.0, 0.0, 0.0])
+        for seq in range(1, 11):
+            link.send(Target(seq, time.monotonic(), TargetKind.POSE,
+                             s0.ee_position + [0.05, 0.0, 0.0], quat, np.zeros(3), float("nan")))
+            time.sleep(0.02)
+        s, _ = link.wait_for(lambda s: s.dropped >= 10, 5.0)
+        assert s.disarmed and s.accepted == 0
+        assert np.linalg.norm(s.ee_position - s0.ee_position) < 1e-3
+        assert _cli("robot", "arm", "--config", str(cfg_path)).returncode == 0
+        assert not latch.exists()
+    lines = [ln for ln in sim.stderr.splitlines() if "starts disarmed" in ln]
+    assert len(lines) == 1 and str(latch) in lines[0] and "robot arm" in lines[0], sim.stderr
+    with _ServiceSim(cfg_path) as sim:
+        assert ": armed," in _status(cfg_path)
+    assert "starts disarmed" not in sim.stderr
+
+
+def test_a_sim_a_command_started_keeps_no_stop(tmp_path):
+    """A sim that `run`, `execute` or `demo` started for itself dies with it, and so does its
+    stop: no latch is written for it."""
+    ep = free_tcp_endpoint()
+    data = tmp_path / "data"
+    cfg_path = write_config(tmp_path, ep, extra=f'[paths]\ndata_dir = "{data}"\n')
+    with SimProcess(listen=ep, config=cfg_path):
+        assert _cli("robot", "disarm", "--config", str(cfg_path)).returncode == 0
+        assert "disarmed" in _status(cfg_path)
+    assert not (data / "panda.disarmed").exists()
+
+
+def test_a_stop_that_cannot_be_kept_still_stops_and_says_so(tmp_path):
+    """The latch's directory cannot be made (a file is in the way): the disarm holds now and
+    the journal says a restart would lose it."""
+    ep = free_tcp_endpoint()
+    (tmp_path / "data").write_text("not a directory")
+    cfg_path = write_config(tmp_path, ep, extra=f'[paths]\ndata_dir = "{tmp_path / "data"}"\n')
+    with _ServiceSim(cfg_path) as sim:
+        r = _cli("robot", "disarm", "--config", str(cfg_path))
+        assert r.returncode == 0 and "disarmed" in r.stdout, r.stderr
+        assert ": disarmed," in _status(cfg_path)
+    lines = [ln for ln in sim.stderr.splitlines() if "latch" in ln]
+    assert len(lines) == 1 and "disarmed now, but a restarted sim starts armed" in lines[0], \
+        sim.stderr

@@ -126,3 +126,32 @@ def test_a_credential_file_others_can_read_is_refused(tmp_path) -> None:
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "accessible by group or others" in lines[0]
     assert "chmod 600" in lines[0]
+
+
+def _call(session: zenoh.Session, verb: str) -> list[dict]:
+    """The JSON replies to a command (none when access control drops the query)."""
+    return [json.loads(r.ok.payload.to_bytes()) for r in
+            session.get(KEYS.cmd(verb), payload="{}", timeout=1.0) if r.ok is not None]
+
+
+@pytest.mark.timeout(90)
+def test_a_viewer_may_stop_the_arm_but_not_release_or_reset_it(tmp_path) -> None:
+    """Anyone who watches the arm may disarm it; arming it again, and every other command,
+    stays the operator's (the daemon user)."""
+    ep = free_tcp_endpoint()
+    with SimProcess(listen=ep, config=_robot_host_config(tmp_path)), \
+            _client(ep, "daemon", USERS["daemon"]) as daemon, \
+            _client(ep, "viewer", USERS["viewer"]) as viewer:
+        assert wait_alive(daemon, KEYS, "sim", timeout_s=10.0)
+        link = RobotLink(daemon, KEYS)
+        link.wait_for(lambda s: True, timeout_s=5.0)
+        assert [r["armed"] for r in _call(viewer, "disarm")] == [False]
+        s, _ = link.wait_for(lambda s: s.disarmed, timeout_s=2.0)
+        for verb in ("arm", "reset", "hold"):
+            assert _call(viewer, verb) == [], verb
+        time.sleep(0.2)
+        s, _ = link.wait_for(lambda s: True, timeout_s=2.0)
+        assert s.disarmed  # the viewer's arm never arrived
+        assert [r["armed"] for r in _call(daemon, "arm")] == [True]
+        link.wait_for(lambda s: not s.disarmed, timeout_s=2.0)
+        link.close()
