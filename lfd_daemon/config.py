@@ -183,6 +183,10 @@ class ZenohConfig:
     health_hz: float = above(1.0, 0, 100)
     config_file: str = ""  # optional zenoh JSON5 (router mode, TLS, access control) as the base
 
+    def for_robot(self, robot: str | None) -> ZenohConfig:
+        """This config for another robot name (a command's `--robot`), or as it is."""
+        return self if robot is None else dataclasses.replace(self, robot=robot)
+
 
 @dataclass(frozen=True)
 class RobotConfig:

@@ -22,16 +22,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from lfd_daemon.config import load_config
     from lfd_daemon.errors import DeviceError
     from lfd_daemon.transport.keys import Keys
     from lfd_daemon.transport.link import RobotLink, wait_alive
     from lfd_daemon.transport.session import open_session, session_config
 
-    zc = load_config(args.config).zenoh
-    zc = zc if args.robot is None else dataclasses.replace(zc, robot=args.robot)
+    zc = load_config(args.config).zenoh.for_robot(args.robot)
     keys = Keys(zc.prefix, zc.robot)
     with open_session(session_config(zc, "node")) as z, RobotLink(z, keys) as link:
         if not wait_alive(z, keys, "sim", STATE_TIMEOUT_S):  # connecting takes a moment

@@ -65,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
         from lfd_daemon.commands.motion import check_name
 
         check_name(args.motion)
-    zc = cfg.zenoh if args.robot is None else dataclasses.replace(cfg.zenoh, robot=args.robot)
+    zc = cfg.zenoh.for_robot(args.robot)
     cfg = dataclasses.replace(cfg, zenoh=zc)
     keys = Keys(zc.prefix, zc.robot)
     sink = parse_sink(args.rerun)

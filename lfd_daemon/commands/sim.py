@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import dataclasses
 import os
 import sys
 from pathlib import Path
@@ -55,9 +54,7 @@ def run(args: argparse.Namespace) -> int:
     sys.setswitchinterval(0.0005)
 
     cfg = load_config(args.config)
-    zc = cfg.zenoh
-    if args.robot is not None:
-        zc = dataclasses.replace(zc, robot=args.robot)
+    zc = cfg.zenoh.for_robot(args.robot)
     keys = Keys(zc.prefix, zc.robot)
     zcfg = session_config(zc, "sim", listen=None if args.listen is None else [args.listen])
     if args.rerun is not None and not args.rerun.parent.is_dir():

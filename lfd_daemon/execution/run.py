@@ -92,7 +92,7 @@ class ZenohRobot:
         from lfd_daemon.transport.link import RobotLink, wait_alive
         from lfd_daemon.transport.session import open_session, session_config
 
-        zc = cfg.zenoh if robot is None else dataclasses.replace(cfg.zenoh, robot=robot)
+        zc = cfg.zenoh.for_robot(robot)
         self.keys = Keys(zc.prefix, zc.robot)
         self.proc: SimProcess | None = None
         self.session = open_session(session_config(zc, "node"))
