@@ -1,7 +1,9 @@
 """`lfd-daemon robot disarm | arm | status`: the operator's stop, from any terminal.
 
 Disarmed, the sim stops at its braking limit, holds the pose and drops every target, from
-any daemon, until it is armed again; a reset leaves it disarmed. `status` reads one state.
+any daemon, until it is armed again; a reset leaves it disarmed. Armed, it takes no target
+until the targets pause for the deadman time: releasing a stop never restarts a motion by
+itself. `status` reads one state.
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
             return 0
         reply = link.command(args.verb, {})
     if reply.get("armed"):
-        print(f"robot {keys.robot}: armed; it follows the next stream of targets")
+        print(f"robot {keys.robot}: armed; it follows the next stream of targets once the "
+              "targets pause (a teleop hand out of view and back, or a new daemon)")
     else:
         print(f"robot {keys.robot}: disarmed; it holds its pose and drops every target until "
               "`lfd-daemon robot arm`")

@@ -14,7 +14,8 @@ loopback (2-3 million puts in 4 s) kept the loop at a real-time factor of 0.97-1
 let it fall to 0.07-0.33.
 
 Commands: `reset` (home pose, the object placed), `hold` (stop; the next target goes on),
-`disarm` (stop and drop every target until `arm`: the operator's stop) and `arm`. With a
+`disarm` (stop and drop every target until `arm`: the operator's stop) and `arm` (which
+never restarts a motion by itself: see `TargetGate.arm`). With a
 `latch` file a disarm outlives the process, as a robot's user stop stays engaged until it is
 released: the file is written (atomically) on disarm, removed on arm, and a node started
 while it exists starts disarmed and says why.
@@ -50,6 +51,8 @@ if TYPE_CHECKING:  # rerun is imported only by a sim that records
 
 log = logging.getLogger(__name__)
 VERBS = ("reset", "hold", "arm", "disarm")
+RELEASE = ("targets still coming from a sender that kept sending through the stop are dropped "
+           "until they pause (its daemon stopped, or the teleop hand out of view and back)")
 
 INBOX_MAX = 512  # targets waiting for the loop; beyond it the oldest are dropped and counted
 DRAIN_MAX = 16  # targets judged per pass of the loop (≥ 4000 a second, 4× the bucket's)
@@ -256,8 +259,8 @@ class SimNode:
             else:
                 armed = verb == "arm"
                 if armed == self.sim.state().disarmed:  # a change: said where its operator looks
-                    log.warning("robot %s %s by a command%s", self.keys.robot, verb + "ed",
-                                "" if armed else "; every target is dropped until `arm`")
+                    log.warning("robot %s %s by a command; %s", self.keys.robot, verb + "ed",
+                                RELEASE if armed else "every target is dropped until `arm`")
                 self.sim.arm(armed)
                 self._keep(armed)
             s = self.sim.state()
@@ -307,6 +310,8 @@ class SimNode:
             "armed": not s.disarmed, "last_seq": s.last_seq, "stream": s.stream,
             "dropped_other_stream": self.sim.gate.other_stream,
             "dropped_disarmed": self.sim.gate.disarmed, "last_reject": last_reject,
+            "waiting_for_pause": self.sim.gate.waiting(self.sim.t),
+            "dropped_until_pause": self.sim.gate.until_pause,
             "tilt_clamped": self.sim.tilt_clamped,
             "commands_answered": self.commands_answered,
             "commands_rejected": self.commands_rejected,

@@ -89,6 +89,8 @@ class TargetGate:
     def __init__(self, cfg: RobotConfig) -> None:
         self.cfg = cfg
         self.armed = True
+        # receipt of the newest target dropped while disarmed, or armed again before a pause
+        self.t_held = -math.inf
         self.reset()
 
     def reset(self) -> None:
@@ -100,14 +102,19 @@ class TargetGate:
         self.dropped = 0
         self.other_stream = 0  # of `dropped`: another stream's while this one lived
         self.disarmed = 0  # of `dropped`: while disarmed
+        self.until_pause = 0  # of `dropped`: armed again, before the targets paused
 
     def judge(self, target: Target, t_recv: float, t_now: float) -> Verdict:
         if check_target(target, self.cfg) is not None or not math.isfinite(t_recv):
             self.rejected += 1
             return Verdict.REJECTED
-        if not self.armed:
+        if not self.armed or t_recv - self.t_held < self.cfg.deadman_s:
             self.dropped += 1
-            self.disarmed += 1
+            if self.armed:
+                self.until_pause += 1
+            else:
+                self.disarmed += 1
+            self.t_held = max(self.t_held, t_recv)
             return Verdict.DROPPED
         stream_alive = t_now - self.t_last < self.cfg.deadman_s
         if stream_alive and target.stream != self.stream:
@@ -128,9 +135,20 @@ class TargetGate:
         self.accepted += 1
         return Verdict.ACCEPTED
 
+    def clock_restarts(self, t_was: float) -> None:
+        """The sim's clock goes back to 0 (a reset) from `t_was`: a wait for a pause goes on."""
+        self.t_held -= t_was
+
+    def waiting(self, t_now: float) -> bool:
+        """Armed again, but the targets that came through the stop have not yet paused."""
+        return self.armed and t_now - self.t_held < self.cfg.deadman_s
+
     def arm(self, armed: bool) -> None:
-        """Disarmed, every target is dropped; armed again, the next target of any stream is
-        taken, numbered afresh (the one before was cut off)."""
+        """Disarmed, every target is dropped. Armed again, a release must not restart the
+        motion by itself (ISO 13850, IEC 60204-1): targets still come from a sender that
+        kept sending through the stop, so they stay dropped until they pause for the
+        deadman time (that daemon stopped, or a teleop hand out of view and back). Then the next
+        target of any stream is taken, numbered afresh."""
         self.armed = armed
         self.t_last = -math.inf
 

@@ -97,6 +97,7 @@ class PandaSim:
         about the vertical by object_yaw_rad (0: its long side along base x, so the fingers
         of the gripper pointing down at yaw 0 close across its narrow side)."""
         m, d, idx, cfg = self.m, self.d, self.idx, self.cfg
+        self.gate.clock_restarts(self.t)
         mujoco.mj_resetData(m, d)
         d.qpos[idx.arm_qpos] = cfg.home_q
         for a in idx.finger_qpos:

@@ -166,7 +166,8 @@ class RobotLink:
         if arming:
             log.warning("robot %s %s", self.keys.robot,
                         "disarmed: it drops every target until `lfd-daemon robot arm`"
-                        if state.disarmed else "armed: it takes targets again")
+                        if state.disarmed else "armed: it takes targets again once they "
+                        "pause (a teleop hand out of view and back)")
         if gap is not None:
             log.warning("robot link back: %.2f s without states on %s", gap, self.keys.state)
         if change is not None and change.began:

@@ -32,8 +32,10 @@ def _cli(*argv: str, timeout: float = 60) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout)
 
 
-def _sweep(link: RobotLink, cfg, stop: threading.Event) -> None:
-    """Targets at 50 Hz sweeping y across the workspace at SPEED_MPS, back and forth."""
+def _sweep(link: RobotLink, cfg, stop: threading.Event,
+           pause: threading.Event | None = None) -> None:
+    """Targets at 50 Hz sweeping y across the workspace at SPEED_MPS, back and forth; none
+    while `pause` is set."""
     lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
     centre, half = (lo + hi) / 2, 0.8 * (hi[1] - lo[1]) / 2
     quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
@@ -42,22 +44,25 @@ def _sweep(link: RobotLink, cfg, stop: threading.Event) -> None:
         seq += 1
         d = ((time.monotonic() - t0) * SPEED_MPS) % (4 * half)  # a triangle wave, slope ±v
         y, v = (d - half, SPEED_MPS) if d < 2 * half else (3 * half - d, -SPEED_MPS)
-        link.send(Target(seq, time.monotonic(), TargetKind.POSE, centre + [0.0, y, 0.0], quat,
-                         np.array([0.0, v, 0.0]), float("nan")))
+        if pause is None or not pause.is_set():
+            link.send(Target(seq, time.monotonic(), TargetKind.POSE, centre + [0.0, y, 0.0],
+                             quat, np.array([0.0, v, 0.0]), float("nan")))
         time.sleep(0.02)
 
 
 def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path, skills,
                                                                         figures, caplog):
+    """... and `robot arm` restarts no motion by itself: the stream that kept coming through
+    the stop drives the arm again only after it pauses."""
     ep = free_tcp_endpoint()
     cfg_path = write_config(tmp_path, ep)
     cfg = load_config(cfg_path)
     states: list = []
-    stop = threading.Event()
+    stop, pause = threading.Event(), threading.Event()
     with SimProcess(listen=ep, config=cfg_path), \
             open_session(session_config(cfg.zenoh, "node")) as z, \
             RobotLink(z, Keys(), lambda s, t: states.append((t, s))) as link:
-        sender = threading.Thread(target=_sweep, args=(link, cfg, stop))
+        sender = threading.Thread(target=_sweep, args=(link, cfg, stop, pause))
         sender.start()
         try:
             link.wait_for(lambda s: s.stream == link.stream_id and np.linalg.norm(s.dq) > 0.1,
@@ -75,7 +80,13 @@ def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path
                       str(cfg_path))
             r2 = _cli("robot", "arm", "--config", str(cfg_path))
             assert r2.returncode == 0 and "armed; it follows" in r2.stdout, r2
-            link.wait_for(lambda s: not s.disarmed and np.linalg.norm(s.dq) > 0.1, 10.0)
+            armed, _ = link.wait_for(lambda s: not s.disarmed, 5.0)
+            time.sleep(1.0)  # the sweep goes on: the release alone must not move the arm
+            still, _ = link.wait_for(lambda s: True, 2.0)
+            pause.set()
+            time.sleep(0.1 + cfg.robot.deadman_s)
+            pause.clear()
+            link.wait_for(lambda s: np.linalg.norm(s.dq) > 0.1, 10.0)
         finally:
             stop.set()
             sender.join()
@@ -99,6 +110,10 @@ def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path
     assert travel_mm <= limit_mm and drift_mm <= 1.0
     assert states[last][1].dropped - states[first][1].dropped >= 50  # the stream, counted
     assert states[last][1].accepted == states[first][1].accepted
+    held_mm = 1e3 * np.linalg.norm(still.ee_position - armed.ee_position)
+    figures.record("arm: TCP travel while the stream had not paused", held_mm, "mm", "<= 1")
+    assert held_mm <= 1.0 and still.accepted == armed.accepted
+    assert still.dropped - armed.dropped >= 40  # the stream's targets, dropped, counted
     assert ex.returncode == 69, ex.stderr  # execute is refused before it resets the arm
     assert "is disarmed" in ex.stderr and ex.stderr.count("\n") == 1
     assert not (tmp_path / "ex").exists()

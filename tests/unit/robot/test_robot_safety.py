@@ -104,9 +104,43 @@ def test_a_disarmed_gate_drops_everything_until_armed() -> None:
     g.reset()  # a reset leaves it disarmed
     assert g.judge(_target(1, stream=9), t_recv=2.0, t_now=2.0) is Verdict.DROPPED
     assert (g.accepted, g.disarmed) == (0, 1)
-    g.arm(True)  # at once, any stream, numbered afresh (the one before was cut off)
-    assert g.judge(_target(1, stream=9), t_recv=2.01, t_now=2.01) is Verdict.ACCEPTED
-    assert (g.stream, g.last_seq) == (9, 1)
+    g.arm(True)  # a pause of the deadman time since the last target: any stream, afresh
+    assert not g.waiting(2.0 + CFG.deadman_s)
+    assert g.judge(_target(1, stream=11), t_recv=2.0 + CFG.deadman_s,
+                   t_now=2.0 + CFG.deadman_s) is Verdict.ACCEPTED
+    assert (g.stream, g.last_seq) == (11, 1)
+
+
+def test_arming_restarts_no_motion_by_itself() -> None:
+    """A stream that kept coming through the stop is not followed when armed until it
+    pauses for the deadman time; nor is any other that joins it. A reset between (its
+    clock back to 0) does not end the wait."""
+    g = TargetGate(CFG)
+    assert g.judge(_target(1, stream=7), t_recv=1.0, t_now=1.0) is Verdict.ACCEPTED
+    g.arm(False)
+    t, seq = 1.0, 1
+    for _ in range(50):  # disarmed: the sender goes on at 50 Hz
+        t, seq = t + 0.02, seq + 1
+        assert g.judge(_target(seq, stream=7), t_recv=t, t_now=t) is Verdict.DROPPED
+    g.arm(True)
+    assert g.waiting(t)
+    for k in range(100):  # armed: still sending, never a pause; a second sender joins
+        t, seq = t + 0.02, seq + 1
+        assert g.judge(_target(seq, stream=7), t_recv=t, t_now=t) is Verdict.DROPPED
+        assert g.judge(_target(k + 1, stream=8), t_recv=t, t_now=t) is Verdict.DROPPED
+    assert (g.accepted, g.disarmed, g.until_pause) == (1, 50, 200)
+    g.clock_restarts(t)  # a reset: the sim's clock starts again at 0
+    g.reset()
+    t = 0.0
+    assert g.waiting(t)
+    for _ in range(5):
+        t, seq = t + 0.02, seq + 1
+        assert g.judge(_target(seq, stream=7), t_recv=t, t_now=t) is Verdict.DROPPED
+    t += CFG.deadman_s  # the pause: the hand out of view and back, or a new daemon
+    assert not g.waiting(t)
+    assert g.judge(_target(seq + 1, stream=7), t_recv=t, t_now=t) is Verdict.ACCEPTED
+    t += 0.02
+    assert g.judge(_target(seq + 2, stream=7), t_recv=t, t_now=t) is Verdict.ACCEPTED
 
 
 def test_clamp_zeroes_the_clamped_axes_velocity_only() -> None:
