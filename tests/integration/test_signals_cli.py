@@ -138,14 +138,21 @@ def test_ctrl_c_of_demo_during_its_execution_stops_it(tmp_path):
 def test_a_signal_while_the_commands_load_is_exit_130_without_a_traceback(sig):
     """The parser imports every command module (0.3 s, numpy among them). A Ctrl-C there
     printed a KeyboardInterrupt traceback. The signal is sent once numpy's core library is
-    mapped, which is inside that import."""
-    proc = subprocess.Popen([sys.executable, "-m", "lfd_daemon", "rollout", "--help"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 30
-    while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text():
-        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-        time.sleep(0.002)
-    proc.send_signal(sig)
-    err = proc.communicate(timeout=30)[1]
+    mapped, which is inside that import. Under load the poll can see the mapping so late
+    that the help is already printed: such a try says nothing and is made again."""
+    for _ in range(10):
+        proc = subprocess.Popen([sys.executable, "-m", "lfd_daemon", "rollout", "--help"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 30
+        while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text():
+            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+            time.sleep(0.002)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=30)
+        if proc.returncode == 0 and "usage:" in out:
+            continue  # the signal came after the work was done
+        break
+    else:
+        pytest.fail("the signal never came inside the import in 10 tries")
     assert "Traceback" not in err, err
     assert proc.returncode == 130, err
