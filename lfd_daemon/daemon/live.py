@@ -239,7 +239,7 @@ class LiveRun:
             collections.OrderedDict())
         self._echoed: list[tuple[float, float]] = []
         self._t_target = -math.inf  # monotonic time it was sent
-        self._robot_flags: tuple[bool, bool, bool, bool, bool] | None = None
+        self._robot_flags: tuple[bool, ...] | None = None
 
     async def main(self, on_started: Callable[[Path], None] | None) -> Summary | None:
         loop = asyncio.get_running_loop()
@@ -521,22 +521,26 @@ class LiveRun:
         """The status panel's robot line, when it changed: armed (the sim answers and is not
         disarmed), following (a target went out with this frame), holding (armed, no target:
         the sim holds), deadman (no target for longer than the sim's deadman), whether it
-        follows another stream of targets than ours, and disarmed."""
+        follows another stream of targets than ours, disarmed, and armed again but waiting
+        for our targets to pause (not following)."""
         if target is not None:
             self._target_pos, self._t_target = target.position, now
         else:
             self._target_pos = np.full(3, np.nan)
         armed = robot is not None and not robot.disarmed
         link = self.node.link
-        flags = (armed, armed and target is None, target is not None,
+        waiting = link is not None and link.waiting_for_pause
+        flags = (armed, armed and target is None, target is not None and not waiting,
                  now - self._t_target > self.cfg.robot.deadman_s,
-                 link is not None and link.other_stream, robot is not None and robot.disarmed)
+                 link is not None and link.other_stream, robot is not None and robot.disarmed,
+                 waiting)
         if flags != self._robot_flags:
             self._robot_flags = flags
             robot_status = self.logger.status.status.robot or RobotStatus()
             self.logger.status.set(t, robot=dataclasses.replace(
                 robot_status, armed=flags[0], holding=flags[1], following=flags[2],
-                deadman=flags[3], other_stream=flags[4], disarmed=flags[5]))
+                deadman=flags[3], other_stream=flags[4], disarmed=flags[5],
+                waiting_for_pause=flags[6]))
 
     async def _health(self) -> None:
         watchdog = sdnotify.Watchdog()  # systemd's WatchdogSec: pinged by the event loop only

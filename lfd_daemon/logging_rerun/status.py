@@ -37,6 +37,7 @@ class RobotStatus:
     tracking_error_m: float | None = None
     other_stream: bool = False  # the robot follows another daemon's targets, not ours
     disarmed: bool = False  # an operator stopped it: it drops every target until armed
+    waiting_for_pause: bool = False  # armed again: it takes targets once they pause
 
 
 @dataclass(frozen=True)
@@ -90,6 +91,9 @@ def status_markdown(s: SessionStatus) -> str:
                   f"following {_yes(r.following)} · deadman {_yes(r.deadman)}"]
         if r.disarmed:
             lines.append("**disarmed: it drops every target until `lfd-daemon robot arm`**")
+        if r.waiting_for_pause:
+            lines.append("**armed again: it takes our targets once they pause (take the hand "
+                         "out of view and back)**")
         if r.other_stream:
             lines.append("**it follows another stream of targets; ours are dropped**")
         if r.gripper_width_m is not None:  # the sim's fingers may press a little past 0

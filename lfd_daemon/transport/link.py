@@ -54,6 +54,9 @@ class RobotLink:
         self._stream = StreamWatch(OTHER_STREAM_AFTER_S)
         self._t_sent = -math.inf  # our newest target, for the StreamWatch
         self._disarmed: bool | None = None  # as the newest state said: a change is logged
+        # armed again after a stop, the robot's accepted count then: until it changes the sim
+        # waits for the targets to pause (TargetGate.arm)
+        self._released_at: int | None = None
         # DROP + express: a late target is worth less than the next one; never queue behind
         self._pub = session.declare_publisher(
             keys.target, congestion_control=zenoh.CongestionControl.DROP,
@@ -96,6 +99,12 @@ class RobotLink:
         """Whether the robot follows another stream of targets than ours now."""
         with self._cond:
             return self._stream.on
+
+    @property
+    def waiting_for_pause(self) -> bool:
+        """Armed again after a stop, and the robot has taken no target since."""
+        with self._cond:
+            return self._released_at is not None
 
     def check_followed(self) -> None:
         """DeviceError when the robot is disarmed, or has followed another stream than ours
@@ -162,6 +171,12 @@ class RobotLink:
             change = self._stream.state(state.stream == self.stream_id, self._t_sent, t_recv)
             arming = self._disarmed is not None and state.disarmed != self._disarmed
             self._disarmed = state.disarmed
+            if state.disarmed:
+                self._released_at = None
+            elif arming:
+                self._released_at = state.accepted
+            elif self._released_at is not None and state.accepted != self._released_at:
+                self._released_at = None
             self._cond.notify_all()
         if arming:
             log.warning("robot %s %s", self.keys.robot,

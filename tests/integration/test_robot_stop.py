@@ -153,6 +153,35 @@ def test_a_daemon_on_a_disarmed_robot_shows_it_in_its_status_panel(tmp_path):
     assert any("disarmed: it drops every target" in x and "armed no" in x for x in text)
 
 
+def test_a_daemon_streaming_through_a_release_waits_and_its_panel_says_so(tmp_path):
+    """`robot arm` while a teleop daemon streams the demo into a disarmed sim: the arm stays
+    put while the daemon's targets keep coming, and the status panel says why it does not
+    follow (armed yes, following no, and what releases it)."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep, T_TELEOP)
+    cfg = load_config(cfg_path)
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+        link.wait_for(lambda _s: True, 10.0)
+        assert link.command("disarm", {})["armed"] is False
+        home, _ = link.latest()
+        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+        link.wait_for(lambda s: s.dropped >= 10, 30.0)  # the daemon streams, all dropped
+        assert link.command("arm", {})["armed"] is True
+        armed, _ = link.wait_for(lambda s: not s.disarmed, 2.0)
+        time.sleep(0.5)
+        held, _ = link.latest()
+        out = d.session()
+        rc, err = d.wait()
+    assert rc == 0, err
+    assert held.dropped - armed.dropped >= 3  # the daemon's targets kept coming: dropped
+    assert held.accepted == armed.accepted == 0
+    assert np.linalg.norm(held.ee_position - home.ee_position) < 1e-3
+    _, text = values(out / "run.rrd", "/status", "Text")
+    waiting = [x for x in text if "armed again: it takes our targets once they pause" in x]
+    assert waiting and all("armed **yes**" in x and "following no" in x for x in waiting), text
+
+
 STOP_CONFIG = """
 [voice.keywords.en]
 grasp = ["grasp"]
