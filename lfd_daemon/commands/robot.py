@@ -38,7 +38,11 @@ def run(args: argparse.Namespace) -> int:
                               "(is the sim running?)")
         if args.verb == "status":
             s, _ = link.wait_for(lambda _s: True, STATE_TIMEOUT_S)
-            print(f"robot {keys.robot}: {'disarmed' if s.disarmed else 'armed'}, t {s.t:.1f} s, "
+            state = "disarmed" if s.disarmed else "armed"
+            if not s.disarmed and _sim_health(z, keys, min(5.0, 1.5 / zc.health_hz)).get(
+                    "waiting_for_pause"):
+                state += " (waiting for the targets to pause)"
+            print(f"robot {keys.robot}: {state}, t {s.t:.1f} s, "
                   f"TCP {[round(float(v), 3) for v in s.ee_position]} m, gripper "
                   f"{1e3 * s.gripper_width:.0f} mm, stream {s.stream} (accepted {s.accepted}, "
                   f"rejected {s.rejected}, dropped {s.dropped})")
@@ -51,3 +55,20 @@ def run(args: argparse.Namespace) -> int:
         print(f"robot {keys.robot}: disarmed; it holds its pose and drops every target until "
               "`lfd-daemon robot arm`")
     return 0
+
+
+def _sim_health(z, keys, timeout_s: float) -> dict:
+    """The sim's next health message, or {} if none comes in time:
+    whether it waits for the targets to pause after `arm` is there, not in a state."""
+    import json
+    import queue
+
+    got: queue.Queue[bytes] = queue.Queue()
+    sub = z.declare_subscriber(keys.health("sim"), lambda s: got.put(s.payload.to_bytes()))
+    try:
+        health = json.loads(got.get(timeout=timeout_s))
+    except (queue.Empty, ValueError):
+        return {}
+    finally:
+        sub.undeclare()
+    return health if isinstance(health, dict) else {}

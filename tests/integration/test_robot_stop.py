@@ -82,11 +82,16 @@ def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path
             assert r2.returncode == 0 and "armed; it follows" in r2.stdout, r2
             armed, _ = link.wait_for(lambda s: not s.disarmed, 5.0)
             time.sleep(1.0)  # the sweep goes on: the release alone must not move the arm
+            st2 = _cli("robot", "status", "--config", str(cfg_path))
+            assert "armed (waiting for the targets to pause)" in st2.stdout, st2
             still, _ = link.wait_for(lambda s: True, 2.0)
             pause.set()
             time.sleep(0.1 + cfg.robot.deadman_s)
             pause.clear()
             link.wait_for(lambda s: np.linalg.norm(s.dq) > 0.1, 10.0)
+            time.sleep(1.1)  # the sim's next health
+            assert "robot panda: armed, t" in _cli("robot", "status", "--config",
+                                                   str(cfg_path)).stdout
         finally:
             stop.set()
             sender.join()

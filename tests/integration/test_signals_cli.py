@@ -6,11 +6,13 @@ left is swept by the next run."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -134,25 +136,33 @@ def test_ctrl_c_of_demo_during_its_execution_stops_it(tmp_path):
     assert [p.name for p in out.iterdir() if "execute" in p.name] == []
 
 
+@contextlib.contextmanager
+def _sigint_not_ignored() -> Iterator[None]:
+    """A child started from a background job of a shell without job control inherits SIGINT
+    ignored, and Python then installs no KeyboardInterrupt for it, rightly: a Ctrl-C there is
+    the script's, not the job's. Children started here get the signal as a terminal would."""
+    before = signal.getsignal(signal.SIGINT)
+    if before is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
 def test_a_signal_while_the_commands_load_is_exit_130_without_a_traceback(sig):
     """The parser imports every command module (0.3 s, numpy among them). A Ctrl-C there
     printed a KeyboardInterrupt traceback. The signal is sent once numpy's core library is
-    mapped, which is inside that import. Under load the poll can see the mapping so late
-    that the help is already printed: such a try says nothing and is made again."""
-    for _ in range(10):
+    mapped, which is inside that import."""
+    with _sigint_not_ignored():
         proc = subprocess.Popen([sys.executable, "-m", "lfd_daemon", "rollout", "--help"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        deadline = time.monotonic() + 30
-        while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text():
-            assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
-            time.sleep(0.002)
-        proc.send_signal(sig)
-        out, err = proc.communicate(timeout=30)
-        if proc.returncode == 0 and "usage:" in out:
-            continue  # the signal came after the work was done
-        break
-    else:
-        pytest.fail("the signal never came inside the import in 10 tries")
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    while "_multiarray_umath" not in Path(f"/proc/{proc.pid}/maps").read_text():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.002)
+    proc.send_signal(sig)
+    err = proc.communicate(timeout=30)[1]
     assert "Traceback" not in err, err
     assert proc.returncode == 130, err
