@@ -58,8 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _sim_health(z, keys, timeout_s: float) -> dict:
-    """The sim's next health message, or {} if none comes in time:
-    whether it waits for the targets to pause after `arm` is there, not in a state."""
+    """The sim's next health message, or {} if none comes in time. Whether the sim waits
+    for the targets to pause after `arm` is told there, not in a state."""
     import json
     import queue
 

@@ -1,7 +1,7 @@
 """`lfd-daemon sim`: the headless MuJoCo Panda impedance loop, talking Zenoh.
 
-A disarm (`lfd-daemon robot disarm`) is kept in `<data_dir>/<robot>.disarmed`: a sim
-restarted after it starts disarmed until `robot arm`.
+Started on its own (a service, a terminal), it keeps a disarm (`lfd-daemon robot disarm`)
+in `<data_dir>/<robot>.disarmed`: restarted after one, it starts disarmed until `robot arm`.
 
 Prints one readiness line on stdout once every key is declared, so a parent process (a test,
 `execute`, `demo`) can wait for it instead of sleeping. SIGTERM or SIGINT stops it in order

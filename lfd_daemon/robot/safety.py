@@ -145,10 +145,10 @@ class TargetGate:
 
     def arm(self, armed: bool) -> None:
         """Disarmed, every target is dropped. Armed again, a release must not restart the
-        motion by itself (ISO 13850, IEC 60204-1): targets still come from a sender that
-        kept sending through the stop, so they stay dropped until they pause for the
-        deadman time (that daemon stopped, or a teleop hand out of view and back). Then the next
-        target of any stream is taken, numbered afresh."""
+        motion by itself (ISO 13850, IEC 60204-1): targets from a sender that kept sending
+        through the stop stay dropped until they pause for the deadman time (that daemon
+        stopped, or a teleop hand out of view and back). Then the next target of any stream
+        is taken, numbered afresh."""
         self.armed = armed
         self.t_last = -math.inf
 
