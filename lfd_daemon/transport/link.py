@@ -175,8 +175,10 @@ class RobotLink:
                 self._released_at = None
             elif arming:
                 self._released_at = state.accepted
-            elif self._released_at is not None and state.accepted != self._released_at:
-                self._released_at = None
+            elif self._released_at is not None and state.accepted > self._released_at:
+                self._released_at = None  # it took a target: the wait is over
+            elif self._released_at is not None:
+                self._released_at = state.accepted  # a reset zeroes the count; it still waits
             self._cond.notify_all()
         if arming:
             log.warning("robot %s %s", self.keys.robot,

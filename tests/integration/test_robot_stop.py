@@ -127,6 +127,41 @@ def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path
     assert any("armed: it takes targets again" in m for m in said), said
 
 
+def test_a_reset_during_the_wait_after_arm_ends_no_wait(tmp_path):
+    """Armed again under a live stream, then reset (its clock and counts back to 0): the sim
+    still waits for the stream to pause, and the sender's link still says so; after the
+    pause the stream drives the arm and the link says it no longer waits."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp_path, ep)
+    cfg = load_config(cfg_path)
+    stop, pause = threading.Event(), threading.Event()
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+        sender = threading.Thread(target=_sweep, args=(link, cfg, stop, pause))
+        sender.start()
+        try:
+            link.wait_for(lambda s: s.accepted > 20, 15.0)
+            assert link.command("disarm", {})["armed"] is False
+            link.wait_for(lambda s: s.disarmed and s.dropped >= 5, 2.0)  # through the stop
+            assert link.command("arm", {})["armed"] is True
+            link.wait_for(lambda s: not s.disarmed, 2.0)
+            assert link.waiting_for_pause
+            reset = link.command("reset", {})
+            # after the reset (its numbering back to 0), 0.3 s of the stream
+            after, _ = link.wait_for(lambda s: s.last_seq == 0 and s.t > 0.3, 5.0)
+            assert after.accepted == 0 and after.dropped > 10  # dropped: still waiting
+            assert np.linalg.norm(after.ee_position - np.asarray(reset["ee_position"])) < 1e-3
+            assert link.waiting_for_pause
+            pause.set()
+            time.sleep(0.1 + cfg.robot.deadman_s)
+            pause.clear()
+            link.wait_for(lambda s: s.accepted > 0, 5.0)
+            assert not link.waiting_for_pause
+        finally:
+            stop.set()
+            sender.join()
+
+
 def test_disarm_without_a_sim_is_one_line_and_exit_69(tmp_path):
     cfg_path = write_config(tmp_path, free_tcp_endpoint())
     for verb in ("disarm", "status"):
