@@ -49,7 +49,7 @@ class StopSignals:
         if self.stop.is_set():
             os.write(2, b"lfd-daemon: error: second signal, aborting\n")
             os._exit(130)
-        log.warning("signal %d: stopping, flushing the session files", signum)
+        log.warning("signal %d: stopping in order (a second one aborts)", signum)
         self.stop.set()
         if self._on_stop is not None:
             self._on_stop()
