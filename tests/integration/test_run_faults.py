@@ -264,7 +264,7 @@ def test_a_second_signal_exits_at_once_with_valid_files(tmp_path, figures):
 
     def watch_stderr() -> None:  # drained throughout: a full pipe would stall the child
         for line in proc.stderr:
-            if "stopping, flushing" in line:
+            if "stopping in order" in line:
                 first_seen.set()
 
     threading.Thread(target=watch_stderr, daemon=True).start()
