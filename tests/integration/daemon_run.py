@@ -4,6 +4,7 @@ back, and a teleop session against the real sim process."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -23,6 +24,7 @@ from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.session.runfiles import TRAJECTORY_HEADER, read_trajectory
 from lfd_daemon.transport.codec import decode_state
 from lfd_daemon.transport.keys import Keys
+from lfd_daemon.transport.link import RobotLink
 from lfd_daemon.transport.session import open_session, session_config
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
@@ -42,6 +44,21 @@ def write_config(tmp: Path, endpoint: str, calibration: list | None = None,
     path = tmp / "cfg.toml"
     path.write_text(text + extra)
     return path
+
+
+@contextlib.contextmanager
+def sim_and_link(tmp: Path, calibration: list | None = None, extra: str = "",
+                 on_state: typing.Callable[[RobotState, float], None] | None = None
+                 ) -> typing.Iterator[tuple[Path, Config, typing.Any, RobotLink]]:
+    """A sim process (config `write_config(tmp, ..., calibration, extra)`) and a Zenoh
+    session with a link on it: (config path, config, session, link)."""
+    ep = free_tcp_endpoint()
+    cfg_path = write_config(tmp, ep, calibration, extra)
+    cfg = load_config(cfg_path)
+    with SimProcess(listen=ep, config=cfg_path), \
+            open_session(session_config(cfg.zenoh, "node")) as z, \
+            RobotLink(z, Keys(), on_state) as link:
+        yield cfg_path, cfg, z, link
 
 
 class Daemon:

@@ -5,6 +5,7 @@ refuses it, and `robot arm` lets the stream drive it again."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -20,7 +21,7 @@ from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink
 from lfd_daemon.transport.session import open_session, session_config
 
-from .daemon_run import DEMO, T_TELEOP, Daemon, write_config
+from .daemon_run import DEMO, T_TELEOP, Daemon, sim_and_link, write_config
 from .rrd_read import values
 
 SPEED_MPS = 0.25
@@ -54,14 +55,10 @@ def test_disarm_stops_the_arm_under_a_live_stream_and_arm_gives_it_back(tmp_path
                                                                         figures, caplog):
     """... and `robot arm` restarts no motion by itself: the stream that kept coming through
     the stop drives the arm again only after it pauses."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep)
-    cfg = load_config(cfg_path)
     states: list = []
     stop, pause = threading.Event(), threading.Event()
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, \
-            RobotLink(z, Keys(), lambda s, t: states.append((t, s))) as link:
+    with sim_and_link(tmp_path, on_state=lambda s, t: states.append((t, s))) as (
+            cfg_path, cfg, _, link):
         sender = threading.Thread(target=_sweep, args=(link, cfg, stop, pause))
         sender.start()
         try:
@@ -131,12 +128,8 @@ def test_a_reset_during_the_wait_after_arm_ends_no_wait(tmp_path):
     """Armed again under a live stream, then reset (its clock and counts back to 0): the sim
     still waits for the stream to pause, and the sender's link still says so; after the
     pause the stream drives the arm and the link says it no longer waits."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep)
-    cfg = load_config(cfg_path)
     stop, pause = threading.Event(), threading.Event()
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+    with sim_and_link(tmp_path) as (_, cfg, _, link):
         sender = threading.Thread(target=_sweep, args=(link, cfg, stop, pause))
         sender.start()
         try:
@@ -170,18 +163,21 @@ def test_disarm_without_a_sim_is_one_line_and_exit_69(tmp_path):
         assert r.stderr.count("\n") == 1 and "is the sim running?" in r.stderr, r.stderr
 
 
-def test_a_daemon_on_a_disarmed_robot_shows_it_in_its_status_panel(tmp_path):
-    """`run --mode teleop` on the demo against a disarmed sim: its targets are all dropped,
-    and the viewer's status panel says why, not only "armed no"."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
+@contextlib.contextmanager
+def _teleop_on_a_disarmed_robot(tmp_path):
+    """A sim, disarmed, and `run --mode teleop` on the demo started against it: (link, the
+    state at the disarm, the daemon)."""
+    with sim_and_link(tmp_path, T_TELEOP) as (cfg_path, _, _, link):
         link.wait_for(lambda _s: True, 10.0)
         assert link.command("disarm", {})["armed"] is False
         home, _ = link.latest()
-        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+        yield link, home, Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+
+
+def test_a_daemon_on_a_disarmed_robot_shows_it_in_its_status_panel(tmp_path):
+    """`run --mode teleop` on the demo against a disarmed sim: its targets are all dropped,
+    and the viewer's status panel says why, not only "armed no"."""
+    with _teleop_on_a_disarmed_robot(tmp_path) as (link, home, d):
         out = d.session()
         rc, err = d.wait()
         end, _ = link.latest()
@@ -197,15 +193,7 @@ def test_a_daemon_streaming_through_a_release_waits_and_its_panel_says_so(tmp_pa
     """`robot arm` while a teleop daemon streams the demo into a disarmed sim: the arm stays
     put while the daemon's targets keep coming, and the status panel says why it does not
     follow (armed yes, following no, and what releases it)."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, RobotLink(z, Keys()) as link:
-        link.wait_for(lambda _s: True, 10.0)
-        assert link.command("disarm", {})["armed"] is False
-        home, _ = link.latest()
-        d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--mode", "teleop")
+    with _teleop_on_a_disarmed_robot(tmp_path) as (link, home, d):
         link.wait_for(lambda s: s.dropped >= 10, 30.0)  # the daemon streams, all dropped
         assert link.command("arm", {})["armed"] is True
         armed, _ = link.wait_for(lambda s: not s.disarmed, 2.0)
@@ -239,13 +227,9 @@ def test_a_spoken_stop_disarms_the_robot_of_a_teleop_session(tmp_path, figures):
     transcript = tmp_path / "transcript.csv"
     words = sorted([*rows[1:], f"{T_STOP},stop"], key=lambda r: float(r.split(",")[0]))
     transcript.write_text("\n".join([rows[0], *words]) + "\n")
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP, STOP_CONFIG)
-    cfg = load_config(cfg_path)
     states: list = []
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, \
-            RobotLink(z, Keys(), lambda s, t: states.append(s)) as link:
+    with sim_and_link(tmp_path, T_TELEOP, STOP_CONFIG,
+                      lambda s, t: states.append(s)) as (cfg_path, cfg, _, link):
         link.wait_for(lambda _s: True, 10.0)
         d = Daemon(tmp_path, cfg_path, "--source", str(DEMO), "--voice", str(transcript),
                    "--mode", "both")

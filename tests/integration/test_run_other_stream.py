@@ -17,31 +17,16 @@ import time
 
 import numpy as np
 
-from lfd_daemon.config import load_config
 from lfd_daemon.messages import Target, TargetKind
 from lfd_daemon.robot.process import SimProcess, free_tcp_endpoint
 from lfd_daemon.session.runfiles import read_trajectory
 from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink
-from lfd_daemon.transport.session import open_session, session_config
 
-from .daemon_run import DEMO, T_TELEOP, Daemon, write_config
+from .daemon_run import DEMO, T_TELEOP, Daemon, sim_and_link, write_config
 from .rrd_read import values
 
 FOREIGN_SEQ = 1_000_000  # another daemon that has been teaching for a while
-
-
-@contextlib.contextmanager
-def _robot(tmp_path, on_state=None):
-    """A sim process and a Zenoh session with a link on it: (config path, config, session,
-    link)."""
-    ep = free_tcp_endpoint()
-    cfg_path = write_config(tmp_path, ep, T_TELEOP)
-    cfg = load_config(cfg_path)
-    with SimProcess(listen=ep, config=cfg_path), \
-            open_session(session_config(cfg.zenoh, "node")) as z, \
-            RobotLink(z, Keys(), on_state) as link:
-        yield cfg_path, cfg, z, link
 
 
 def _send(link: RobotLink, seqs, position, quat, stop: threading.Event) -> None:
@@ -66,7 +51,7 @@ def _foreign(cfg, link: RobotLink, stop: threading.Event, first: int = 1) -> thr
 
 def test_a_robot_that_follows_another_daemon_is_reported(tmp_path):
     stop = threading.Event()
-    with _robot(tmp_path) as (cfg_path, cfg, _, link):
+    with sim_and_link(tmp_path, T_TELEOP) as (cfg_path, cfg, _, link):
         other = _foreign(cfg, link, stop, FOREIGN_SEQ + 1)  # teaching for a while already
         try:
             link.wait_for(lambda s: s.last_seq > FOREIGN_SEQ, 10.0)  # the sim follows it
@@ -119,8 +104,8 @@ def test_two_daemons_whose_numbers_cross_never_take_turns_on_the_arm(tmp_path):
     other's. Now it follows the first stream while that lives, and the second once the first
     has been silent for the deadman time."""
     states = []
-    with _robot(tmp_path, lambda s, _t: states.append(s)) as (_, cfg, z, a), \
-            RobotLink(z, Keys()) as b:
+    with sim_and_link(tmp_path, T_TELEOP, on_state=lambda s, _t: states.append(s)) as (
+            _, cfg, z, a), RobotLink(z, Keys()) as b:
         quat = np.asarray(cfg.robot.gripper_down_quat_wxyz, dtype=float)
         lo, hi = np.asarray(cfg.robot.workspace_min_m), np.asarray(cfg.robot.workspace_max_m)
         p_a, p_b = lo + (hi - lo) * [0.5, 0.3, 0.5], lo + (hi - lo) * [0.5, 0.7, 0.5]
@@ -167,7 +152,7 @@ def test_execute_refuses_a_robot_another_daemon_drives(tmp_path, skills):
     """Before, `execute` reset the arm under the other daemon, streamed a plan the sim
     dropped, and exited 0 with the object 255 mm from its place."""
     stop = threading.Event()
-    with _robot(tmp_path) as (cfg_path, cfg, _, link):
+    with sim_and_link(tmp_path, T_TELEOP) as (cfg_path, cfg, _, link):
         th = _foreign(cfg, link, stop)
         try:
             link.wait_for(lambda s: s.stream == link.stream_id, 10.0)
@@ -186,7 +171,7 @@ def test_execute_stops_when_another_daemon_takes_the_robot(tmp_path, skills):
     sends: the sim then follows that one, and `execute` ends with one line instead of
     streaming a plan nobody follows."""
     stop, th = threading.Event(), None
-    with _robot(tmp_path) as (cfg_path, cfg, _, link):
+    with sim_and_link(tmp_path, T_TELEOP) as (cfg_path, cfg, _, link):
         proc = _execute(skills, tmp_path / "ex", cfg_path)
         try:
             link.wait_for(lambda s: s.stream not in (0, link.stream_id) and s.accepted > 50,
