@@ -289,10 +289,10 @@ class SimNode:
                 atomic_write_json(self._latch, {"robot": self.keys.robot,
                                                 "disarmed_at": time.time()})
         except OSError as e:
+            now, restarted = ("armed", "disarmed") if armed else ("disarmed", "armed")
             log.error("robot %s: cannot %s the stop's latch %s (%s): %s now, but a restarted "
                       "sim starts %s", self.keys.robot, "remove" if armed else "write",
-                      self._latch, e.strerror or e, *(("armed", "disarmed") if armed
-                                                      else ("disarmed", "armed")))
+                      self._latch, e.strerror or e, now, restarted)
 
     def _publish_health(self, rtf: float, pacer: Pacer, uptime_s: float) -> None:
         s = self.state()

@@ -108,7 +108,7 @@ class TargetGate:
         if check_target(target, self.cfg) is not None or not math.isfinite(t_recv):
             self.rejected += 1
             return Verdict.REJECTED
-        if not self.armed or t_recv - self.t_held < self.cfg.deadman_s:
+        if not self.armed or self.waiting(t_recv):
             self.dropped += 1
             if self.armed:
                 self.until_pause += 1
