@@ -186,6 +186,7 @@ class NoticeKind(StrEnum):
     WINDOW_TRUNCATED = "window_truncated"
     MOTION_COMPLETED = "motion_completed"
     FAR_FROM_MOTION = "far_from_motion"
+    UNHEARD_CYCLE = "unheard_cycle"
     SKILL_UPDATED = "skill_updated"
     SKILL_REJECTED = "skill_rejected"
     LIBRARY_SKIPPED = "library_skipped"

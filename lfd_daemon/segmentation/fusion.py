@@ -13,6 +13,10 @@ it sets off again (the hand lets go, then leaves).
   slow-down before the one the release falls in.
 - A grasp while holding (the release was missed): the release is placed where the hand sets
   off at the end of the first slow-down after the previous grasp's own.
+- A release while holding whose move shows two slow-downs or more (the release and the next
+  grasp were missed): both are placed, the release in the first and the grasp in the last.
+- A reach with three slow-downs or more (a rest, a pick, a place) holds a cycle neither word
+  of which was heard: it is reported, and not learned as a reach.
 
 Pure functions on a window's times and speeds; the segmenter calls them.
 """
@@ -30,6 +34,7 @@ GRASP_AFTER_S = 0.05  # grasp: this long after the hand comes to rest
 RELEASE_BEFORE_S = 0.05  # release: this long before it sets off
 MIN_DWELL_S = 0.25  # a slow stretch at least this long is a slow-down
 NEAR_S = 0.3  # a keyword this close to a slow-down agrees (a spotter onset's tolerance)
+UNHEARD_CYCLE_SLOWDOWNS = 3  # in a reach: a rest, then a pick and a place (a whole cycle)
 
 
 def smoothed_speed(t_s: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -86,13 +91,42 @@ def missing_grasp(spans: np.ndarray, t_release: float) -> float | None:
     return float(min(before[-1, 2] + GRASP_AFTER_S, before[-1, 1]))
 
 
+def between(spans: np.ndarray, t_from: float, t_to: float) -> np.ndarray:
+    """The slow-downs wholly after the one `t_from` falls in (else after `t_from`) and before
+    the one `t_to` falls in (else before `t_to`): those of the phase between two events."""
+    a, b = _containing(t_from, spans), _containing(t_to, spans)
+    start = spans[a, 1] if a is not None else t_from
+    end = spans[b, 0] if b is not None else t_to
+    return spans[(spans[:, 0] > start) & (spans[:, 1] < end)]
+
+
 def missing_release(spans: np.ndarray, t_grasp: float, t_next_grasp: float) -> float | None:
     """Release time for a grasp heard while holding since `t_grasp`: the departure of the
     first slow-down after the previous grasp's own and before the new grasp's; None if none."""
-    own, nxt = _containing(t_grasp, spans), _containing(t_next_grasp, spans)
-    start = spans[own, 1] if own is not None else t_grasp
-    end = spans[nxt, 0] if nxt is not None else t_next_grasp
-    between = spans[(spans[:, 0] > start) & (spans[:, 1] < end)]
-    if not len(between):
+    inner = between(spans, t_grasp, t_next_grasp)
+    if not len(inner):
         return None
-    return float(max(between[0, 3] - RELEASE_BEFORE_S, between[0, 0]))
+    return float(max(inner[0, 3] - RELEASE_BEFORE_S, inner[0, 0]))
+
+
+def missing_release_and_grasp(spans: np.ndarray, t_grasp: float, t_release: float
+                              ) -> tuple[float, float] | None:
+    """(release, grasp) for a release heard while holding since `t_grasp` whose move shows
+    two or more slow-downs: the hand set the object down and picked one up again, both words
+    unheard. The release leaves the first of them and the grasp arrives in the last (the
+    rules of `missing_release` and `missing_grasp`); None for one slow-down or none, which a
+    pause while carrying explains."""
+    inner = between(spans, t_grasp, t_release)
+    if len(inner) < 2:
+        return None
+    return (float(max(inner[0, 3] - RELEASE_BEFORE_S, inner[0, 0])),
+            float(min(inner[-1, 2] + GRASP_AFTER_S, inner[-1, 1])))
+
+
+def unheard_cycle(spans: np.ndarray, t_from: float, t_to: float) -> int:
+    """The slow-downs between a release (or the stream's start) and the next grasp (or the
+    stream's end) when they are too many for one reach, else 0. A reach may rest once and
+    pause once; `UNHEARD_CYCLE_SLOWDOWNS` or more hold a pick and a place besides: a cycle
+    neither word of which was heard, which must not be learned as this reach."""
+    n = len(between(spans, t_from, t_to))
+    return n if n >= UNHEARD_CYCLE_SLOWDOWNS else 0

@@ -24,7 +24,10 @@ grasp is ignored, and a far release is held back: a later release in the same mo
 (it was a false word; the cycle is not split), and when the move ends without one (a grasp while
 holding, or the stream's end) it is acted on, flagged, unless the motion shows where the release
 was. A release without a grasp, or a grasp while holding, has the missing word completed from
-the motion (`motion_completed`, `source="motion"`).
+the motion (`motion_completed`, `source="motion"`); a release while holding whose move shows
+two slow-downs or more has the release and the next grasp between completed. A reach (or the
+stream's end after a release) with three slow-downs or more holds a cycle neither word of
+which was heard: it is reported (`unheard_cycle`) and not learned as a reach.
 """
 
 from __future__ import annotations
@@ -96,6 +99,10 @@ class OnlineSegmenter:
         if self._held and self.fusion:  # the last release missed: the stream's end is next
             out += self._end_move(fu.missing_release(self._slowdowns(), self._t_phase,
                                                      self._t_now))
+        if not self._held and self.fusion:
+            n = fu.unheard_cycle(self._slowdowns(), self._phase_start(), self._t_now)
+            if n:
+                out.append(self._unheard(n, "the end", "not learned"))
         if self._held:
             out.append(Notice(NoticeKind.UNFINISHED_CYCLE, self._t_now,
                               f"grasp at t={self._t_phase:.3f} s without release: move and "
@@ -132,17 +139,46 @@ class OnlineSegmenter:
             if self._held:
                 return [far, Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} during the move "
                                     f"of cycle {self._cycle}: not acted on")]
-            return [far, *(self._grasp(te, flagged=True) if word == "grasp"
+            return [far, *(self._checked_grasp(spans, te, flagged=True) if word == "grasp"
                            else self._release(te))]
         out: Output = []
         if word == "grasp" and self._held:
             out += self._end_move(fu.missing_release(spans, self._t_phase, te))
-        elif word == "release" and not self._held:
+        elif word == "release" and self._held:
+            both = fu.missing_release_and_grasp(spans, self._t_phase, te)
+            if both is not None:
+                out += [self._completed("release", both[0]),
+                        *self._release(both[0], source="motion"),
+                        self._completed("grasp", both[1]),
+                        *self._checked_grasp(spans, both[1], source="motion")]
+        elif word == "release":
             t_g = fu.missing_grasp(spans, te)
             if t_g is not None and t_g > self._t_phase:
                 out.append(self._completed("grasp", t_g))
-                out += self._grasp(t_g, source="motion")
-        return out + (self._grasp(te) if word == "grasp" else self._release(te))
+                out += self._checked_grasp(spans, t_g, source="motion")
+        return out + (self._checked_grasp(spans, te) if word == "grasp" else self._release(te))
+
+    def _checked_grasp(self, spans: np.ndarray, te: float, *, source: str = "voice",
+                       flagged: bool = False) -> Output:
+        """A grasp whose reach is first checked for a whole cycle that was not heard: that
+        motion is reported and not learned as the reach."""
+        n = 0 if self._held else fu.unheard_cycle(spans, self._phase_start(), te)
+        if not n:
+            return self._grasp(te, source=source, flagged=flagged)
+        return [self._unheard(n, f"the grasp at t={te:.3f} s", "not learned as its reach"),
+                *self._grasp(te, source=source, flagged=flagged, reach=False)]
+
+    def _unheard(self, n: int, until: str, what: str) -> Notice:
+        t0 = self._phase_start()
+        return Notice(NoticeKind.UNHEARD_CYCLE, t0, f"the hand slowed {n} times between "
+                      f"t={t0:.3f} s and {until}: a whole cycle without a word heard, "
+                      f"{what}; say grasp and release again")
+
+    def _phase_start(self) -> float:
+        """The current phase's start: its event, or the first state kept before any."""
+        if np.isfinite(self._t_phase) or not self._states:
+            return self._t_phase
+        return self._states[0].t
 
     def _end_move(self, t_motion: float | None) -> Output:
         """The move ended without a release near a slow-down: the motion's release, else the
@@ -167,11 +203,20 @@ class OnlineSegmenter:
         pos = np.array([self._states[i].pos for i in run])
         return fu.slowdowns(ts[run], fu.smoothed_speed(ts[run], pos))
 
-    def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False) -> Output:
+    def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False,
+               reach: bool = True) -> Output:
         if self._held:
             return [Notice(NoticeKind.DUPLICATE_GRASP, te, f"grasp at t={te:.3f} s while already "
                            f"holding since t={self._t_phase:.3f} s; dropped")]
-        out: Output = []
+        out = self._reach(te) if reach else []
+        out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
+        self._held, self._t_phase, self._truncated = True, te, False
+        self._far_release = None
+        return out
+
+    def _reach(self, te: float) -> Output:
+        """The reach that ends at a grasp at `te`: from the phase's start, or from the hand's
+        latest track start after it."""
         ts, valid, measured = self._arrays()
         w = np.flatnonzero((ts >= self._t_phase) & (ts <= te))
         lost = w[~valid[w]]
@@ -179,15 +224,10 @@ class OnlineSegmenter:
         before = np.flatnonzero(ts < self._t_phase)
         continuous = not lost.size and before.size > 0 and bool(valid[before[-1]])
         if not run.size:
-            out.append(Notice(NoticeKind.NO_TRACK, te, f"grasp at t={te:.3f} s with no hand "
-                              f"track: no reach in cycle {self._cycle}"))
-        else:
-            t_start = self._t_phase if continuous else float(ts[run[0]])
-            out += self._continuous(("reach",), ts, measured, run, t_start, te)
-        out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
-        self._held, self._t_phase, self._truncated = True, te, False
-        self._far_release = None
-        return out
+            return [Notice(NoticeKind.NO_TRACK, te, f"grasp at t={te:.3f} s with no hand "
+                           f"track: no reach in cycle {self._cycle}")]
+        t_start = self._t_phase if continuous else float(ts[run[0]])
+        return self._continuous(("reach",), ts, measured, run, t_start, te)
 
     def _release(self, te: float, *, source: str = "voice", flagged: bool = False) -> Output:
         if not self._held:

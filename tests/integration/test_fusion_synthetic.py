@@ -55,9 +55,9 @@ def _keywords(rec: Path) -> list[dict]:
             if "t" in s]
 
 
-def _without(rows: list[tuple[float, str]], t: float) -> list[tuple[float, str]]:
-    out = [r for r in rows if abs(r[0] - t) > 1e-3]
-    assert len(out) == len(rows) - 1
+def _without(rows: list[tuple[float, str]], *ts: float) -> list[tuple[float, str]]:
+    out = [r for r in rows if all(abs(r[0] - t) > 1e-3 for t in ts)]
+    assert len(out) == len(rows) - len(ts)
     return out
 
 
@@ -82,30 +82,35 @@ def _learn(run: Path, events: list[tuple[float, str]], out: Path,
     return json.loads((out / "segments.json").read_text()), learner
 
 
-def _recovered(segs: list[dict], kw: dict) -> float | None:
-    """Error (s) of the motion-completed boundary for the deleted keyword `kw`, or None when
-    the run is not the ten segments in order with exactly that one completed from motion."""
+def _recovered(segs: list[dict], *kws: dict) -> float | None:
+    """Largest error (s) of the motion-completed boundaries for the deleted keywords `kws`,
+    or None when the run is not the ten segments in order with exactly those completed from
+    motion."""
     if [s["label"] for s in segs] != ORDER or [s["cycle"] for s in segs] != [0] * 5 + [1] * 5:
         return None
     motion = [s for s in segs if s.get("source") == "motion"]
-    if len(motion) != 1 or (motion[0]["label"], motion[0]["cycle"]) != (kw["label"],
-                                                                         kw["cycle"]):
+    if [(s["label"], s["cycle"]) for s in motion] != [(k["label"], k["cycle"]) for k in kws]:
         return None
-    return abs(motion[0]["t"] - kw["t"])
+    return max(abs(s["t"] - k["t"]) for s, k in zip(motion, kws, strict=True))
 
 
-def _sweep(shared: Path, tmp: Path, seeds: tuple[int, ...]) -> list[float | None]:
-    errors = []
+def _sweep(shared: Path, tmp: Path, seeds: tuple[int, ...]
+           ) -> tuple[list[float | None], list[float | None]]:
+    """Errors with each keyword deleted in turn, and with the first release and the second
+    grasp deleted together."""
+    errors, pairs = [], []
     for seed in seeds:
         rec = _record(shared, tmp, seed)
         run = tmp / f"run{seed}"
-        words = _transcript(rec)
+        words, kws = _transcript(rec), _keywords(rec)
         assert main(["process", "--source", str(rec), "--voice",
                      str(rec.with_suffix(".transcript.csv")), "--out", str(run)]) == 0
-        for i, kw in enumerate(_keywords(rec)):
+        for i, kw in enumerate(kws):
             segs, _ = _learn(run, _without(words, kw["t"]), tmp / f"l{seed}_{i}")
             errors.append(_recovered(segs, kw))
-    return errors
+        segs, _ = _learn(run, _without(words, kws[1]["t"], kws[2]["t"]), tmp / f"p{seed}")
+        pairs.append(_recovered(segs, kws[1], kws[2]))
+    return errors, pairs
 
 
 @pytest.fixture(scope="module")
@@ -151,6 +156,34 @@ def test_each_deleted_keyword_is_completed(recording, deleted_grasp_run, tmp_pat
     assert max(errors) <= LIMIT_S
 
 
+def test_a_release_and_the_next_grasp_both_deleted_are_completed(recording, deleted_grasp_run,
+                                                                  tmp_path, figures):
+    kws = _keywords(recording)
+    segs, _ = _learn(deleted_grasp_run, _without(_transcript(recording), kws[1]["t"],
+                                                 kws[2]["t"]), tmp_path / "l")
+    err = _recovered(segs, kws[1], kws[2])
+    assert err is not None, segs
+    figures.record("fusion: seed 41, release 0 and grasp 1 deleted, worst error", err, "s",
+                   f"<= {LIMIT_S}")
+    assert err <= LIMIT_S
+
+
+@pytest.mark.parametrize("cycle", [0, 1])
+def test_a_cycle_with_both_words_deleted_is_reported_not_learned(recording, deleted_grasp_run,
+                                                                 tmp_path, cycle):
+    """Neither word of one cycle: the other cycle's five segments (the first's reach would
+    hold the whole unheard cycle, so it is not learned), and a notice that says so."""
+    kws = _keywords(recording)
+    segs, learner = _learn(deleted_grasp_run, _without(_transcript(recording),
+                                                       kws[2 * cycle]["t"],
+                                                       kws[2 * cycle + 1]["t"]), tmp_path / "l")
+    assert [s["label"] for s in segs] == (ORDER[:5] if cycle else ORDER[1:5])
+    heard = [k["t"] for k in kws[2 - 2 * cycle: 4 - 2 * cycle]]
+    assert [s["t"] for s in segs if "t" in s] == pytest.approx(heard, abs=1e-3)
+    unheard = [n for n in learner.notices if n.kind == NoticeKind.UNHEARD_CYCLE]
+    assert len(unheard) == 1 and "say grasp and release again" in unheard[0].message
+
+
 def test_false_release_during_the_move_is_flagged_and_does_not_split(
         recording, deleted_grasp_run, tmp_path):
     kws = _keywords(recording)
@@ -179,8 +212,12 @@ def test_fusion_off_keeps_voice_only(recording, deleted_grasp_run, tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a synth and a process per seed, about 1.5 min each
 def test_sweep_of_seeds_and_deleted_keywords(shared, tmp_path, figures):
-    errors = _sweep(shared, tmp_path, EVAL_SEEDS)
+    errors, pairs = _sweep(shared, tmp_path, EVAL_SEEDS)
     ok = sum(e is not None and e <= LIMIT_S for e in errors)
     figures.record("fusion: cases recovered within 0.2 s", ok / len(errors), "",
                    f">= 0.95 of {len(errors)}")
+    both = sum(e is not None and e <= LIMIT_S for e in pairs)
+    figures.record("fusion: a release and the next grasp deleted, recovered within 0.2 s",
+                   both / len(pairs), "", f">= 0.95 of {len(pairs)}")
     assert ok >= 0.95 * len(errors), errors
+    assert both >= 0.95 * len(pairs), pairs

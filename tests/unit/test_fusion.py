@@ -125,3 +125,71 @@ def test_a_release_far_from_motion_that_stays_the_only_one_ends_the_cycle_flagge
     assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
     assert segs[1].flagged and segs[-1].flagged and segs[-1].t_start == 4.0
     assert not any(getattr(o, "kind", None) == "unfinished_cycle" for o in out)
+
+
+def _two_cycles() -> tuple[np.ndarray, np.ndarray]:
+    """`_cycle` twice, the second 7 s later: the rest between them is one slow-down."""
+    t, v = _cycle()
+    return np.r_[t, t + 7.0], np.r_[v, v]
+
+
+def _kinds(out: list) -> list[str]:
+    return [str(o.kind) for o in out if not isinstance(o, Segment)]
+
+
+def test_a_move_with_a_place_and_a_pick_in_it_is_two_missed_words():
+    t, v = _two_cycles()
+    spans = fu.slowdowns(t, v)
+    assert len(fu.between(spans, 1.8, 11.6)) == 3  # release 0, the rest, grasp 1
+    r, g = fu.missing_release_and_grasp(spans, 1.8, 11.6)
+    assert 5.2 - fu.RELEASE_BEFORE_S - 0.1 <= r <= 5.2
+    assert 8.7 <= g <= 8.7 + fu.GRASP_AFTER_S + 0.1
+    assert fu.missing_release_and_grasp(spans, 1.8, 4.6) is None  # a move as it should be
+
+
+def test_a_reach_holding_a_pick_and_a_place_is_an_unheard_cycle():
+    t, v = _two_cycles()
+    spans = fu.slowdowns(t, v)
+    assert fu.unheard_cycle(spans, 4.6, 8.8) == 0  # one rest: a reach
+    assert fu.unheard_cycle(spans, 0.0, 8.8) == 3  # grasp, release and the rest of cycle 0
+    assert fu.unheard_cycle(spans, 4.6, t[-1]) == 3  # cycle 1 after the last release
+
+
+def test_the_release_and_the_next_grasp_both_missed_are_completed():
+    t, v = _two_cycles()
+    out = _segment(v, t, [(1.8, "grasp"), (11.6, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"] * 2
+    assert [s.cycle for s in segs] == [0] * 5 + [1] * 5
+    motion = [(s.label, s.t_start) for s in segs if s.source == "motion"]
+    assert [m[0] for m in motion] == ["release", "grasp"]
+    assert abs(motion[0][1] - 5.15) < 0.15 and abs(motion[1][1] - 8.75) < 0.15
+    assert _kinds(out).count("motion_completed") == 2
+
+
+def test_a_cycle_with_neither_word_heard_is_reported_and_not_learned_as_a_reach():
+    t, v = _two_cycles()
+    out = _segment(v, t, [(8.8, "grasp"), (11.6, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["grasp", "move", "position", "release"]
+    assert _kinds(out) == ["unheard_cycle"]
+    out = _segment(v, t, [(1.8, "grasp"), (4.6, "release")])  # the last cycle unheard
+    assert [s.label for s in out if isinstance(s, Segment)] == ["reach", "grasp", "move",
+                                                                 "position", "release"]
+    assert _kinds(out) == ["unheard_cycle"]
+    assert "say grasp and release again" in out[-1].message
+
+
+def test_one_pause_in_a_reach_or_in_a_move_is_not_a_missed_cycle():
+    """A rest and a hesitation in the reach, a pause while carrying: one cycle, as heard."""
+    t = np.arange(0, 9, DT)
+    v = (_bump(t, 0.5, 0.6, 0.5) + _bump(t, 1.5, 0.6, 0.5)  # reach, a 0.4 s stop, reach
+         + _bump(t, 2.8, 0.7, 0.6) + _bump(t, 3.9, 0.7, 0.6)  # move, a 0.4 s stop, move
+         + _bump(t, 4.55, 0.65, 0.1) + _bump(t, 6.0, 1.1, 0.5))  # position, retreat
+    spans = fu.slowdowns(t, v)
+    assert len(fu.between(spans, 0.0, 2.4)) == 1  # the hesitation in the reach
+    assert len(fu.between(spans, 2.4, 5.6)) == 1  # the pause in the move
+    out = _segment(v, t, [(2.4, "grasp"), (5.6, "release")])
+    assert [s.label for s in out if isinstance(s, Segment)] == ["reach", "grasp", "move",
+                                                                 "position", "release"]
+    assert _kinds(out) == []
