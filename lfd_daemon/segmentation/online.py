@@ -102,7 +102,7 @@ class OnlineSegmenter:
         if not self._held and self.fusion:
             n = fu.unheard_cycle(self._slowdowns(), self._phase_start(), self._t_now)
             if n:
-                out.append(self._unheard(n, "the end", "not learned"))
+                out.append(self._unheard(n, self._t_now, "the end", "not learned"))
         if self._held:
             out.append(Notice(NoticeKind.UNFINISHED_CYCLE, self._t_now,
                               f"grasp at t={self._t_phase:.3f} s without release: move and "
@@ -165,12 +165,12 @@ class OnlineSegmenter:
         n = 0 if self._held else fu.unheard_cycle(spans, self._phase_start(), te)
         if not n:
             return self._grasp(te, source=source, flagged=flagged)
-        return [self._unheard(n, f"the grasp at t={te:.3f} s", "not learned as its reach"),
+        return [self._unheard(n, te, f"the grasp at t={te:.3f} s", "not learned as its reach"),
                 *self._grasp(te, source=source, flagged=flagged, reach=False)]
 
-    def _unheard(self, n: int, until: str, what: str) -> Notice:
+    def _unheard(self, n: int, t: float, until: str, what: str) -> Notice:
         t0 = self._phase_start()
-        return Notice(NoticeKind.UNHEARD_CYCLE, t0, f"the hand slowed {n} times between "
+        return Notice(NoticeKind.UNHEARD_CYCLE, t, f"the hand slowed {n} times between "
                       f"t={t0:.3f} s and {until}: a whole cycle without a word heard, "
                       f"{what}; say grasp and release again")
 
