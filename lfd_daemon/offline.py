@@ -29,7 +29,15 @@ from lfd_daemon.files import staged_dir
 from lfd_daemon.library.feed import LibraryFeed, open_library
 from lfd_daemon.library.runs import absolute_spec
 from lfd_daemon.logging_rerun.logger import RunLogger, saved_recording
-from lfd_daemon.messages import Frame, HandObservation, HandState, Intrinsics, Segment, VoiceEvent
+from lfd_daemon.messages import (
+    Frame,
+    HandObservation,
+    HandState,
+    Intrinsics,
+    Notice,
+    Segment,
+    VoiceEvent,
+)
 from lfd_daemon.perception.hands import load_hand_template
 from lfd_daemon.perception.observe import RawHand
 from lfd_daemon.perception.pose import Detector, open_detector
@@ -126,6 +134,10 @@ class _FrameLogThread:
     def log_segment(self, seg: Segment) -> None:
         self.drain()
         self._logger.log_segment(seg)
+
+    def log_notice(self, n: Notice) -> None:
+        self.drain()
+        self._logger.log_notice(n)
 
     def log_skills(self, t: float, task: TaskModel) -> None:
         self.drain()

@@ -121,6 +121,7 @@ class SkillsViewAside:
         self.log_frame = logger.log_frame
         self.log_voice = logger.log_voice
         self.log_segment = logger.log_segment
+        self.log_notice = logger.log_notice
 
     def log_skills(self, t: float, task: TaskModel) -> None:
         self._worker.put((t, copy.deepcopy(task)))

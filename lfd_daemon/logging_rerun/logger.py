@@ -33,6 +33,8 @@ from lfd_daemon.messages import (
     HandObservation,
     HandState,
     Intrinsics,
+    Notice,
+    NoticeKind,
     Segment,
     VoiceEvent,
 )
@@ -65,6 +67,7 @@ _RAW_COLOR, _FILTERED_COLOR = (0, 160, 255), (255, 80, 0)
 # what a discrete segment opens: grasp the carrying (split into move and position at release),
 # release the next reach
 _OPENS = {"grasp": "move/position", "release": "reach"}
+_WORD_NOTICES = (NoticeKind.FAR_FROM_MOTION, NoticeKind.UNHEARD_CYCLE)
 FLUSH_TICK_S = 0.25  # the SDK batcher's period (RERUN_FLUSH_TICK_SECS): the live viewer's lag
 _FPS_FRAMES = 30  # the status panel's frame rate is over the last this many frames
 
@@ -281,6 +284,19 @@ class RunLogger:
                 level=rr.TextLogLevel.INFO))
             self.status.set(ev.t, last_keyword=ev.word, keyword_source=ev.engine,
                             keyword_t=ev.t)
+
+    def log_notice(self, n: Notice) -> None:
+        """What the motion says of the words, in the voice log beside them (a word far from
+        any slow-down, a cycle with neither word heard), and the unheard cycles counted in
+        the status panel; the other notices are the summary's and the terminal's."""
+        if n.kind not in _WORD_NOTICES:
+            return
+        with self._lock:
+            self.at(n.t)
+            self.rec.log(paths.VOICE_WORDS, rr.TextLog(f"{n.kind}: {n.message}",
+                                                       level=rr.TextLogLevel.WARN))
+            if n.kind == NoticeKind.UNHEARD_CYCLE:
+                self.status.set(n.t, unheard_cycles=self.status.status.unheard_cycles + 1)
 
     def log_skills(self, t: float, task: TaskModel) -> None:
         """The skills view (every demonstration with its rollout, static) and the status

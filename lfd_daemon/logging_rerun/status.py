@@ -48,6 +48,7 @@ class SessionStatus:
     last_keyword: str | None = None
     keyword_source: str | None = None  # the engine that heard it (vosk, transcript, motion…)
     keyword_t: float | None = None  # s, run clock
+    unheard_cycles: int = 0  # cycles the hand showed with neither word heard
     skills: tuple[SkillStatus, ...] = ()
     robot: RobotStatus | None = None
     phase: str | None = None  # execute: the plan's phase
@@ -85,6 +86,9 @@ def status_markdown(s: SessionStatus) -> str:
         else:
             at = "" if s.keyword_t is None else f" at {s.keyword_t:.2f} s"
             lines.append(f"**last keyword:** {s.last_keyword} ({s.keyword_source or '?'}){at}")
+        if s.unheard_cycles:
+            lines.append(f"**cycles not heard: {s.unheard_cycles}** (neither word; not "
+                         f"learned: say grasp and release again)")
     if s.robot is not None:
         r = s.robot
         lines += ["", f"**robot:** armed {_yes(r.armed)} · holding pose {_yes(r.holding)} · "

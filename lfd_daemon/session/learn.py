@@ -118,6 +118,7 @@ class TaskLearner:
         self.notices.append(n)
         level = logging.INFO if n.kind in _INFO else logging.WARNING
         log.log(level, "%s at t=%.3f s: %s", n.kind, n.t, n.message)
+        self.logger.log_notice(n)
 
     def finish(self) -> None:
         """End of the run: the last segments and the skills file."""

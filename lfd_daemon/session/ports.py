@@ -8,7 +8,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from lfd_daemon.contracts import EventKind
-from lfd_daemon.messages import Frame, HandObservation, HandState, Segment, VoiceEvent
+from lfd_daemon.messages import Frame, HandObservation, HandState, Notice, Segment, VoiceEvent
 from lfd_daemon.skills import TaskModel
 
 
@@ -21,6 +21,8 @@ class Logger(Protocol):
     def log_voice(self, ev: VoiceEvent) -> None: ...
 
     def log_segment(self, seg: Segment) -> None: ...
+
+    def log_notice(self, n: Notice) -> None: ...
 
     def log_skills(self, t: float, task: TaskModel) -> None: ...
 

@@ -26,6 +26,8 @@ from lfd_daemon.messages import HandState, NoticeKind, VoiceEvent
 from lfd_daemon.session.learn import TaskLearner
 from lfd_daemon.session.runfiles import read_trajectory
 
+from .rrd_read import values
+
 ORDER = ["reach", "grasp", "move", "position", "release"] * 2
 PHOTO = "11k_f_dorsal_open.jpg"
 EVAL_SEEDS = (41, 42, 43, 44, 45, 46, 47, 48)
@@ -36,6 +38,8 @@ class _NoLog:
     def log_segment(self, seg) -> None: ...
 
     def log_skills(self, *a) -> None: ...
+
+    def log_notice(self, n) -> None: ...
 
 
 def _record(shared: Path, tmp: Path, seed: int) -> Path:
@@ -166,6 +170,27 @@ def test_a_release_and_the_next_grasp_both_deleted_are_completed(recording, dele
     figures.record("fusion: seed 41, release 0 and grasp 1 deleted, worst error", err, "s",
                    f"<= {LIMIT_S}")
     assert err <= LIMIT_S
+
+
+def test_process_tells_the_teacher_of_a_cycle_not_heard(recording, tmp_path):
+    """Both words of the first cycle deleted: `process` learns only the second cycle, and
+    says so in its summary, in the viewer's voice log and in its status panel."""
+    kws = _keywords(recording)
+    voice = tmp_path / "voice.csv"
+    rows = _without(_transcript(recording), kws[0]["t"], kws[1]["t"])
+    voice.write_text("t,word\n" + "".join(f"{t:.4f},{w}\n" for t, w in rows))
+    out, cfg = tmp_path / "run", tmp_path / "fusion.toml"
+    cfg.write_text('[voice]\nfusion = "motion"\n')
+    assert main(["process", "--source", str(recording), "--voice", str(voice),
+                 "--config", str(cfg), "--out", str(out)]) == 0
+    segs = json.loads((out / "segments.json").read_text())
+    assert [s["label"] for s in segs] == ORDER[1:5]
+    assert json.loads((out / "summary.json").read_text())["notices"]["unheard_cycle"] == 1
+    _, words = values(out / "run.rrd", "/voice/words", "Text")
+    assert any(w.startswith("unheard_cycle: ") and "say grasp and release again" in w
+               for w in words), words
+    _, text = values(out / "run.rrd", "/status", "Text")
+    assert "**cycles not heard: 1**" in text[-1]
 
 
 @pytest.mark.parametrize("cycle", [0, 1])

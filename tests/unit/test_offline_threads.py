@@ -106,6 +106,9 @@ class _Recorder:
     def log_skills(self, t, task) -> None:
         self.calls.append(("skills", t))
 
+    def log_notice(self, n) -> None:
+        self.calls.append(("notice", n))
+
 
 def test_frame_logging_in_its_thread_keeps_the_order_of_every_call() -> None:
     rec = _Recorder()
