@@ -16,7 +16,10 @@ it sets off again (the hand lets go, then leaves).
 - A release while holding whose move shows two slow-downs or more (the release and the next
   grasp were missed): both are placed, the release in the first and the grasp in the last.
 - A reach with three slow-downs or more (a rest, a pick, a place) holds a cycle neither word
-  of which was heard: it is reported, and not learned as a reach.
+  of which was heard. Where the hand's aperture shows it closed once inside (a *hold*), the
+  pick is the first slow-down that ends after the hand closed and the place the last that
+  starts before it opened, and both words are placed there. Otherwise the cycle is reported
+  and not learned as a reach.
 
 Pure functions on a window's times and speeds; the segmenter calls them.
 """
@@ -35,6 +38,9 @@ RELEASE_BEFORE_S = 0.05  # release: this long before it sets off
 MIN_DWELL_S = 0.25  # a slow stretch at least this long is a slow-down
 NEAR_S = 0.3  # a keyword this close to a slow-down agrees (a spotter onset's tolerance)
 UNHEARD_CYCLE_SLOWDOWNS = 3  # in a reach: a rest, then a pick and a place (a whole cycle)
+# a hand that closed: its closed aperture (10th percentile) below this × its open one (90th);
+# the tuning seeds 31 and 7 of `synth --pinch` give 0.42-0.44, a hand that never closes 0.97
+HOLD_CONTRAST = 0.75
 
 
 def smoothed_speed(t_s: np.ndarray, pos: np.ndarray) -> np.ndarray:
@@ -91,12 +97,16 @@ def missing_grasp(spans: np.ndarray, t_release: float) -> float | None:
     return float(min(before[-1, 2] + GRASP_AFTER_S, before[-1, 1]))
 
 
-def between(spans: np.ndarray, t_from: float, t_to: float) -> np.ndarray:
-    """The slow-downs wholly after the one `t_from` falls in (else after `t_from`) and before
-    the one `t_to` falls in (else before `t_to`): those of the phase between two events."""
+def _bounds(spans: np.ndarray, t_from: float, t_to: float) -> tuple[float, float]:
+    """The end of the slow-down `t_from` falls in (else `t_from`) and the start of the one
+    `t_to` falls in (else `t_to`): the phase between two events, without their own rests."""
     a, b = _containing(t_from, spans), _containing(t_to, spans)
-    start = spans[a, 1] if a is not None else t_from
-    end = spans[b, 0] if b is not None else t_to
+    return (spans[a, 1] if a is not None else t_from, spans[b, 0] if b is not None else t_to)
+
+
+def between(spans: np.ndarray, t_from: float, t_to: float) -> np.ndarray:
+    """The slow-downs wholly inside the phase between two events (`_bounds`)."""
+    start, end = _bounds(spans, t_from, t_to)
     return spans[(spans[:, 0] > start) & (spans[:, 1] < end)]
 
 
@@ -130,3 +140,36 @@ def unheard_cycle(spans: np.ndarray, t_from: float, t_to: float) -> int:
     neither word of which was heard, which must not be learned as this reach."""
     n = len(between(spans, t_from, t_to))
     return n if n >= UNHEARD_CYCLE_SLOWDOWNS else 0
+
+
+def holds(t_s: np.ndarray, aperture_m: np.ndarray) -> np.ndarray:
+    """(k, 2) stretches where the hand is closed: its aperture below the midpoint of its closed
+    (10th percentile) and open (90th) apertures over the window. None when the two differ by
+    less than `HOLD_CONTRAST` (a hand that did not close, or whose aperture is not known)."""
+    t_s, ap = np.asarray(t_s, float), np.asarray(aperture_m, float)
+    ok = np.isfinite(ap)
+    if ok.sum() < 3:
+        return np.empty((0, 2))
+    lo, hi = np.percentile(ap[ok], [10, 90])
+    if not hi > 0.0 or lo > HOLD_CONTRAST * hi:
+        return np.empty((0, 2))
+    edges = np.diff(np.r_[0, (ok & (ap < 0.5 * (lo + hi))).astype(np.int8), 0])
+    i, j = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    return np.column_stack([t_s[i], t_s[j - 1]]).reshape(-1, 2)
+
+
+def unheard_pick_and_place(spans: np.ndarray, t_from: float, t_to: float, closed: np.ndarray
+                           ) -> tuple[float, float] | None:
+    """(grasp, release) of the first cycle neither word of which was heard, between two
+    events, from the first hold (`holds`) inside the phase that spans two of its slow-downs:
+    the pick is the first that ends after the hand closed, the place the last that starts
+    before it opened (placed as `missing_grasp` and `missing_release` place them). A shorter
+    hold (the hand shaping itself while it reaches) spans none. None without such a hold."""
+    start, end = _bounds(spans, t_from, t_to)
+    inner = between(spans, t_from, t_to)
+    for h0, h1 in closed[(closed[:, 0] > start) & (closed[:, 1] < end)]:
+        after, before = inner[inner[:, 1] > h0], inner[inner[:, 0] < h1]
+        if len(after) and len(before) and after[0, 0] < before[-1, 0]:
+            return (float(min(after[0, 2] + GRASP_AFTER_S, after[0, 1])),
+                    float(max(before[-1, 3] - RELEASE_BEFORE_S, before[-1, 0])))
+    return None

@@ -27,7 +27,8 @@ was. A release without a grasp, or a grasp while holding, has the missing word c
 the motion (`motion_completed`, `source="motion"`); a release while holding whose move shows
 two slow-downs or more has the release and the next grasp between completed. A reach (or the
 stream's end after a release) with three slow-downs or more holds a cycle neither word of
-which was heard: it is reported (`unheard_cycle`) and not learned as a reach.
+which was heard: placed from the motion where the hand's aperture shows the pick and the
+place, else reported (`unheard_cycle`) and not learned as a reach.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ import numpy as np
 
 from lfd_daemon.config import SegmentationConfig
 from lfd_daemon.messages import HandState, MtmLabel, Notice, NoticeKind, Segment, VoiceEvent
+from lfd_daemon.perception.landmarks import aperture_m
 from lfd_daemon.segmentation import fusion as fu
 from lfd_daemon.segmentation.smooth import rts_smooth
 from lfd_daemon.segmentation.split import split_index
@@ -100,9 +102,7 @@ class OnlineSegmenter:
             out += self._end_move(fu.missing_release(self._slowdowns(), self._t_phase,
                                                      self._t_now))
         if not self._held and self.fusion:
-            n = fu.unheard_cycle(self._slowdowns(), self._phase_start(), self._t_now)
-            if n:
-                out.append(self._unheard(n, self._t_now, "the end", "not learned"))
+            out += self._unheard_at_end()
         if self._held:
             out.append(Notice(NoticeKind.UNFINISHED_CYCLE, self._t_now,
                               f"grasp at t={self._t_phase:.3f} s without release: move and "
@@ -160,13 +160,37 @@ class OnlineSegmenter:
 
     def _checked_grasp(self, spans: np.ndarray, te: float, *, source: str = "voice",
                        flagged: bool = False) -> Output:
-        """A grasp whose reach is first checked for a whole cycle that was not heard: that
-        motion is reported and not learned as the reach."""
+        """A grasp whose reach is first checked for a whole cycle that was not heard: placed
+        from the motion where the hand's aperture shows it, else reported, and that motion
+        not learned as the reach."""
         n = 0 if self._held else fu.unheard_cycle(spans, self._phase_start(), te)
         if not n:
             return self._grasp(te, source=source, flagged=flagged)
+        cycle = fu.unheard_pick_and_place(spans, self._phase_start(), te, self._holds())
+        if cycle is not None:
+            return [*self._completed_cycle(*cycle),
+                    *self._checked_grasp(spans, te, source=source, flagged=flagged)]
         return [self._unheard(n, te, f"the grasp at t={te:.3f} s", "not learned as its reach"),
                 *self._grasp(te, source=source, flagged=flagged, reach=False)]
+
+    def _completed_cycle(self, t_grasp: float, t_release: float) -> Output:
+        return [self._completed("grasp", t_grasp), *self._grasp(t_grasp, source="motion"),
+                self._completed("release", t_release),
+                *self._release(t_release, source="motion")]
+
+    def _unheard_at_end(self) -> Output:
+        """The stream's end after a release: the cycles the motion shows, completed where the
+        aperture shows them, else reported. A stream in which no word was heard at all is
+        only reported: the words say that a person teaches, the motion alone does not."""
+        out: Output = []
+        spans = self._slowdowns()
+        while n := fu.unheard_cycle(spans, self._phase_start(), self._t_now):
+            cycle = None if self._t_phase == -np.inf else fu.unheard_pick_and_place(
+                spans, self._phase_start(), self._t_now, self._holds())
+            if cycle is None:
+                return [*out, self._unheard(n, self._t_now, "the end", "not learned")]
+            out += self._completed_cycle(*cycle)
+        return out
 
     def _unheard(self, n: int, t: float, until: str, what: str) -> Notice:
         t0 = self._phase_start()
@@ -202,6 +226,12 @@ class OnlineSegmenter:
             return np.empty((0, 4))
         pos = np.array([self._states[i].pos for i in run])
         return fu.slowdowns(ts[run], fu.smoothed_speed(ts[run], pos))
+
+    def _holds(self) -> np.ndarray:
+        """Where the hand was closed, from the aperture of the tracked states kept."""
+        ts, valid, _ = self._arrays()
+        run = np.flatnonzero(valid)
+        return fu.holds(ts[run], [aperture_m(self._states[i].landmarks) for i in run])
 
     def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False,
                reach: bool = True) -> Output:

@@ -193,6 +193,38 @@ def test_process_tells_the_teacher_of_a_cycle_not_heard(recording, tmp_path):
     assert "**cycles not heard: 1**" in text[-1]
 
 
+@pytest.fixture(scope="module")
+def pinching(shared, tmp_path_factory) -> Path:
+    """A recording whose hand closes at each grasp and opens after each release."""
+    tmp = tmp_path_factory.mktemp("pinch")
+    rec = tmp / "p45.db3"
+    assert main(["synth", "--photo", str(shared / "photos" / PHOTO), "--out", str(rec),
+                 "--seed", "45", "--cycles", "2", "--pinch"]) == 0
+    return rec
+
+
+@pytest.mark.parametrize("cycle", [0, 1])
+def test_process_places_a_cycle_not_heard_where_the_hand_closed(pinching, tmp_path, figures,
+                                                                cycle):
+    """Both words of one cycle deleted from a pinching hand's recording: `process` still
+    learns both cycles, the unheard one's boundaries from the motion and the aperture."""
+    kws = _keywords(pinching)
+    gone = kws[2 * cycle: 2 * cycle + 2]
+    voice = tmp_path / "voice.csv"
+    rows = _without(_transcript(pinching), *(k["t"] for k in gone))
+    voice.write_text("t,word\n" + "".join(f"{t:.4f},{w}\n" for t, w in rows))
+    out = tmp_path / "run"
+    assert main(["process", "--source", str(pinching), "--voice", str(voice), "--out",
+                 str(out)]) == 0
+    err = _recovered(json.loads((out / "segments.json").read_text()), *gone)
+    assert err is not None
+    figures.record(f"fusion: pinching hand, seed 45, cycle {cycle}'s words deleted, worst "
+                   f"error", err, "s", f"<= {LIMIT_S}")
+    assert err <= LIMIT_S
+    notices = json.loads((out / "summary.json").read_text())["notices"]
+    assert notices.get("motion_completed") == 2 and "unheard_cycle" not in notices
+
+
 @pytest.mark.parametrize("cycle", [0, 1])
 def test_a_cycle_with_both_words_deleted_is_reported_not_learned(recording, deleted_grasp_run,
                                                                  tmp_path, cycle):

@@ -28,7 +28,7 @@ from lfd_daemon.cli import main
 from lfd_daemon.config import Config, SegmentationConfig
 from lfd_daemon.messages import HandState, NoticeKind, Segment, VoiceEvent
 from lfd_daemon.segmentation.online import OnlineSegmenter
-from lfd_daemon.session.runfiles import read_trajectory
+from lfd_daemon.session.learn import TaskLearner
 from lfd_daemon.voice import grid
 from lfd_daemon.voice.corpus import Instance
 from lfd_daemon.voice.engine_enrolled import EnrolledSpotter
@@ -38,6 +38,7 @@ from lfd_daemon.voice.stream import keyword_set, make_spotter
 VC = Config().voice
 FORMS = dict(keyword_set(VC).forms)
 SEEDS = (41, 42)  # the fusion evaluation seeds (test_fusion_synthetic), not its tuning seed
+PINCH_SEEDS = (43, 44)  # evaluation seeds too; 41 was looked at while the holds were designed
 PHOTO = "11k_f_dorsal_open.jpg"
 HEARD_TOL_S = grid.ONSET_TOL_S  # a heard boundary: the grid's onset tolerance
 MOTION_TOL_S = 0.2  # a completed one: the fusion item's limit
@@ -62,23 +63,35 @@ class Taught:
     silent: int  # of those, ones without a notice that a cycle was lost
 
 
-@pytest.fixture(scope="module")
-def recordings(shared, tmp_path_factory) -> list[Recording]:
-    """The synthetic two-cycle recordings, tracked once by `process`."""
+def _tracked(shared, tmp, seed: int, pinch: bool) -> Recording:
+    """A synthetic two-cycle recording and the hand states `process` fed its learner."""
+    rec = tmp / f"s{seed}.db3"
+    assert main(["synth", "--photo", str(shared / "photos" / PHOTO), "--out", str(rec),
+                 "--seed", str(seed), "--cycles", "2", *(["--pinch"] * pinch)]) == 0
+    states: list[HandState] = []
+    on_state = TaskLearner.on_state
+
+    def keep(self, state, rot=None):
+        states.append(state)
+        on_state(self, state, rot)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(TaskLearner, "on_state", keep)
+        assert main(["process", "--source", str(rec), "--out", str(tmp / f"run{seed}")]) == 0
+    truth = json.loads(rec.with_suffix(".truth.json").read_text())["segments"]
+    kws = [(s["label"], float(s["t"]), int(s["cycle"])) for s in truth if "t" in s]
+    assert [k[0] for k in kws] == ["grasp", "release"] * 2 and len(states) > 100
+    return Recording(states, kws)
+
+
+@pytest.fixture(scope="module", params=["open hand", "pinching hand"])
+def recordings(request, shared, tmp_path_factory) -> tuple[str, list[Recording]]:
+    """The synthetic two-cycle recordings tracked once: the photo's open hand, whose
+    aperture never changes, and the hand that closes at each grasp (`synth --pinch`)."""
     tmp = tmp_path_factory.mktemp("taught")
-    out = []
-    for seed in SEEDS:
-        rec, run = tmp / f"s{seed}.db3", tmp / f"run{seed}"
-        assert main(["synth", "--photo", str(shared / "photos" / PHOTO), "--out", str(rec),
-                     "--seed", str(seed), "--cycles", "2"]) == 0
-        assert main(["process", "--source", str(rec), "--out", str(run)]) == 0
-        states = [HandState(0, float(r[0]), bool(r[7]), r[1:4], r[4:7], np.zeros((21, 3)),
-                            False) for r in read_trajectory(run / "trajectory.csv")]
-        truth = json.loads(rec.with_suffix(".truth.json").read_text())["segments"]
-        kws = [(s["label"], float(s["t"]), int(s["cycle"])) for s in truth if "t" in s]
-        assert [k[0] for k in kws] == ["grasp", "release"] * 2
-        out.append(Recording(states, kws))
-    return out
+    pinch = request.param == "pinching hand"
+    return request.param, [_tracked(shared, tmp, seed, pinch)
+                           for seed in (PINCH_SEEDS if pinch else SEEDS)]
 
 
 def _outcomes(events: list[tuple[str, float]], truth: list[Instance]
@@ -234,16 +247,18 @@ def test_pocketsphinx_demonstrations_on_an_evaluation_slice(recordings, figures)
     """On this slice every demonstration that lost a cycle says so (10 of 24 said nothing
     before `unheard_cycle`); on the whole grid a false word heard late near a slow-down can
     still place a boundary wrongly unflagged (the slow test records how often)."""
-    per_cell = taught(_pocketsphinx, list(grid.target_slice(6)), 8, recordings)
+    hand, recs = recordings
+    per_cell = taught(_pocketsphinx, list(grid.target_slice(6)), 8, recs)
     assert _total(per_cell).silent == 0
-    _check(figures, "taught, pocketsphinx, eval slice", per_cell)
+    _check(figures, f"taught, {hand}, pocketsphinx, eval slice", per_cell)
 
 
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_pocketsphinx_demonstrations_on_the_evaluation_grid(recordings, figures) -> None:
-    _check(figures, "taught, pocketsphinx, eval grid",
-           taught(_pocketsphinx, [c for c in grid.cells() if c.in_target], 8, recordings))
+    hand, recs = recordings
+    _check(figures, f"taught, {hand}, pocketsphinx, eval grid",
+           taught(_pocketsphinx, [c for c in grid.cells() if c.in_target], 8, recs))
 
 
 @pytest.mark.slow
@@ -251,10 +266,11 @@ def test_pocketsphinx_demonstrations_on_the_evaluation_grid(recordings, figures)
 def test_enrolled_demonstrations_on_the_evaluation_grid_each_voice(recordings, figures
                                                                    ) -> None:
     """Each voice enrolled from its own takes, as in test_voice_grid."""
+    hand, recs = recordings
     per_cell: dict[str, Taught] = {}
     for fam in grid.english_voices():
         e = enroll(grid.enrollment_takes(fam, sorted(FORMS)), FORMS, VC.language)
         per_cell |= taught(lambda e=e: EnrolledSpotter(e, VC.debounce_s, VC.min_conf),
-                           [c for c in grid.cells([fam]) if c.in_target], 8, recordings,
+                           [c for c in grid.cells([fam]) if c.in_target], 8, recs,
                            voice_variants=[""])
-    _check(figures, "taught, enrolled same voice, eval grid", per_cell)
+    _check(figures, f"taught, {hand}, enrolled same voice, eval grid", per_cell)

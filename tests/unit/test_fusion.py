@@ -87,8 +87,10 @@ def test_rerun_text_log_names_the_source(tmp_path):
     assert any(x.startswith("release (motion:") for x in flat), flat
 
 
-def _segment(v: np.ndarray, t: np.ndarray, words: list[tuple[float, str]]) -> list:
-    """The online segmenter with fusion over a hand moving along x at speed v, words heard."""
+def _segment(v: np.ndarray, t: np.ndarray, words: list[tuple[float, str]],
+             aperture_m: np.ndarray | None = None) -> list:
+    """The online segmenter with fusion over a hand moving along x at speed v, words heard;
+    its thumb and index tips `aperture_m` apart (default: not known, all landmarks at 0)."""
     from lfd_daemon.config import SegmentationConfig
     from lfd_daemon.messages import HandState
     from lfd_daemon.segmentation.online import OnlineSegmenter
@@ -98,8 +100,11 @@ def _segment(v: np.ndarray, t: np.ndarray, words: list[tuple[float, str]]) -> li
     out = [seg.on_voice(VoiceEvent(w, tw, tw, tw, 1.0, "test")) for tw, w in words]
     for i, ti in enumerate(t):
         pos = np.array([x[i], 0.0, 1.0])
+        lm = np.zeros((21, 3))
+        if aperture_m is not None:
+            lm[4, 0] = aperture_m[i]  # the thumb tip; the index tip (8) at 0
         out.append(seg.on_state(HandState(i, float(ti), True, pos, np.array([v[i], 0, 0]),
-                                          np.zeros((21, 3)), False)))
+                                          lm, False)))
     out.append(seg.finish())
     return [o for batch in out for o in batch]
 
@@ -193,3 +198,45 @@ def test_one_pause_in_a_reach_or_in_a_move_is_not_a_missed_cycle():
     assert [s.label for s in out if isinstance(s, Segment)] == ["reach", "grasp", "move",
                                                                  "position", "release"]
     assert _kinds(out) == []
+
+
+def _pinching(t: np.ndarray) -> np.ndarray:
+    """Aperture of a hand that shapes itself while it reaches (half closed at 1.2 s for
+    0.1 s), closes at each grasp (1.9 s, 8.9 s) and opens after each release (5.6 s, 12.6 s)."""
+    ap = np.full(len(t), 0.08)
+    for t0 in (0.0, 7.0):
+        ap[(t >= t0 + 1.2) & (t < t0 + 1.3)] = 0.05
+        ap[(t >= t0 + 1.9) & (t < t0 + 5.6)] = 0.045
+    return ap
+
+
+def test_holds_are_where_the_hand_closed():
+    t, _ = _two_cycles()
+    h = fu.holds(t, _pinching(t))
+    assert len(h) == 4  # two pre-shapes, two holds
+    assert abs(h[1, 0] - 1.9) < 0.05 and abs(h[1, 1] - 5.6) < 0.05
+    assert not len(fu.holds(t, np.full(len(t), 0.08)))  # a hand that never closes
+    assert not len(fu.holds(t, 0.08 + 0.004 * np.sin(t)))  # ... only jitters
+    assert not len(fu.holds(t, np.zeros(len(t))))  # the aperture not known
+
+
+def test_a_cycle_with_neither_word_heard_is_placed_where_the_hand_closed():
+    t, v = _two_cycles()
+    out = _segment(v, t, [(8.8, "grasp"), (11.6, "release")], _pinching(t))
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"] * 2
+    motion = [(s.label, s.t_start) for s in segs if s.source == "motion"]
+    assert [m[0] for m in motion] == ["grasp", "release"]
+    assert abs(motion[0][1] - 1.75) < 0.15 and abs(motion[1][1] - 5.15) < 0.15
+    assert "unheard_cycle" not in _kinds(out)
+    out = _segment(v, t, [(1.8, "grasp"), (4.6, "release")], _pinching(t))  # the last one
+    assert [s.label for s in out if isinstance(s, Segment)] == ["reach", "grasp", "move",
+                                                                 "position", "release"] * 2
+    assert _kinds(out).count("motion_completed") == 2
+
+
+def test_with_no_word_heard_at_all_nothing_is_learned_from_the_motion():
+    t, v = _two_cycles()
+    out = _segment(v, t, [], _pinching(t))
+    assert not [o for o in out if isinstance(o, Segment)]
+    assert _kinds(out) == ["unheard_cycle"]
