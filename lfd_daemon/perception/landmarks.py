@@ -48,3 +48,8 @@ def aperture_m(landmarks: np.ndarray) -> float:
     """Thumb tip → index tip distance (m) of (21, 3) landmarks: the pinch's opening; NaN when
     either tip is missing."""
     return float(np.linalg.norm(landmarks[THUMB_TIP] - landmarks[INDEX_TIP]))
+
+
+def apertures_m(landmarks: np.ndarray) -> np.ndarray:
+    """`aperture_m` of (N, 21, 3) landmarks at once: (N,)."""
+    return np.linalg.norm(landmarks[:, THUMB_TIP] - landmarks[:, INDEX_TIP], axis=-1)

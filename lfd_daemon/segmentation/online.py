@@ -40,7 +40,7 @@ import numpy as np
 
 from lfd_daemon.config import SegmentationConfig
 from lfd_daemon.messages import HandState, MtmLabel, Notice, NoticeKind, Segment, VoiceEvent
-from lfd_daemon.perception.landmarks import aperture_m
+from lfd_daemon.perception.landmarks import apertures_m
 from lfd_daemon.segmentation import fusion as fu
 from lfd_daemon.segmentation.smooth import rts_smooth
 from lfd_daemon.segmentation.split import split_index
@@ -185,7 +185,7 @@ class OnlineSegmenter:
         out: Output = []
         spans = self._slowdowns()
         while n := fu.unheard_cycle(spans, self._phase_start(), self._t_now):
-            cycle = None if self._t_phase == -np.inf else fu.unheard_pick_and_place(
+            cycle = None if not np.isfinite(self._t_phase) else fu.unheard_pick_and_place(
                 spans, self._phase_start(), self._t_now, self._holds())
             if cycle is None:
                 return [*out, self._unheard(n, self._t_now, "the end", "not learned")]
@@ -231,7 +231,8 @@ class OnlineSegmenter:
         """Where the hand was closed, from the aperture of the tracked states kept."""
         ts, valid, _ = self._arrays()
         run = np.flatnonzero(valid)
-        return fu.holds(ts[run], [aperture_m(self._states[i].landmarks) for i in run])
+        lm = np.array([self._states[i].landmarks for i in run]).reshape(-1, 21, 3)
+        return fu.holds(ts[run], apertures_m(lm))
 
     def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False,
                reach: bool = True) -> Output:
