@@ -385,3 +385,55 @@ def test_any_stream_keeps_the_grammar(data) -> None:
     for s in segs:
         if s.pos is not None:
             assert np.isfinite(s.pos).all() and np.isfinite(s.vel).all()
+
+
+def _hostile_stream(seed: int) -> tuple[list[HandState], list[tuple[float, str, float]]]:
+    """A hand that moves in bursts and pauses at random, is lost at random, opens and closes
+    at random (or its aperture is unknown or NaN), with words at random onsets arriving late
+    in any order: (states, [(onset, word, arrival)])."""
+    rng = np.random.default_rng([77, seed])
+    n = int(rng.integers(50, 900))
+    t = np.cumsum(rng.uniform(0.01, 0.08, n))
+    v = np.zeros(n)
+    for _ in range(int(rng.integers(1, 12))):
+        c, w, a = rng.uniform(0, t[-1]), rng.uniform(0.2, 1.5), rng.uniform(0.05, 0.8)
+        v += a * np.exp(-0.5 * ((t - c) / (w / 4)) ** 2)
+    x = np.cumsum(v * np.r_[0, np.diff(t)])
+    ap = np.repeat(np.where(rng.random(9) < 0.5, 0.08, 0.045), n // 8 + 1)[:n]
+    ap = [ap, np.where(rng.random(n) < 0.1, np.nan, ap), np.zeros(n)][int(rng.integers(3))]
+    lost = rng.random(n) < rng.choice([0.05, 0.4])
+    states = []
+    for i in range(n):
+        lm = np.zeros((21, 3))
+        lm[4, 0] = ap[i]  # the thumb tip; the index tip at 0
+        p = np.full(3, np.nan) if lost[i] else np.array([x[i], 0.1 * np.sin(x[i]), 1.0])
+        states.append(HandState(i, float(t[i]), not lost[i], p, np.zeros(3), lm, False))
+    words = [(float(o), str(w), float(o + rng.uniform(0.0, 1.5)))
+             for o, w in zip(rng.uniform(-1, t[-1] + 1, 10), rng.choice(["grasp", "release"], 10),
+                             strict=True)][: int(rng.integers(0, 11))]
+    return states, sorted(words, key=lambda w: w[2])
+
+
+@pytest.mark.parametrize("seed", range(100))
+def test_any_stream_keeps_the_grammar_with_fusion(seed) -> None:
+    """Fusion's completions (one word, a pair, a whole cycle from the aperture) and its
+    reports never break the segments' grammar or order, whatever the stream."""
+    states, words = _hostile_stream(seed)
+    seg = OnlineSegmenter(SegmentationConfig(), fusion=True)
+    out: list[Segment | Notice] = []
+    for s in states:
+        while words and words[0][2] <= s.t:
+            onset, w, _ = words.pop(0)
+            out += seg.on_voice(VoiceEvent(w, onset, onset + 0.4, onset, 0.9, "test"))
+        out += seg.on_state(s)
+    for onset, w, _ in words:
+        out += seg.on_voice(VoiceEvent(w, onset, onset + 0.4, onset, 0.9, "test"))
+    out += seg.finish()
+    segs = segments(out)
+    assert GRAMMAR.match("".join(s.label + " " for s in segs))
+    for a, b in zip(segs, segs[1:], strict=False):
+        assert a.t_start <= a.t_end <= b.t_start
+        assert a.cycle <= b.cycle
+    for s in segs:
+        if s.pos is not None:
+            assert np.isfinite(s.pos).all() and np.isfinite(s.vel).all()
