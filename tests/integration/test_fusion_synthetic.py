@@ -203,26 +203,51 @@ def pinching(shared, tmp_path_factory) -> Path:
     return rec
 
 
+def _cycle_unheard(rec: Path, cycle: int, out: Path) -> tuple[float | None, dict]:
+    """`process` with both words of one cycle deleted: the error of the two boundaries
+    placed (None unless all ten segments come with exactly those two from the motion), and
+    the summary's notices."""
+    kws = _keywords(rec)
+    gone = kws[2 * cycle: 2 * cycle + 2]
+    out.mkdir()
+    voice = out / "voice.csv"
+    rows = _without(_transcript(rec), *(k["t"] for k in gone))
+    voice.write_text("t,word\n" + "".join(f"{t:.4f},{w}\n" for t, w in rows))
+    assert main(["process", "--source", str(rec), "--voice", str(voice), "--out",
+                 str(out / "run")]) == 0
+    segs = json.loads((out / "run" / "segments.json").read_text())
+    return _recovered(segs, *gone), json.loads((out / "run" / "summary.json").read_text())[
+        "notices"]
+
+
 @pytest.mark.parametrize("cycle", [0, 1])
 def test_process_places_a_cycle_not_heard_where_the_hand_closed(pinching, tmp_path, figures,
                                                                 cycle):
     """Both words of one cycle deleted from a pinching hand's recording: `process` still
     learns both cycles, the unheard one's boundaries from the motion and the aperture."""
-    kws = _keywords(pinching)
-    gone = kws[2 * cycle: 2 * cycle + 2]
-    voice = tmp_path / "voice.csv"
-    rows = _without(_transcript(pinching), *(k["t"] for k in gone))
-    voice.write_text("t,word\n" + "".join(f"{t:.4f},{w}\n" for t, w in rows))
-    out = tmp_path / "run"
-    assert main(["process", "--source", str(pinching), "--voice", str(voice), "--out",
-                 str(out)]) == 0
-    err = _recovered(json.loads((out / "segments.json").read_text()), *gone)
+    err, notices = _cycle_unheard(pinching, cycle, tmp_path / "c")
     assert err is not None
     figures.record(f"fusion: pinching hand, seed 45, cycle {cycle}'s words deleted, worst "
                    f"error", err, "s", f"<= {LIMIT_S}")
     assert err <= LIMIT_S
-    notices = json.loads((out / "summary.json").read_text())["notices"]
     assert notices.get("motion_completed") == 2 and "unheard_cycle" not in notices
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_sweep_of_pinching_seeds_with_a_cycle_not_heard(shared, tmp_path, figures):
+    """The same on other seeds and photos: each cycle's two words deleted in turn."""
+    errors = []
+    for seed, photo in ((46, PHOTO), (47, "11k_m_palmar_open.jpg"),
+                        (48, "11k_f_palmar_open.jpg")):
+        rec = tmp_path / f"p{seed}.db3"
+        assert main(["synth", "--photo", str(shared / "photos" / photo), "--out", str(rec),
+                     "--seed", str(seed), "--cycles", "2", "--pinch"]) == 0
+        errors += [_cycle_unheard(rec, c, tmp_path / f"c{seed}_{c}")[0] for c in (0, 1)]
+    ok = sum(e is not None and e <= LIMIT_S for e in errors)
+    figures.record("fusion: pinching hand, a cycle's words deleted, placed within 0.2 s",
+                   ok / len(errors), "", f">= 0.95 of {len(errors)}")
+    assert ok >= 0.95 * len(errors), errors
 
 
 @pytest.mark.parametrize("cycle", [0, 1])
