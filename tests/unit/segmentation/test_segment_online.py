@@ -356,6 +356,17 @@ def test_history_is_bounded() -> None:
 GRAMMAR = re.compile(r"^((reach )?grasp ((move position )?release ))*((reach )?grasp )?$")
 
 
+def _assert_grammar(segs: list[Segment]) -> None:
+    """MTM order, times and cycles that never go back, finite samples."""
+    assert GRAMMAR.match("".join(s.label + " " for s in segs))
+    for a, b in zip(segs, segs[1:], strict=False):
+        assert a.t_start <= a.t_end <= b.t_start
+        assert a.cycle <= b.cycle
+    for s in segs:
+        if s.pos is not None:
+            assert np.isfinite(s.pos).all() and np.isfinite(s.vel).all()
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.data())
 def test_any_stream_keeps_the_grammar(data) -> None:
@@ -377,14 +388,7 @@ def test_any_stream_keeps_the_grammar(data) -> None:
             if at == i:
                 out += seg.on_voice(VoiceEvent(w, onset, onset + 0.3, onset, 0.9, "test"))
     out += seg.finish()
-    segs = segments(out)
-    assert GRAMMAR.match("".join(s.label + " " for s in segs))
-    for a, b in zip(segs, segs[1:], strict=False):
-        assert a.t_start <= a.t_end <= b.t_start
-        assert a.cycle <= b.cycle
-    for s in segs:
-        if s.pos is not None:
-            assert np.isfinite(s.pos).all() and np.isfinite(s.vel).all()
+    _assert_grammar(segments(out))
 
 
 def _hostile_stream(seed: int) -> tuple[list[HandState], list[tuple[float, str, float]]]:
@@ -429,11 +433,4 @@ def test_any_stream_keeps_the_grammar_with_fusion(seed) -> None:
     for onset, w, _ in words:
         out += seg.on_voice(VoiceEvent(w, onset, onset + 0.4, onset, 0.9, "test"))
     out += seg.finish()
-    segs = segments(out)
-    assert GRAMMAR.match("".join(s.label + " " for s in segs))
-    for a, b in zip(segs, segs[1:], strict=False):
-        assert a.t_start <= a.t_end <= b.t_start
-        assert a.cycle <= b.cycle
-    for s in segs:
-        if s.pos is not None:
-            assert np.isfinite(s.pos).all() and np.isfinite(s.vel).all()
+    _assert_grammar(segments(out))
