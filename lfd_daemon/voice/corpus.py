@@ -172,12 +172,13 @@ def _assemble(
     return np.concatenate(noisy), spans
 
 
-def score(
+def match(
     events: Sequence[tuple[str, float]], truth: Sequence[Instance], tol_s: float
-) -> tuple[list[Instance], list[tuple[str, float]], list[float]]:
-    """Match (event, onset) to truth within `tol_s`: (missed, false events, onset errors)."""
+) -> list[int | None]:
+    """For each (event, onset) in turn, the index of the nearest truth instance of its word
+    within `tol_s` not matched before; None for a false event."""
     used: set[int] = set()
-    false, errors = [], []
+    out: list[int | None] = []
     for ev, t in events:
         best = None
         for k, inst in enumerate(truth):
@@ -185,10 +186,18 @@ def score(
                 continue
             if best is None or abs(t - inst.onset_s) < abs(t - truth[best].onset_s):
                 best = k
-        if best is None:
-            false.append((ev, t))
-        else:
+        if best is not None:
             used.add(best)
-            errors.append(t - truth[best].onset_s)
-    missed = [inst for k, inst in enumerate(truth) if k not in used]
-    return missed, false, errors
+        out.append(best)
+    return out
+
+
+def score(
+    events: Sequence[tuple[str, float]], truth: Sequence[Instance], tol_s: float
+) -> tuple[list[Instance], list[tuple[str, float]], list[float]]:
+    """Match (event, onset) to truth within `tol_s`: (missed, false events, onset errors)."""
+    ks = match(events, truth, tol_s)
+    false = [e for e, k in zip(events, ks, strict=True) if k is None]
+    errors = [t - truth[k].onset_s for (_, t), k in zip(events, ks, strict=True) if k is not None]
+    used = set(ks)
+    return [inst for k, inst in enumerate(truth) if k not in used], false, errors

@@ -30,7 +30,7 @@ from lfd_daemon.messages import HandState, NoticeKind, Segment, VoiceEvent
 from lfd_daemon.segmentation.online import OnlineSegmenter
 from lfd_daemon.session.learn import TaskLearner
 from lfd_daemon.voice import grid
-from lfd_daemon.voice.corpus import Instance
+from lfd_daemon.voice.corpus import Instance, match
 from lfd_daemon.voice.engine_enrolled import EnrolledSpotter
 from lfd_daemon.voice.enrollment import enroll
 from lfd_daemon.voice.stream import keyword_set, make_spotter
@@ -97,17 +97,14 @@ def recordings(request, shared, tmp_path_factory) -> tuple[str, list[Recording]]
 def _outcomes(events: list[tuple[str, float]], truth: list[Instance]
               ) -> tuple[list[float | None], list[tuple[str, float]]]:
     """Each expected keyword's onset error (None: missed) and the unmatched events, matched
-    as `corpus.score` does (each event to the nearest free keyword of its word)."""
+    as the grid scores them (`corpus.match`)."""
     err: list[float | None] = [None] * len(truth)
     false = []
-    for ev, t in events:
-        free = [k for k, i in enumerate(truth) if err[k] is None and i.event == ev
-                and abs(t - i.onset_s) <= grid.ONSET_TOL_S]
-        if not free:
+    for (ev, t), k in zip(events, match(events, truth, grid.ONSET_TOL_S), strict=True):
+        if k is None:
             false.append((ev, t))
-            continue
-        k = min(free, key=lambda k: abs(t - truth[k].onset_s))
-        err[k] = t - truth[k].onset_s
+        else:
+            err[k] = t - truth[k].onset_s
     return err, false
 
 
