@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import queue
+import struct
 import threading
 import time
 import warnings
@@ -40,22 +41,45 @@ class WavInfo:
     n_frames: int
 
 
+# a WAV outside these cannot be speech on its clock: telephone speech to the fastest audio
+# interfaces; 16 kHz/rate in lowest terms bounds the resampler's filter (every standard rate
+# has both terms at most 441: 44.1 kHz is 160/441); 44101 Hz (16000/44101) asked for a
+# filter of 1.4 million taps and 16000 times the samples, which took all memory
+MIN_RATE_HZ, MAX_RATE_HZ = 8_000, 768_000
+MAX_RATIO_TERM = 1_000
+MAX_CHANNELS = 64
+# what scipy's parser raises on a damaged header besides ValueError (a zero channel count or
+# sample size, a truncated chunk, a data chunk before its format, a sample size numpy lacks)
+_MALFORMED = (ZeroDivisionError, struct.error, TypeError, UnboundLocalError, EOFError,
+              IndexError, OverflowError)
+
+
+def _read(path: Path, mmap: bool) -> tuple[int, np.ndarray]:
+    try:
+        return wavfile.read(path, mmap=mmap)
+    except FileNotFoundError:
+        raise InputError(f"audio file not found: {path}") from None
+    except OSError as e:
+        raise InputError(f"cannot read {path}: {e}") from None
+    except ValueError as e:
+        # 24-bit PCM, and a file cut off, cannot be memory-mapped: read it whole
+        if mmap and "mmap" in str(e):
+            return _read(path, mmap=False)
+        raise InputError(f"{path} is not a readable WAV file: {e}") from None
+    except MemoryError:
+        raise InputError(f"{path} is not a readable WAV file: its header asks for more "
+                         f"memory than there is") from None
+    except _MALFORMED as e:
+        raise InputError(f"{path} is not a readable WAV file: its header is damaged "
+                         f"({type(e).__name__}: {e})") from None
+
+
 def _open_wav(path: Path) -> tuple[WavInfo, np.ndarray]:
     # scipy warns of unknown chunks (LIST, ...: skipped, fine) and of a file that ends before
     # its header says (a recording cut off: its samples are still on the right clock)
     with warnings.catch_warnings(record=True) as said:
         warnings.simplefilter("always", wavfile.WavFileWarning)
-        try:
-            rate, data = wavfile.read(path, mmap=True)
-        except FileNotFoundError:
-            raise InputError(f"audio file not found: {path}") from None
-        except ValueError as e:
-            # 24-bit PCM, and a file cut off, cannot be memory-mapped: read it whole
-            if "mmap" not in str(e):
-                raise InputError(f"{path} is not a readable WAV file: {e}") from None
-            rate, data = wavfile.read(path)
-        except OSError as e:
-            raise InputError(f"cannot read {path}: {e}") from None
+        rate, data = _read(path, mmap=True)
     if any("EOF prematurely" in str(w.message) for w in said) and rate > 0 and data.size:
         log.warning("%s ends before its header says (cut off?): using the %.2f s it holds",
                     path, len(data) / rate)
@@ -63,6 +87,13 @@ def _open_wav(path: Path) -> tuple[WavInfo, np.ndarray]:
         data = data[:, None]
     if rate <= 0 or data.shape[1] == 0:
         raise InputError(f"{path}: no audio (rate {rate} Hz, {data.shape[1]} channels)")
+    g = int(np.gcd(FS_HZ, rate))
+    if not MIN_RATE_HZ <= rate <= MAX_RATE_HZ or max(FS_HZ // g, rate // g) > MAX_RATIO_TERM:
+        raise InputError(f"{path}: sample rate {rate} Hz is not one audio is recorded at "
+                         f"(from {MIN_RATE_HZ} to {MAX_RATE_HZ} Hz, a standard rate such as "
+                         f"16000, 44100 or 48000)")
+    if data.shape[1] > MAX_CHANNELS:
+        raise InputError(f"{path}: {data.shape[1]} channels (at most {MAX_CHANNELS})")
     return WavInfo(path, int(rate), int(data.shape[1]), str(data.dtype), len(data)), data
 
 
@@ -138,19 +169,35 @@ def wav_chunks(path: str | Path, t0_s: float, chunk_s: float) -> Iterator[Chunk]
             pending = pending[n_chunk:]
     if len(pending):
         yield pending, t0_s + n / FS_HZ
+    if mono.nonfinite:
+        log.warning("%s: %d samples are not finite (NaN or inf): read as silence", info.path,
+                    mono.nonfinite)
 
 
 class _MonoView:
-    """Mono float view of a (frames, channels) array, converted only where it is sliced."""
+    """Mono float view of a (frames, channels) array, converted only where it is sliced.
+
+    A sample that is not finite (a float WAV's NaN or inf) is read as silence and counted once
+    (the resampler's slices overlap): cast to int16 it was -32768, a click at full scale.
+    """
 
     def __init__(self, data: np.ndarray) -> None:
         self.data = data
+        self.nonfinite = 0
+        self._counted = 0  # samples before this index are counted
 
     def __len__(self) -> int:
         return len(self.data)
 
     def __getitem__(self, s: slice) -> np.ndarray:
-        return to_float(self.data[s])
+        y = to_float(self.data[s])
+        if self.data.dtype.kind == "f":
+            bad = ~np.isfinite(y)
+            a = s.start or 0
+            self.nonfinite += int(np.count_nonzero(bad[max(self._counted - a, 0):]))
+            self._counted = max(self._counted, a + len(y))
+            y[bad] = 0.0
+        return y
 
 
 class MicSource:

@@ -113,6 +113,34 @@ def test_spot_empty_wav(tmp_path, capsys) -> None:
     _assert_one_line(rc, err, "no audio")
 
 
+def test_spot_wav_with_a_damaged_header(tmp_path, capsys) -> None:
+    """A channel count of 0 in the header was a ZeroDivisionError traceback, exit 1."""
+    bad = tmp_path / "zero_channels.wav"
+    wavfile.write(bad, FS_HZ, np.zeros(1600, np.int16))
+    raw = bytearray(bad.read_bytes())
+    raw[22:24] = b"\0\0"
+    bad.write_bytes(bytes(raw))
+    rc, _, err = _run(capsys, ["voice", "spot", str(bad)])
+    _assert_one_line(rc, err, "zero_channels.wav is not a readable WAV file")
+
+
+def test_spot_wav_at_a_rate_no_audio_has(tmp_path, capsys) -> None:
+    """44101 Hz asked the resampler for 16000/44101: all the machine's memory."""
+    odd = tmp_path / "odd.wav"
+    wavfile.write(odd, 44101, np.zeros(4410, np.int16))
+    rc, _, err = _run(capsys, ["voice", "spot", str(odd)])
+    _assert_one_line(rc, err, "sample rate 44101 Hz")
+
+
+def test_enroll_take_at_a_rate_no_audio_has(tmp_path, capsys, good_takes) -> None:
+    root = _write_takes(tmp_path / "takes", good_takes)
+    wavfile.write(root / "grasp" / "0.wav", 44101, np.zeros(4410, np.int16))
+    out = tmp_path / "e.json"
+    rc, _, err = _run(capsys, ["voice", "enroll", "--from", str(root), "--out", str(out)])
+    _assert_one_line(rc, err, "sample rate 44101 Hz")
+    assert not out.exists() and not list(tmp_path.glob(".e.json*"))
+
+
 def test_spot_unknown_engine(speech_wav, capsys) -> None:
     rc, _, err = _run(capsys, ["voice", "spot", str(speech_wav[0]), "--engine", "siri"])
     _assert_one_line(rc, err, "valid are vosk, pocketsphinx, enrolled")
