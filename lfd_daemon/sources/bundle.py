@@ -143,7 +143,7 @@ def read_meta(root: Path) -> dict[str, Any]:
         raise InputError(f"{path}: not valid JSON ({e})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise InputError(f"{path}: 'format' must be {FORMAT!r}")
-    if meta.get("version") != VERSION:
+    if isinstance(meta.get("version"), bool) or meta.get("version") != VERSION:
         raise InputError(f"{path}: unsupported version {meta.get('version')!r} "
                          f"(this build reads {VERSION})")
 
@@ -157,12 +157,19 @@ def read_meta(root: Path) -> dict[str, Any]:
             raise InputError(f"{path}: '{where}{key}' = {v!r} must be in {low}{lo:g}, {hi:g}]")
         return float(v)
 
-    number(meta, "fps", 0, 1000)
+    # no camera records below 1 fps; fps = 1e-320 was taken and made `record` write a .db3
+    # stream of 0 fps
+    number(meta, "fps", 1, 1000, open_lo=False)
     width = number(meta, "width", 0, MAX_SIDE_PX)
     height = number(meta, "height", 0, MAX_SIDE_PX)
     number(meta, "depth_scale", 0, 1)
     if "frames" in meta:
         number(meta, "frames", 0, MAX_FRAMES, open_lo=False)
+        if not isinstance(meta["frames"], int):  # 0.5 frames was taken, and then ignored
+            raise InputError(f"{path}: 'frames' must be a whole number, got {meta['frames']!r}")
+    # "depth": null (or 0, "no") read a bundle that has a depth video as one without depth
+    if "depth" in meta and not isinstance(meta["depth"], bool):
+        raise InputError(f"{path}: 'depth' must be true or false, got {meta['depth']!r}")
     intr = meta.get("intrinsics")
     if not isinstance(intr, dict):
         raise InputError(f"{path}: 'intrinsics' must be an object with fx, fy, cx, cy")

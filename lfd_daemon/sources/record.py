@@ -86,16 +86,17 @@ def _record(cfg: Config, src: FrameSource, work: Path, *, mic: MicSource | None,
     audio_path, transcript_path = ((work.with_suffix(".wav"), work.with_suffix(".transcript.csv"))
                                    if db3 else (work / AUDIO, work / TRANSCRIPT))
     audio = WavRecorder(iter(mic), audio_path) if mic is not None else None
-    first: list[float] = []
+    span: list[float] = []  # the first and the last frame time
     fps = float(getattr(src, "fps", 0.0) or cfg.camera.fps)
 
     def frames() -> Iterator[tuple[float, np.ndarray, np.ndarray | None]]:
         for f in src:
-            if not first:
-                first.append(f.t)
-            t = f.t - first[0]
+            if not span:
+                span[:] = [f.t, f.t]
+            t = f.t - span[0]
             if stop.is_set() or (duration_s is not None and t > duration_s):
                 return
+            span[1] = f.t
             yield t, f.bgr(), f.depth
 
     t_wall = time.monotonic()
@@ -119,23 +120,23 @@ def _record(cfg: Config, src: FrameSource, work: Path, *, mic: MicSource | None,
         if writer is not None:
             writer.close()
         raise InputError("no frame was recorded (the source gave none)")
-    offset = _audio_offset(src, audio, first)
+    offset = _audio_offset(src, audio, span)
     _copy_sidecars(src, audio_path, transcript_path, copy_audio=audio is None)
     if writer is not None:
         writer.close(audio_offset_s=offset)
     else:
         atomic_write_json(work.with_suffix(".meta.json"), sidecar_meta(offset, GENERATOR))
     return RecordSummary(path=str(shown_as), frames=n, fps=fps, has_depth=src.has_depth,
-                         duration_s=n / fps, wall_s=time.monotonic() - t_wall,
+                         duration_s=span[1] - span[0], wall_s=time.monotonic() - t_wall,
                          audio_s=None if audio is None else audio.samples / FS_HZ,
                          audio_offset_s=offset,
                          dropped_audio_blocks=0 if mic is None else mic.dropped)
 
 
-def _audio_offset(src: FrameSource, audio: WavRecorder | None, first: list[float]) -> float:
+def _audio_offset(src: FrameSource, audio: WavRecorder | None, span: list[float]) -> float:
     """Where the audio's sample 0 is on the recording's clock (its first colour frame = 0)."""
     if audio is not None:
-        return audio.t0 - first[0] if audio.t0 is not None and first else 0.0
+        return audio.t0 - span[0] if audio.t0 is not None and span else 0.0
     return src.audio_offset_s if src.audio_path is not None else 0.0
 
 

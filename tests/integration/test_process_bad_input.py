@@ -231,6 +231,23 @@ def test_bundle_with_impossible_intrinsics(tmp_path, capsys, key, value, fragmen
     _assert_one_line(rc, err, fragment)
 
 
+@pytest.mark.parametrize(("key", "value", "fragment"), [
+    ("version", True, "unsupported version True"),  # True == 1 was taken
+    ("fps", 1e-320, "'fps' = 1e-320 must be in [1, 1000]"),  # `record` wrote a 0 fps .db3
+    ("frames", 0.5, "'frames' must be a whole number, got 0.5"),  # taken, then ignored
+    ("depth", None, "'depth' must be true or false, got None"),  # its depth video ignored
+])
+def test_bundle_with_meta_values_of_the_wrong_kind(tmp_path, capsys, key, value, fragment):
+    import json
+
+    bundle = _bundle(tmp_path)
+    meta = json.loads((bundle / "meta.json").read_text())
+    meta[key] = value
+    (bundle / "meta.json").write_text(json.dumps(meta))
+    rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, fragment)
+
+
 def test_bundle_with_fewer_timestamps_than_frames(tmp_path, capsys):
     """It processed the first rows' frames and exited 0 (30 rows for 97 frames)."""
     bundle = _bundle(tmp_path)

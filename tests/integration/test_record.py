@@ -37,6 +37,8 @@ def _samples(path) -> np.ndarray:
 def test_bundle_to_db3_and_back_keeps_frames_times_depth_and_sidecars(tmp_path, capsys, figures):
     db3, back = tmp_path / "rec.db3", tmp_path / "back"
     assert main(["record", "--source", str(DEMO), "--out", str(db3), "--duration", "2"]) == 0
+    # the span of the frames' times (it was frames / fps: 2.1 s, and 194 s for fps = 0.5)
+    assert "31 frames (2.0 s at 15 fps, with depth)" in capsys.readouterr().out
     assert main(["record", "--source", str(db3), "--out", str(back)]) == 0
     assert "31 frames" in capsys.readouterr().out
     orig, audio0, tr0, off0 = _read(DEMO)
