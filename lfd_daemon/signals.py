@@ -59,7 +59,13 @@ class StopSignals:
 
     def __enter__(self) -> StopSignals:
         for sig in SIGNALS:
-            self._old[sig] = signal.getsignal(sig)
+            old = signal.getsignal(sig)
+            if sig == signal.SIGINT and old == signal.SIG_IGN:
+                # a background job of a non-interactive shell (`cmd &` in a script, nohup):
+                # the Ctrl-C meant for the foreground must not stop it (Python leaves an
+                # ignored SIGINT ignored too); SIGTERM still does
+                continue
+            self._old[sig] = old
             if self._loop is None:
                 signal.signal(sig, self._python_handler)
             else:
