@@ -1,7 +1,8 @@
 """RealSense through pyrealsense2: recordings (`.db3`, `.bag`) and live cameras.
 
 Recordings are checked before librealsense sees them (it can crash in native code on a broken
-file), then played through `context.load_device` with a blocking callback per sensor, which
+file, or spin in it forever), then played through `context.load_device` with a blocking
+callback per sensor, which
 holds playback back while the consumer is busy (DECISIONS.md: a syncer dropped frames).
 Colour frames are keyed on their frame number (repeats dropped, none lost); depth is paired
 by nearest timestamp within half a frame period.
@@ -9,8 +10,11 @@ by nearest timestamp within half a frame period.
 
 from __future__ import annotations
 
+import logging
 import queue
 import sqlite3
+import subprocess
+import sys
 import threading
 import time
 from collections import deque
@@ -30,6 +34,10 @@ from lfd_daemon.sources.base import FrameSource, clip_depth
 RECORDING_SUFFIXES = (".db3", ".bag")
 _BAG_MAGIC = b"#ROSBAG V2.0"
 _STALL_S = 10.0  # no frame for this long while playback claims to run: give up
+_OPEN_S = 10.0  # librealsense opens a 377 MB recording in 0.05 s
+_OPEN_CODE = "import sys, pyrealsense2 as rs; rs.context().load_device(sys.argv[1])"
+
+log = logging.getLogger(__name__)
 
 
 def check_recording(path: Path) -> int | None:
@@ -58,6 +66,22 @@ def check_recording(path: Path) -> int | None:
     if n == 0:
         raise InputError(f"{path}: recording holds no colour frames")
     return int(n)
+
+
+def check_opens(path: Path) -> None:
+    """Open the recording in a child process first: librealsense's `load_device` never
+    returns on a topic name it does not expect (41 of 98 one-letter changes to the topics of
+    a recording of ours), mostly spinning with the GIL held, so no thread of ours could time
+    it out. The child costs about 0.2 s."""
+    try:
+        r = subprocess.run([sys.executable, "-c", _OPEN_CODE, str(path)], capture_output=True,
+                           timeout=_OPEN_S, check=False)
+    except subprocess.TimeoutExpired:
+        raise InputError(f"{path}: librealsense did not open it in {_OPEN_S:.0f} s (a damaged "
+                         f"recording: its topics are not what librealsense writes)") from None
+    if r.returncode < 0:
+        raise InputError(f"{path}: librealsense crashed opening it (signal {-r.returncode})")
+    # a RuntimeError in the child comes again, with its message, from our own load_device
 
 
 def _intrinsics(profile) -> Intrinsics:  # noqa: ANN001 - pyrealsense2 type
@@ -120,6 +144,7 @@ class RealSenseRecording(FrameSource):
 
         self.rs, self.path, self.max_depth_m = rs, path, max_depth_m
         self.n_frames = check_recording(path)
+        check_opens(path)
         self.ctx = rs.context()
         try:
             self.dev = self.ctx.load_device(str(path))
@@ -225,6 +250,9 @@ class RealSenseRecording(FrameSource):
                 i += 1
             if self.n_frames is not None and i >= self.n_frames:
                 done = True
+        if self.n_frames is not None and i < self.n_frames:
+            log.warning("%s: librealsense played %d of its %d colour frames (the others are "
+                        "damaged?)", self.path, i, self.n_frames)
 
     def close(self) -> None:
         self._stop.set()

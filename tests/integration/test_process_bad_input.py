@@ -45,15 +45,7 @@ def test_corrupt_db3(tmp_path, capsys, damage):
     if damage == "garbage":
         bad.write_bytes(b"\x00\x01garbage" * 1000)
     else:
-        from lfd_daemon.messages import Intrinsics
-        from lfd_daemon.sources.rs_writer import write_db3
-
-        good = tmp_path / "good.db3"
-        k = Intrinsics(300.0, 300.0, 212.0, 120.0, 424, 240)
-        frames = [(i / 15, np.full((240, 424, 3), i * 10, np.uint8),
-                   np.full((240, 424), 0.5, np.float32)) for i in range(10)]
-        write_db3(good, frames, k, 15.0)
-        data = good.read_bytes()
+        data = _good_db3(tmp_path / "good.db3").read_bytes()
         bad.write_bytes(data[: len(data) // 2])
     rc, err = _run(capsys, ["process", "--source", str(bad), "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "rec.db3")
@@ -131,6 +123,64 @@ def test_bundle_with_a_nan_timestamp(tmp_path, capsys):
     (bundle / "timestamps.csv").write_text("\n".join(rows) + "\n")
     rc, err = _run(capsys, ["process", "--source", str(bundle), "--out", str(tmp_path / "o")])
     _assert_one_line(rc, err, "timestamps.csv:5")
+
+
+def _good_db3(path):
+    from lfd_daemon.messages import Intrinsics
+    from lfd_daemon.sources.rs_writer import write_db3
+
+    k = Intrinsics(300.0, 300.0, 212.0, 120.0, 424, 240)
+    frames = [(i / 15, np.full((240, 424, 3), i * 10, np.uint8),
+               np.full((240, 424), 0.5, np.float32)) for i in range(10)]
+    write_db3(path, frames, k, 15.0)
+    return path
+
+
+def test_db3_with_a_topic_librealsense_does_not_expect(tmp_path, capsys, monkeypatch):
+    """One letter of an option's topic changed: librealsense's load_device spun forever with
+    the GIL held (found by seeded byte mutations of a recording: the process never ended)."""
+    import sqlite3
+
+    from lfd_daemon.sources import realsense
+
+    monkeypatch.setattr(realsense, "_OPEN_S", 3.0)  # the child really hangs and is killed
+    bad = _good_db3(tmp_path / "rec.db3")
+    con = sqlite3.connect(bad)
+    with con:
+        n = con.execute("UPDATE topics SET name = replace(name, 'Frames_Queue', 'Frames_Jueue')"
+                        ).rowcount
+    con.close()
+    assert n >= 1
+    rc, err = _run(capsys, ["process", "--source", str(bad), "--out", str(tmp_path / "o")])
+    _assert_one_line(rc, err, "rec.db3: librealsense did not open it in 3 s")
+    assert not (tmp_path / "o").exists()
+
+
+def test_db3_with_a_damaged_frame_says_how_many_played(tmp_path, caplog):
+    """A colour message cut short ends librealsense's playback there: 5 of 10 frames came,
+    without a word."""
+    import logging
+    import sqlite3
+
+    from lfd_daemon.config import load_config
+    from lfd_daemon.sources import open_source
+
+    path = _good_db3(tmp_path / "rec.db3")
+    con = sqlite3.connect(path)
+    with con:
+        (topic,) = con.execute("SELECT id FROM topics WHERE name LIKE '%Color_0/image/data%'"
+                               ).fetchone()
+        ids = [r[0] for r in con.execute("SELECT id FROM messages WHERE topic_id = ? "
+                                         "ORDER BY timestamp", (topic,))]
+        con.execute("UPDATE messages SET data = substr(data, 1, 60) WHERE id = ?", (ids[5],))
+    con.close()
+    with caplog.at_level(logging.WARNING, logger="lfd_daemon.sources.realsense"), \
+            open_source(str(path), load_config().camera) as src:
+        played = sum(1 for _ in src)
+    assert played < len(ids)
+    assert [r.getMessage() for r in caplog.records] == [
+        f"{path}: librealsense played {played} of its {len(ids)} colour frames (the others "
+        f"are damaged?)"]
 
 
 def test_bundle_with_truncated_depth(tmp_path, capsys):
