@@ -8,11 +8,13 @@ import contextlib
 import json
 import os
 import queue
+import signal
 import subprocess
 import sys
 import threading
 import time
 import typing
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -167,3 +169,17 @@ def teleop(tmp: Path, source: Path, extra_config: str = "") -> TeleopRun:
     assert rc == 0, err
     traj, summary = check_files(out)
     return TeleopRun(cfg, out, traj, summary, states)
+
+
+@contextlib.contextmanager
+def sigint_not_ignored() -> Iterator[None]:
+    """A child started from a background job of a shell without job control inherits SIGINT
+    ignored, and Python then installs no KeyboardInterrupt for it, rightly: a Ctrl-C there is
+    the script's, not the job's. Children started here get the signal as a terminal would."""
+    before = signal.getsignal(signal.SIGINT)
+    if before is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)

@@ -6,19 +6,19 @@ left is swept by the next run."""
 
 from __future__ import annotations
 
-import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from lfd_daemon import files
 from lfd_daemon.config import REPO_ROOT
+
+from .daemon_run import sigint_not_ignored
 
 DEMO = REPO_ROOT / "recordings" / "synth_demo"
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="prctl and /proc: Linux")
@@ -136,26 +136,12 @@ def test_ctrl_c_of_demo_during_its_execution_stops_it(tmp_path):
     assert [p.name for p in out.iterdir() if "execute" in p.name] == []
 
 
-@contextlib.contextmanager
-def _sigint_not_ignored() -> Iterator[None]:
-    """A child started from a background job of a shell without job control inherits SIGINT
-    ignored, and Python then installs no KeyboardInterrupt for it, rightly: a Ctrl-C there is
-    the script's, not the job's. Children started here get the signal as a terminal would."""
-    before = signal.getsignal(signal.SIGINT)
-    if before is signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, before)
-
-
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["INT", "TERM"])
 def test_a_signal_while_the_commands_load_is_exit_130_without_a_traceback(sig):
     """The parser imports every command module (0.3 s, numpy among them). A Ctrl-C there
     printed a KeyboardInterrupt traceback. The signal is sent once numpy's core library is
     mapped, which is inside that import."""
-    with _sigint_not_ignored():
+    with sigint_not_ignored():
         proc = subprocess.Popen([sys.executable, "-m", "lfd_daemon", "rollout", "--help"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30

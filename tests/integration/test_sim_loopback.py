@@ -21,6 +21,8 @@ from lfd_daemon.transport.keys import Keys
 from lfd_daemon.transport.link import RobotLink, wait_alive
 from lfd_daemon.transport.session import open_session, session_config
 
+from .daemon_run import sigint_not_ignored
+
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])
 
 
@@ -115,7 +117,7 @@ def test_targets_in_states_out_latency_and_commands(figures) -> None:
 @pytest.mark.timeout(60)
 def test_fast_mode_runs_ahead_of_the_clock_and_sigint_stops_it(figures) -> None:
     ep = free_tcp_endpoint()
-    with SimProcess(listen=ep, fast=True, robot="fr3") as sim:
+    with sigint_not_ignored(), SimProcess(listen=ep, fast=True, robot="fr3") as sim:
         assert sim.ready_line.endswith("robot=fr3")
         keys = Keys("lfd", "fr3")
         with open_session(session_config(ZenohConfig(connect=(ep,)), "node")) as session:
