@@ -39,8 +39,11 @@ def test_an_inherited_sigint_ignore_is_kept_and_sigterm_still_stops(sigint_ignor
 
 
 def test_ctrl_c_stops_when_sigint_is_not_ignored() -> None:
-    old = signal.getsignal(signal.SIGINT)
-    with StopSignals() as stop:
-        _deliver(signal.SIGINT)
-        assert stop.is_set()
-    assert signal.getsignal(signal.SIGINT) == old
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
+    try:
+        with StopSignals() as stop:
+            _deliver(signal.SIGINT)
+            assert stop.is_set()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, old)
