@@ -2,8 +2,8 @@
 
 Recordings are checked before librealsense sees them (it can crash in native code on a broken
 file, or spin in it forever), then played through `context.load_device` with a blocking
-callback per sensor, which
-holds playback back while the consumer is busy (DECISIONS.md: a syncer dropped frames).
+callback per sensor, which holds playback back while the consumer is busy (DECISIONS.md: a
+syncer dropped frames).
 Colour frames are keyed on their frame number (repeats dropped, none lost); depth is paired
 by nearest timestamp within half a frame period.
 """
