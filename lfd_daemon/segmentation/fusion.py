@@ -14,7 +14,8 @@ it sets off again (the hand lets go, then leaves).
 - A grasp while holding (the release was missed): the release is placed where the hand sets
   off at the end of the first slow-down after the previous grasp's own.
 - A release while holding whose move shows two slow-downs or more (the release and the next
-  grasp were missed): both are placed, the release in the first and the grasp in the last.
+  grasp were missed): both are placed, the release in the first and the grasp in the last,
+  unless the hand's aperture shows it stayed closed between them (pauses while carrying).
 - A reach with three slow-downs or more (a rest, a pick, a place) holds a cycle neither word
   of which was heard. Where the hand's aperture shows it closed once inside (a *hold*), the
   pick is the first slow-down that ends after the hand closed and the place the last that
@@ -131,6 +132,29 @@ def missing_release_and_grasp(spans: np.ndarray, t_grasp: float, t_release: floa
         return None
     return (float(max(inner[0, 3] - RELEASE_BEFORE_S, inner[0, 0])),
             float(min(inner[-1, 2] + GRASP_AFTER_S, inner[-1, 1])))
+
+
+def open_aperture(ap_reach_m: np.ndarray) -> float | None:
+    """The hand's open aperture: the 90th percentile of its aperture over a reach; None
+    when fewer than three are known."""
+    ap = ap_reach_m[np.isfinite(ap_reach_m)]
+    return float(np.percentile(ap, 90)) if ap.size >= 3 else None
+
+
+def let_go(ap_held_m: np.ndarray, ap_between_m: np.ndarray, open_m: float | None) -> bool:
+    """Whether the hand let go between the place and the pick that `missing_release_and_grasp`
+    found: its median aperture there at least halfway from closed (the 10th percentile while
+    held) to open (`open_aperture` of the reach before). A hand that does not visibly close
+    (closed above `HOLD_CONTRAST` × open, as for `holds`) or an aperture not known cannot
+    tell: True, and the speed decides alone."""
+    held = ap_held_m[np.isfinite(ap_held_m)]
+    between = ap_between_m[np.isfinite(ap_between_m)]
+    if open_m is None or not open_m > 0.0 or held.size < 3 or between.size < 3:
+        return True
+    closed = float(np.percentile(held, 10))
+    if closed > HOLD_CONTRAST * open_m:
+        return True
+    return bool(np.median(between) >= 0.5 * (closed + open_m))
 
 
 def unheard_cycle(spans: np.ndarray, t_from: float, t_to: float) -> int:

@@ -25,7 +25,8 @@ grasp is ignored, and a far release is held back: a later release in the same mo
 holding, or the stream's end) it is acted on, flagged, unless the motion shows where the release
 was. A release without a grasp, or a grasp while holding, has the missing word completed from
 the motion (`motion_completed`, `source="motion"`); a release while holding whose move shows
-two slow-downs or more has the release and the next grasp between completed. A reach (or the
+two slow-downs or more has the release and the next grasp between completed, unless the
+aperture shows the hand stayed closed between them (it paused while carrying). A reach (or the
 stream's end after a release) with three slow-downs or more holds a cycle neither word of
 which was heard: placed from the motion where the hand's aperture shows the pick and the
 place, else reported (`unheard_cycle`) and not learned as a reach.
@@ -65,6 +66,7 @@ class OnlineSegmenter:
         self._t_phase = -np.inf  # onset that started the current phase (release or grasp)
         self._cycle = 0
         self._far_release: float | None = None  # a far release held back during the move
+        self._open_m: float | None = None  # the hand's open aperture in the last reach
         self._tracking = False
         self._truncated = False
 
@@ -146,7 +148,7 @@ class OnlineSegmenter:
             out += self._end_move(fu.missing_release(spans, self._t_phase, te))
         elif word == "release" and self._held:
             both = fu.missing_release_and_grasp(spans, self._t_phase, te)
-            if both is not None:
+            if both is not None and self._let_go(te, *both):
                 out += [self._completed("release", both[0]),
                         *self._release(both[0], source="motion"),
                         self._completed("grasp", both[1]),
@@ -227,12 +229,23 @@ class OnlineSegmenter:
         pos = np.array([self._states[i].pos for i in run])
         return fu.slowdowns(ts[run], fu.smoothed_speed(ts[run], pos))
 
-    def _holds(self) -> np.ndarray:
-        """Where the hand was closed, from the aperture of the tracked states kept."""
+    def _apertures(self) -> tuple[np.ndarray, np.ndarray]:
+        """Times and thumb-index apertures of the tracked states kept."""
         ts, valid, _ = self._arrays()
         run = np.flatnonzero(valid)
         lm = np.array([self._states[i].landmarks for i in run]).reshape(-1, 21, 3)
-        return fu.holds(ts[run], apertures_m(lm))
+        return ts[run], apertures_m(lm)
+
+    def _holds(self) -> np.ndarray:
+        """Where the hand was closed, from the aperture of the tracked states kept."""
+        return fu.holds(*self._apertures())
+
+    def _let_go(self, te: float, t_release: float, t_grasp: float) -> bool:
+        """Whether the hand opened between a place and a pick found in the move that ends at
+        the release heard at `te` (`fusion.let_go`)."""
+        ts, ap = self._apertures()
+        return fu.let_go(ap[(ts >= self._t_phase) & (ts <= te)],
+                         ap[(ts > t_release) & (ts < t_grasp)], self._open_m)
 
     def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False,
                reach: bool = True) -> Output:
@@ -240,6 +253,8 @@ class OnlineSegmenter:
             return [Notice(NoticeKind.DUPLICATE_GRASP, te, f"grasp at t={te:.3f} s while already "
                            f"holding since t={self._t_phase:.3f} s; dropped")]
         out = self._reach(te) if reach else []
+        ts, ap = self._apertures()
+        self._open_m = fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)])
         out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
         self._held, self._t_phase, self._truncated = True, te, False
         self._far_release = None

@@ -240,3 +240,47 @@ def test_with_no_word_heard_at_all_nothing_is_learned_from_the_motion():
     out = _segment(v, t, [], _pinching(t))
     assert not [o for o in out if isinstance(o, Segment)]
     assert _kinds(out) == ["unheard_cycle"]
+
+
+def _carried_with_two_pauses() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One cycle whose move stops twice for 0.5 s (a careful carry), and the aperture of a
+    hand open in the reach that closes at the grasp (1.9 s) and opens after the release
+    (7.3 s): rest, reach 0.5-1.7, still to 2.4, move 2.4-3.2, pause, 3.7-4.5, pause, 5.0-5.8
+    and its approach, still 6.45-7.2, retreat 7.2-8.3."""
+    t = np.arange(0, 9, DT)
+    v = (_bump(t, 0.5, 1.2, 0.5) + _bump(t, 2.4, 0.8, 0.6) + _bump(t, 3.7, 0.8, 0.6)
+         + _bump(t, 5.0, 0.8, 0.6) + _bump(t, 5.75, 0.7, 0.1) + _bump(t, 7.2, 1.1, 0.5))
+    ap = np.where((t >= 1.9) & (t < 7.3), 0.045, 0.08)
+    return t, v, ap
+
+
+def test_pauses_while_carrying_a_closed_hand_are_not_a_place_and_a_pick():
+    """By the speed alone the two pauses are a place and a pick whose words were missed, and
+    the cycle was split in two: a fabricated release, reach and grasp while the hand held
+    the object all along. The aperture says it never let go."""
+    t, v, ap = _carried_with_two_pauses()
+    spans = fu.slowdowns(t, v)
+    assert fu.missing_release_and_grasp(spans, 1.8, 6.6) is not None  # what the speed says
+    out = _segment(v, t, [(1.8, "grasp"), (6.6, "release")], ap)
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
+    assert all(s.source == "voice" for s in segs) and _kinds(out) == []
+
+
+def test_a_missed_release_and_grasp_are_completed_where_the_hand_opened_between():
+    t, v = _two_cycles()
+    out = _segment(v, t, [(1.8, "grasp"), (11.6, "release")], _pinching(t))
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"] * 2
+    assert [s.label for s in segs if s.source == "motion"] == ["release", "grasp"]
+
+
+def test_let_go_decides_only_where_the_hand_visibly_closes():
+    closed, open_ = np.full(50, 0.045), np.full(50, 0.08)
+    assert not fu.let_go(closed, closed, 0.08)  # stayed closed
+    assert fu.let_go(closed, open_, 0.08)  # opened between
+    assert fu.let_go(open_, open_, 0.08)  # never visibly closed: cannot tell
+    assert fu.let_go(closed, closed, None)  # no open aperture known from the reach
+    assert fu.let_go(np.full(50, np.nan), closed, 0.08)  # aperture not known
+    assert fu.open_aperture(np.r_[np.full(40, 0.08), np.full(10, 0.04)]) == 0.08
+    assert fu.open_aperture(np.array([0.08, np.nan])) is None
