@@ -149,12 +149,19 @@ def let_go(ap_held_m: np.ndarray, ap_between_m: np.ndarray, open_m: float | None
     tell: True, and the speed decides alone."""
     held = ap_held_m[np.isfinite(ap_held_m)]
     between = ap_between_m[np.isfinite(ap_between_m)]
-    if open_m is None or not open_m > 0.0 or held.size < 3 or between.size < 3:
+    if open_m is None or held.size < 3 or between.size < 3:
         return True
-    closed = float(np.percentile(held, 10))
-    if closed > HOLD_CONTRAST * open_m:
-        return True
-    return bool(np.median(between) >= 0.5 * (closed + open_m))
+    mid = _closed_below(float(np.percentile(held, 10)), open_m)
+    return mid is None or bool(np.median(between) >= mid)
+
+
+def _closed_below(closed_m: float, open_m: float) -> float | None:
+    """The aperture below which the hand counts as closed: the midpoint of its closed and
+    open apertures; None when they differ by less than `HOLD_CONTRAST` (a hand that does not
+    visibly close, or whose aperture is not known)."""
+    if not open_m > 0.0 or closed_m > HOLD_CONTRAST * open_m:
+        return None
+    return 0.5 * (closed_m + open_m)
 
 
 def unheard_cycle(spans: np.ndarray, t_from: float, t_to: float) -> int:
@@ -174,10 +181,10 @@ def holds(t_s: np.ndarray, aperture_m: np.ndarray) -> np.ndarray:
     ok = np.isfinite(ap)
     if ok.sum() < 3:
         return np.empty((0, 2))
-    lo, hi = np.percentile(ap[ok], [10, 90])
-    if not hi > 0.0 or lo > HOLD_CONTRAST * hi:
+    mid = _closed_below(*np.percentile(ap[ok], [10, 90]))
+    if mid is None:
         return np.empty((0, 2))
-    edges = np.diff(np.r_[0, (ok & (ap < 0.5 * (lo + hi))).astype(np.int8), 0])
+    edges = np.diff(np.r_[0, (ok & (ap < mid)).astype(np.int8), 0])
     i, j = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     return np.column_stack([t_s[i], t_s[j - 1]]).reshape(-1, 2)
 

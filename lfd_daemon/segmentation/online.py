@@ -253,8 +253,9 @@ class OnlineSegmenter:
             return [Notice(NoticeKind.DUPLICATE_GRASP, te, f"grasp at t={te:.3f} s while already "
                            f"holding since t={self._t_phase:.3f} s; dropped")]
         out = self._reach(te) if reach else []
-        ts, ap = self._apertures()
-        self._open_m = fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)])
+        if self.fusion:  # the reach's states go at this grasp; `_let_go` needs its aperture
+            ts, ap = self._apertures()
+            self._open_m = fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)])
         out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
         self._held, self._t_phase, self._truncated = True, te, False
         self._far_release = None

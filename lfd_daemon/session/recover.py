@@ -26,6 +26,7 @@ from lfd_daemon.session.runfiles import (
     LANDMARK_SPOOL,
     TRAJECTORY_COLUMNS,
     pack_spool,
+    parse_trajectory,
     spooled_rows,
 )
 
@@ -43,9 +44,7 @@ def recover(cfg: Config, session: Path) -> Summary:
     try:
         lm = np.load(session / "landmarks.npz")
         lm_t, lm_detected, lm_source = lm["t"], lm["detected"], lm["depth_source"]
-        rows = streamed["trajectory.csv"].decode().splitlines()[1:]
-        traj = (np.loadtxt(rows, delimiter=",", ndmin=2) if rows
-                else np.empty((0, TRAJECTORY_COLUMNS)))
+        traj = parse_trajectory(streamed["trajectory.csv"].decode())
     except (OSError, ValueError, KeyError) as e:
         raise InputError(f"{session}: cannot read its run files ({e})") from None
     if traj.shape[1] != TRAJECTORY_COLUMNS or not np.isfinite(traj[:, 0]).all():

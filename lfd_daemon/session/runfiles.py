@@ -163,7 +163,12 @@ def pack_spool(spool_dir: Path, n: int, path: Path) -> None:
 def read_trajectory(path: Path) -> np.ndarray:
     """trajectory.csv → (N, 15) array in `TRAJECTORY_HEADER`'s columns; (0, 15) for no frame."""
     with open(path) as f:
-        lines = f.read().splitlines()[1:]
+        return parse_trajectory(f.read())
+
+
+def parse_trajectory(text: str) -> np.ndarray:
+    """`read_trajectory` of the file's text (header line first)."""
+    lines = text.splitlines()[1:]
     if not lines:
         return np.empty((0, TRAJECTORY_COLUMNS))
     return np.loadtxt(lines, delimiter=",", ndmin=2)
