@@ -16,11 +16,11 @@ it sets off again (the hand lets go, then leaves).
 - A release while holding whose move shows two slow-downs or more (the release and the next
   grasp were missed): both are placed, the release in the first and the grasp in the last,
   unless the hand's aperture shows it stayed closed between them (pauses while carrying).
-- A reach with three slow-downs or more (a rest, a pick, a place) holds a cycle neither word
-  of which was heard. Where the hand's aperture shows it closed once inside (a *hold*), the
-  pick is the first slow-down that ends after the hand closed and the place the last that
-  starts before it opened, and both words are placed there. Otherwise the cycle is reported
-  and not learned as a reach.
+- A reach holds a cycle neither word of which was heard where the hand's aperture shows it
+  closed (a *hold*) across two of its slow-downs: the pick is the first slow-down that ends
+  after the hand closed and the place the last that starts before it opened, and both words
+  are placed there. A reach with three slow-downs or more (a rest, a pick, a place) and no
+  such hold is reported and not learned as a reach.
 
 Pure functions on a window's times and speeds; the segmenter calls them.
 """

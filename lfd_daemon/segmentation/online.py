@@ -27,9 +27,10 @@ was. A release without a grasp, or a grasp while holding, has the missing word c
 the motion (`motion_completed`, `source="motion"`); a release while holding whose move shows
 two slow-downs or more has the release and the next grasp between completed, unless the
 aperture shows the hand stayed closed between them (it paused while carrying). A reach (or the
-stream's end after a release) with three slow-downs or more holds a cycle neither word of
-which was heard: placed from the motion where the hand's aperture shows the pick and the
-place, else reported (`unheard_cycle`) and not learned as a reach.
+stream's end after a release, or a stream without a word heard) holds a cycle neither word
+of which was heard where the hand's aperture shows it closed across two slow-downs (placed
+there from the motion), or where it shows three slow-downs or more without that (reported,
+`unheard_cycle`, and not learned as a reach).
 """
 
 from __future__ import annotations
@@ -165,13 +166,14 @@ class OnlineSegmenter:
         """A grasp whose reach is first checked for a whole cycle that was not heard: placed
         from the motion where the hand's aperture shows it, else reported, and that motion
         not learned as the reach."""
-        n = 0 if self._held else fu.unheard_cycle(spans, self._phase_start(), te)
-        if not n:
+        if self._held:
             return self._grasp(te, source=source, flagged=flagged)
         cycle = fu.unheard_pick_and_place(spans, self._phase_start(), te, self._holds())
         if cycle is not None:
             return [*self._completed_cycle(*cycle),
                     *self._checked_grasp(spans, te, source=source, flagged=flagged)]
+        if not (n := fu.unheard_cycle(spans, self._phase_start(), te)):
+            return self._grasp(te, source=source, flagged=flagged)
         return [self._unheard(n, te, f"the grasp at t={te:.3f} s", "not learned as its reach"),
                 *self._grasp(te, source=source, flagged=flagged, reach=False)]
 
@@ -181,17 +183,14 @@ class OnlineSegmenter:
                 *self._release(t_release, source="motion")]
 
     def _unheard_at_end(self) -> Output:
-        """The stream's end after a release: the cycles the motion shows, completed where the
-        aperture shows them, else reported. A stream in which no word was heard at all is
-        only reported: the words say that a person teaches, the motion alone does not."""
+        """The stream's end after a release (or a whole stream without a word heard): the
+        cycles the motion shows, completed where the aperture shows them, else reported."""
         out: Output = []
-        spans = self._slowdowns()
-        while n := fu.unheard_cycle(spans, self._phase_start(), self._t_now):
-            cycle = None if not np.isfinite(self._t_phase) else fu.unheard_pick_and_place(
-                spans, self._phase_start(), self._t_now, self._holds())
-            if cycle is None:
-                return [*out, self._unheard(n, self._t_now, "the end", "not learned")]
+        spans, closed = self._slowdowns(), self._holds()
+        while cycle := fu.unheard_pick_and_place(spans, self._phase_start(), self._t_now, closed):
             out += self._completed_cycle(*cycle)
+        if n := fu.unheard_cycle(spans, self._phase_start(), self._t_now):
+            out.append(self._unheard(n, self._t_now, "the end", "not learned"))
         return out
 
     def _unheard(self, n: int, t: float, until: str, what: str) -> Notice:

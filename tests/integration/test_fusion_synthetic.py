@@ -203,18 +203,18 @@ def pinching(shared, tmp_path_factory) -> Path:
     return rec
 
 
-def _cycle_unheard(rec: Path, cycle: int, out: Path) -> tuple[float | None, dict]:
-    """`process` with both words of one cycle deleted: the error of the two boundaries
-    placed (None unless all ten segments come with exactly those two from the motion), and
-    the summary's notices."""
+def _unheard(rec: Path, cycles: tuple[int, ...], out: Path) -> tuple[float | None, dict]:
+    """`process` with both words of these cycles deleted (all of them: `--voice none`): the
+    error of the boundaries placed (None unless all ten segments come with exactly those from
+    the motion), and the summary's notices."""
     kws = _keywords(rec)
-    gone = kws[2 * cycle: 2 * cycle + 2]
+    gone = [k for k in kws if k["cycle"] in cycles]
     out.mkdir()
     voice = out / "voice.csv"
     rows = _without(_transcript(rec), *(k["t"] for k in gone))
     voice.write_text("t,word\n" + "".join(f"{t:.4f},{w}\n" for t, w in rows))
-    assert main(["process", "--source", str(rec), "--voice", str(voice), "--out",
-                 str(out / "run")]) == 0
+    assert main(["process", "--source", str(rec), "--voice",
+                 str(voice) if rows else "none", "--out", str(out / "run")]) == 0
     segs = json.loads((out / "run" / "segments.json").read_text())
     return _recovered(segs, *gone), json.loads((out / "run" / "summary.json").read_text())[
         "notices"]
@@ -225,7 +225,7 @@ def test_process_places_a_cycle_not_heard_where_the_hand_closed(pinching, tmp_pa
                                                                 cycle):
     """Both words of one cycle deleted from a pinching hand's recording: `process` still
     learns both cycles, the unheard one's boundaries from the motion and the aperture."""
-    err, notices = _cycle_unheard(pinching, cycle, tmp_path / "c")
+    err, notices = _unheard(pinching, (cycle,), tmp_path / "c")
     assert err is not None
     figures.record(f"fusion: pinching hand, seed 45, cycle {cycle}'s words deleted, worst "
                    f"error", err, "s", f"<= {LIMIT_S}")
@@ -233,19 +233,57 @@ def test_process_places_a_cycle_not_heard_where_the_hand_closed(pinching, tmp_pa
     assert notices.get("motion_completed") == 2 and "unheard_cycle" not in notices
 
 
+def test_process_with_no_word_heard_places_both_cycles_where_the_hand_closed(
+        pinching, recording, tmp_path, figures):
+    """`--voice none` (as a muted microphone): the pinching hand's two cycles are learned
+    from the motion, each word placed and told; the open hand's motion is only reported."""
+    err, notices = _unheard(pinching, (0, 1), tmp_path / "p")
+    assert err is not None
+    figures.record("fusion: pinching hand, seed 45, no word heard, worst error", err, "s",
+                   f"<= {LIMIT_S}")
+    assert err <= LIMIT_S
+    assert notices.get("motion_completed") == 4 and "unheard_cycle" not in notices
+    skills = json.loads((tmp_path / "p" / "run" / "skills.json").read_text())
+    assert {"reach", "move", "position"} <= set(skills["skills"])
+    err, notices = _unheard(recording, (0, 1), tmp_path / "o")
+    assert err is None and notices.get("unheard_cycle") == 1
+    assert json.loads((tmp_path / "o" / "run" / "segments.json").read_text()) == []
+
+
+def test_process_with_no_word_heard_learns_a_single_cycle_the_hand_shows(shared, tmp_path,
+                                                                         figures):
+    """One cycle shows only the pick and the place: too few slow-downs for the speed alone,
+    but the hand's closing and opening place it."""
+    rec = tmp_path / "p45.db3"
+    assert main(["synth", "--photo", str(shared / "photos" / PHOTO), "--out", str(rec),
+                 "--seed", "45", "--cycles", "1", "--pinch", "--no-audio"]) == 0
+    assert main(["process", "--source", str(rec), "--voice", "none", "--out",
+                 str(tmp_path / "run")]) == 0
+    segs = json.loads((tmp_path / "run" / "segments.json").read_text())
+    assert [s["label"] for s in segs] == ORDER[:5]
+    placed = [s for s in segs if "t" in s]
+    assert {s.get("source") for s in placed} == {"motion"}
+    err = max(abs(s["t"] - k["t"]) for s, k in zip(placed, _keywords(rec), strict=True))
+    figures.record("fusion: pinching hand, seed 45, one cycle, no word heard, worst error",
+                   err, "s", f"<= {LIMIT_S}")
+    assert err <= LIMIT_S
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
 def test_sweep_of_pinching_seeds_with_a_cycle_not_heard(shared, tmp_path, figures):
-    """The same on other seeds and photos: each cycle's two words deleted in turn."""
+    """The same on other seeds and photos: each cycle's two words deleted in turn, and all
+    four."""
     errors = []
     for seed, photo in ((46, PHOTO), (47, "11k_m_palmar_open.jpg"),
                         (48, "11k_f_palmar_open.jpg")):
         rec = tmp_path / f"p{seed}.db3"
         assert main(["synth", "--photo", str(shared / "photos" / photo), "--out", str(rec),
                      "--seed", str(seed), "--cycles", "2", "--pinch"]) == 0
-        errors += [_cycle_unheard(rec, c, tmp_path / f"c{seed}_{c}")[0] for c in (0, 1)]
+        errors += [_unheard(rec, c, tmp_path / f"c{seed}_{len(c)}{c[0]}")[0]
+                   for c in ((0,), (1,), (0, 1))]
     ok = sum(e is not None and e <= LIMIT_S for e in errors)
-    figures.record("fusion: pinching hand, a cycle's words deleted, placed within 0.2 s",
+    figures.record("fusion: pinching hand, a cycle's or all words deleted, placed within 0.2 s",
                    ok / len(errors), "", f">= 0.95 of {len(errors)}")
     assert ok >= 0.95 * len(errors), errors
 

@@ -235,9 +235,24 @@ def test_a_cycle_with_neither_word_heard_is_placed_where_the_hand_closed():
     assert _kinds(out).count("motion_completed") == 2
 
 
-def test_with_no_word_heard_at_all_nothing_is_learned_from_the_motion():
+def test_with_no_word_heard_at_all_the_cycles_the_hand_shows_are_placed():
+    """A microphone that hears nothing (muted, too far, too noisy) loses no demonstration the
+    aperture shows, even a single cycle; a hand that never closes still gives only the
+    report."""
     t, v = _two_cycles()
     out = _segment(v, t, [], _pinching(t))
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"] * 2
+    assert {s.source for s in segs if s.discrete} == {"motion"}
+    starts = [s.t_start for s in segs if s.discrete]
+    assert np.allclose(starts, [1.75, 5.15, 8.75, 12.15], atol=0.15)
+    assert _kinds(out) == ["motion_completed"] * 4
+    t, v = _cycle()  # one cycle: two slow-downs, too few for the speed alone
+    out = _segment(v, t, [], _pinching(t))
+    assert [s.label for s in out if isinstance(s, Segment)] == ["reach", "grasp", "move",
+                                                                 "position", "release"]
+    t, v = _two_cycles()
+    out = _segment(v, t, [], np.full(len(t), 0.08))
     assert not [o for o in out if isinstance(o, Segment)]
     assert _kinds(out) == ["unheard_cycle"]
 
