@@ -250,6 +250,34 @@ def test_pocketsphinx_demonstrations_on_an_evaluation_slice(recordings, figures)
     _check(figures, f"taught, {hand}, pocketsphinx, eval slice", per_cell)
 
 
+def test_a_false_word_at_any_time_is_told_when_it_changes_what_is_taught(recordings,
+                                                                        figures) -> None:
+    """Every true word heard and one false one, at each 0.1 s of the recording farther than
+    the onset tolerance from every true word: how often fusion lets it change what is taught
+    (a cycle not whole), and that it never does so without a notice. Where it falls decides:
+    during a move a false grasp is ignored, but a false grasp in a reach, or a false release
+    at a rest of the move, cuts the cycle there (DECISIONS.md)."""
+    hand, recs = recordings
+    for rec in recs:
+        true = [(w, t) for w, t, _ in rec.keywords]
+        assert _score(rec, _cut(rec, true))[1] == 2  # all words heard: both cycles whole
+    for word in ("grasp", "release"):
+        cases = changed = silent = 0
+        for rec in recs:
+            true = [(w, t) for w, t, _ in rec.keywords]
+            for t in np.arange(0.1, rec.states[-1].t - 0.1, 0.1):
+                if min(abs(t - k) for _, k in true) < HEARD_TOL_S:
+                    continue
+                _, _, lost, quiet = _score(rec, _cut(rec, sorted([*true, (word, float(t))],
+                                                                 key=lambda h: h[1])))
+                cases, changed, silent = cases + 1, changed + lost, silent + quiet
+        figures.record(f"false {word}, {hand}: changes what is taught ({changed}/{cases})",
+                       100 * changed / cases, "%")
+        figures.record(f"false {word}, {hand}: ... without a notice ({silent}/{cases})",
+                       silent, "", "0")
+        assert cases > 150 and silent == 0
+
+
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_pocketsphinx_demonstrations_on_the_evaluation_grid(recordings, figures) -> None:
