@@ -9,6 +9,10 @@ closes `GRASP_AFTER_S` after the hand comes to rest, a release opens `RELEASE_BE
 it sets off again (the hand lets go, then leaves).
 
 - A keyword whose onset is farther than `NEAR_S` from every slow-down is flagged.
+- Two words in the same slow-down (`same_rest`) have no motion between them: a release in
+  its grasp's rest, or a grasp in the rest where its reach begins, is a false word.
+- A grasp heard while the hand stays open (`closes_near`) is a false word where the aperture
+  can tell (from the second cycle on, for a hand that visibly closes).
 - A release without a grasp: the grasp is placed where the hand comes to rest in the last
   slow-down before the one the release falls in.
 - A grasp while holding (the release was missed): the release is placed where the hand sets
@@ -87,6 +91,13 @@ def _containing(t: float, spans: np.ndarray) -> int | None:
     return int(np.argmin(d))
 
 
+def same_rest(spans: np.ndarray, t_a: float, t_b: float) -> bool:
+    """Whether `t_a` and `t_b` fall in the same slow-down (each within `NEAR_S` of it): the
+    hand did not move between them."""
+    a = _containing(t_a, spans)
+    return a is not None and a == _containing(t_b, spans)
+
+
 def missing_grasp(spans: np.ndarray, t_release: float) -> float | None:
     """Grasp time for a release heard without one: the arrival of the slow-down before the
     release's own; None when the motion shows none."""
@@ -139,6 +150,24 @@ def open_aperture(ap_reach_m: np.ndarray) -> float | None:
     when fewer than three are known."""
     ap = ap_reach_m[np.isfinite(ap_reach_m)]
     return float(np.percentile(ap, 90)) if ap.size >= 3 else None
+
+
+def closed_aperture(ap_held_m: np.ndarray) -> float | None:
+    """The hand's closed aperture: the 10th percentile of its aperture while it held; None
+    when fewer than three are known."""
+    ap = ap_held_m[np.isfinite(ap_held_m)]
+    return float(np.percentile(ap, 10)) if ap.size >= 3 else None
+
+
+def closes_near(ap_near_m: np.ndarray, closed_m: float | None, open_m: float | None) -> bool:
+    """Whether the hand closed near a grasp heard while it reached: its aperture within
+    `NEAR_S` of the word falls below the midpoint of its closed aperture in the last cycle
+    (`closed_aperture`) and its open one in this reach (`open_aperture`). The synthetic hand
+    is closed by the word; a real one may close a little after. Before the first hold, for
+    a hand that does not visibly close, or an aperture not known, it cannot tell: True."""
+    near = ap_near_m[np.isfinite(ap_near_m)]
+    mid = None if closed_m is None or open_m is None else _closed_below(closed_m, open_m)
+    return mid is None or not near.size or bool(np.min(near) < mid)
 
 
 def let_go(ap_held_m: np.ndarray, ap_between_m: np.ndarray, open_m: float | None) -> bool:

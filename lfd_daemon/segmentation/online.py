@@ -21,16 +21,20 @@ With `fusion` (`[voice] fusion = "motion"`, see `fusion.py`) an event is acted o
 states have passed its onset by `NEAR_S`, and checked against the hand's slow-downs since the
 last event: one far from all of them is flagged (`far_from_motion`). During the move a far
 grasp is ignored, and a far release is held back: a later release in the same move replaces it
-(it was a false word; the cycle is not split), and when the move ends without one (a grasp while
-holding, or the stream's end) it is acted on, flagged, unless the motion shows where the release
-was. A release without a grasp, or a grasp while holding, has the missing word completed from
-the motion (`motion_completed`, `source="motion"`); a release while holding whose move shows
-two slow-downs or more has the release and the next grasp between completed, unless the
-aperture shows the hand stayed closed between them (it paused while carrying). A reach (or the
-stream's end after a release, or a stream without a word heard) holds a cycle neither word
-of which was heard where the hand's aperture shows it closed across two slow-downs (placed
-there from the motion), or where it shows three slow-downs or more without that (reported,
-`unheard_cycle`, and not learned as a reach).
+(it was a false word; the cycle is not split), and when the move ends without one (a grasp
+while holding, or the stream's end) it is acted on, flagged, unless the motion shows where the
+release was. So is a release in the rest of its own grasp (no move between). During the reach a
+far grasp is held back the same way until a later grasp replaces it or a release ends the
+reach; a grasp in the rest where the reach begins (no reach yet), or one while the hand's
+aperture shows it open (against how closed it was when it last held), is not acted on. A
+release without a grasp, or a grasp while holding, has the missing word completed from the
+motion (`motion_completed`, `source="motion"`); a release while holding whose move shows two
+slow-downs or more has the release and the next grasp between completed, unless the aperture
+shows the hand stayed closed between them (it paused while carrying). A reach (or the stream's
+end after a release, or a stream without a word heard) holds a cycle neither word of which was
+heard where the hand's aperture shows it closed across two slow-downs (placed there from the
+motion), or where it shows three slow-downs or more without that (reported, `unheard_cycle`,
+and not learned as a reach).
 """
 
 from __future__ import annotations
@@ -67,7 +71,9 @@ class OnlineSegmenter:
         self._t_phase = -np.inf  # onset that started the current phase (release or grasp)
         self._cycle = 0
         self._far_release: float | None = None  # a far release held back during the move
+        self._far_grasp: float | None = None  # a far grasp held back during the reach
         self._open_m: float | None = None  # the hand's open aperture in the last reach
+        self._closed_m: float | None = None  # ... and its closed one in the last move
         self._tracking = False
         self._truncated = False
 
@@ -101,6 +107,8 @@ class OnlineSegmenter:
     def finish(self) -> Output:
         """End of stream: handle the remaining events and report an unfinished cycle."""
         out = self._run(final=True)
+        if not self._held and self._far_grasp is not None:  # still held back: the cycle
+            out += self._checked_grasp(self._slowdowns(), self._far_grasp, flagged=True)
         if self._held and self.fusion:  # the last release missed: the stream's end is next
             out += self._end_move(fu.missing_release(self._slowdowns(), self._t_phase,
                                                      self._t_now))
@@ -132,6 +140,10 @@ class OnlineSegmenter:
     def _fused(self, word: str, te: float) -> Output:
         """The event checked against the slow-downs since the current phase began."""
         spans = self._slowdowns()
+        if (word == "release" and not self._held and self._far_grasp is not None
+                and self._motion_grasp(spans, te) is None):  # the far grasp ends its reach
+            return [*self._checked_grasp(spans, self._far_grasp, flagged=True),
+                    *self._fused(word, te)]
         if not fu.near_slowdown(te, spans):
             far = Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} at t={te:.3f} s is far from "
                          f"any slow-down of the hand")
@@ -142,8 +154,23 @@ class OnlineSegmenter:
             if self._held:
                 return [far, Notice(NoticeKind.FAR_FROM_MOTION, te, f"{word} during the move "
                                     f"of cycle {self._cycle}: not acted on")]
-            return [far, *(self._checked_grasp(spans, te, flagged=True) if word == "grasp"
-                           else self._release(te))]
+            if word == "grasp":
+                self._far_grasp = te
+                return [far, Notice(NoticeKind.FAR_FROM_MOTION, te, f"grasp during the reach "
+                                    f"of cycle {self._cycle}: held back until the reach ends")]
+            return [far, *self._release(te)]
+        if self._held and word == "release" and fu.same_rest(spans, te, self._t_phase):
+            self._far_release = te
+            return [Notice(NoticeKind.FAR_FROM_MOTION, te, f"release at t={te:.3f} s in the "
+                           f"rest of its grasp at t={self._t_phase:.3f} s, before any move: held "
+                           f"back until the move ends")]
+        if not self._held and word == "grasp" and fu.same_rest(spans, te, self._phase_start()):
+            return [Notice(NoticeKind.FAR_FROM_MOTION, te, f"grasp at t={te:.3f} s in the rest "
+                           f"where cycle {self._cycle}'s reach begins, before any reach: not "
+                           f"acted on")]
+        if not self._held and word == "grasp" and not self._closes_at(te):
+            return [Notice(NoticeKind.FAR_FROM_MOTION, te, f"grasp at t={te:.3f} s while the "
+                           f"hand stays open: not acted on")]
         out: Output = []
         if word == "grasp" and self._held:
             out += self._end_move(fu.missing_release(spans, self._t_phase, te))
@@ -154,11 +181,9 @@ class OnlineSegmenter:
                         *self._release(both[0], source="motion"),
                         self._completed("grasp", both[1]),
                         *self._checked_grasp(spans, both[1], source="motion")]
-        elif word == "release":
-            t_g = fu.missing_grasp(spans, te)
-            if t_g is not None and t_g > self._t_phase:
-                out.append(self._completed("grasp", t_g))
-                out += self._checked_grasp(spans, t_g, source="motion")
+        elif word == "release" and (t_g := self._motion_grasp(spans, te)) is not None:
+            out.append(self._completed("grasp", t_g))
+            out += self._checked_grasp(spans, t_g, source="motion")
         return out + (self._checked_grasp(spans, te) if word == "grasp" else self._release(te))
 
     def _checked_grasp(self, spans: np.ndarray, te: float, *, source: str = "voice",
@@ -176,6 +201,14 @@ class OnlineSegmenter:
             return self._grasp(te, source=source, flagged=flagged)
         return [self._unheard(n, te, f"the grasp at t={te:.3f} s", "not learned as its reach"),
                 *self._grasp(te, source=source, flagged=flagged, reach=False)]
+
+    def _motion_grasp(self, spans: np.ndarray, te: float) -> float | None:
+        """For a release heard near a slow-down without a grasp: where the motion places the
+        grasp (`fusion.missing_grasp`), if inside the current phase."""
+        if not fu.near_slowdown(te, spans):
+            return None
+        t_g = fu.missing_grasp(spans, te)
+        return t_g if t_g is not None and t_g > self._t_phase else None
 
     def _completed_cycle(self, t_grasp: float, t_release: float) -> Output:
         return [self._completed("grasp", t_grasp), *self._grasp(t_grasp, source="motion"),
@@ -246,6 +279,13 @@ class OnlineSegmenter:
         return fu.let_go(ap[(ts >= self._t_phase) & (ts <= te)],
                          ap[(ts > t_release) & (ts < t_grasp)], self._open_m)
 
+    def _closes_at(self, te: float) -> bool:
+        """Whether the hand closed near a grasp heard at `te` (`fusion.closes_near`), against
+        its closed aperture in the last cycle and its open one in this reach."""
+        ts, ap = self._apertures()
+        return fu.closes_near(ap[np.abs(ts - te) <= fu.NEAR_S], self._closed_m,
+                              fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)]))
+
     def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False,
                reach: bool = True) -> Output:
         if self._held:
@@ -257,7 +297,7 @@ class OnlineSegmenter:
             self._open_m = fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)])
         out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
         self._held, self._t_phase, self._truncated = True, te, False
-        self._far_release = None
+        self._far_release = self._far_grasp = None
         return out
 
     def _reach(self, te: float) -> Output:
@@ -294,10 +334,13 @@ class OnlineSegmenter:
                               f"no move/position in cycle {self._cycle}"))
         else:
             out += self._continuous(("move", "position"), ts, measured, run, self._t_phase, te)
+        if self.fusion:  # for the next reach's grasp (`_closes_at`)
+            ts_a, ap = self._apertures()
+            self._closed_m = fu.closed_aperture(ap[(ts_a >= self._t_phase) & (ts_a <= te)])
         out.append(Segment("release", te, te, self._cycle, source=source, flagged=flagged))
         self._cycle += 1
         self._held, self._t_phase, self._truncated = False, te, False
-        self._far_release = None
+        self._far_release = self._far_grasp = None
         return out
 
     def _continuous(

@@ -254,9 +254,9 @@ def test_a_false_word_at_any_time_is_told_when_it_changes_what_is_taught(recordi
                                                                         figures) -> None:
     """Every true word heard and one false one, at each 0.1 s of the recording farther than
     the onset tolerance from every true word: how often fusion lets it change what is taught
-    (a cycle not whole), and that it never does so without a notice. Where it falls decides:
-    during a move a false grasp is ignored, but a false grasp in a reach, or a false release
-    at a rest of the move, cuts the cycle there (DECISIONS.md)."""
+    (a cycle not whole), and that it never does so without a notice. What is left is mostly
+    a false release in the place's rest before the true one, and for the open hand a false
+    grasp at the rest between cycles (DECISIONS.md)."""
     hand, recs = recordings
     for rec in recs:
         true = [(w, t) for w, t, _ in rec.keywords]

@@ -120,6 +120,54 @@ def test_a_release_far_from_motion_is_held_back_and_replaced_by_a_later_one():
     assert any(getattr(o, "kind", None) == "far_from_motion" and o.t == 3.1 for o in out)
 
 
+def test_a_release_in_the_rest_of_its_grasp_is_held_back():
+    """A false release while the hand still rests where it grasped (no move between): the
+    cycle is not cut there; the real release at the place ends it."""
+    t, v = _cycle()
+    out = _segment(v, t, [(1.8, "grasp"), (2.25, "release"), (4.6, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
+    assert segs[-1].t_start == 4.6 and not segs[-1].flagged
+    assert any(o.t == 2.25 and "before any move" in o.message for o in out
+               if not isinstance(o, Segment))
+
+
+def test_a_grasp_in_the_rest_where_the_reach_begins_is_not_acted_on():
+    """Right after a release, at the same rest: no reach yet, so not the next grasp."""
+    t, v = _two_cycles()
+    out = _segment(v, t, [(1.8, "grasp"), (4.6, "release"), (5.0, "grasp"), (8.8, "grasp"),
+                          (11.6, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"] * 2
+    assert [s.t_start for s in segs if s.discrete] == [1.8, 4.6, 8.8, 11.6]
+
+
+def test_a_far_grasp_in_the_reach_waits_and_a_later_one_replaces_it():
+    """A false grasp while the hand is still on its way (far from any slow-down) is held
+    back: the real one at the rest takes its place, and the reach is whole."""
+    t, v = _cycle()
+    out = _segment(v, t, [(1.0, "grasp"), (1.8, "grasp"), (4.6, "release")])
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
+    assert segs[1].t_start == 1.8 and not segs[1].flagged
+    assert "duplicate_grasp" not in _kinds(out) and "far_from_motion" in _kinds(out)
+
+
+def test_a_grasp_while_the_hand_stays_open_is_not_acted_on():
+    """A false grasp at the rest between cycles: the speed cannot tell it from the pick, the
+    aperture can (the hand is open there and was closed when it last held)."""
+    t, v = _two_cycles()
+    words = [(1.8, "grasp"), (4.6, "release"), (7.1, "grasp"), (8.8, "grasp"),
+             (11.6, "release")]
+    out = _segment(v, t, words, _pinching(t))
+    assert [s.t_start for s in out if isinstance(s, Segment) and s.discrete] == [
+        1.8, 4.6, 8.8, 11.6]
+    assert any(o.t == 7.1 and "stays open" in o.message for o in out
+               if not isinstance(o, Segment))
+    out = _segment(v, t, words)  # the aperture not known: taken, as the speed allows
+    assert [s.t_start for s in out if isinstance(s, Segment) and s.discrete][2] == 7.1
+
+
 def test_a_release_far_from_motion_that_stays_the_only_one_ends_the_cycle_flagged():
     """A hand that never rests (a real 10 fps demonstration's noisy speed): both words are far
     from any slow-down, and the cycle is still taught, both words flagged."""
