@@ -12,7 +12,9 @@ it sets off again (the hand lets go, then leaves).
 - Two words in the same slow-down (`same_rest`) have no motion between them: a release in
   its grasp's rest, or a grasp in the rest where its reach begins, is a false word.
 - A grasp heard while the hand stays open (`closes_near`) is a false word where the aperture
-  can tell (from the second cycle on, for a hand that visibly closes).
+  can tell (from the second cycle on, for a hand that visibly closes). One heard after the
+  hand closed in the slow-down and set off with the object (`late_grasp`) is placed back
+  where the hand came to rest.
 - A release without a grasp: the grasp is placed where the hand comes to rest in the last
   slow-down before the one the release falls in.
 - A grasp while holding (the release was missed): the release is placed where the hand sets
@@ -216,6 +218,19 @@ def holds(t_s: np.ndarray, aperture_m: np.ndarray) -> np.ndarray:
     edges = np.diff(np.r_[0, (ok & (ap < mid)).astype(np.int8), 0])
     i, j = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     return np.column_stack([t_s[i], t_s[j - 1]]).reshape(-1, 2)
+
+
+def late_grasp(spans: np.ndarray, t_grasp: float, closed: np.ndarray) -> float | None:
+    """Where a grasp heard late belongs: heard after the hand set off from the slow-down it is
+    near, while a hold (`holds`) that began in that slow-down and more than `NEAR_S` before
+    the word lasts (the hand closed on the object and left with it; the word was a repeat,
+    or slow). Placed as `missing_grasp` places one; None otherwise."""
+    k = _containing(t_grasp, spans)
+    if k is None or t_grasp <= spans[k, 1]:
+        return None
+    h = closed[(closed[:, 0] < t_grasp - NEAR_S) & (closed[:, 0] <= spans[k, 1])
+               & (closed[:, 1] >= t_grasp)]
+    return float(min(spans[k, 2] + GRASP_AFTER_S, spans[k, 1])) if len(h) else None
 
 
 def unheard_pick_and_place(spans: np.ndarray, t_from: float, t_to: float, closed: np.ndarray

@@ -26,7 +26,8 @@ while holding, or the stream's end) it is acted on, flagged, unless the motion s
 release was. So is a release in the rest of its own grasp (no move between). During the reach a
 far grasp is held back the same way until a later grasp replaces it or a release ends the
 reach; a grasp in the rest where the reach begins (no reach yet), or one while the hand's
-aperture shows it open (against how closed it was when it last held), is not acted on. A
+aperture shows it open (against how closed it was when it last held), is not acted on, and
+one heard after the hand closed and set off is placed back where it came to rest. A
 release without a grasp, or a grasp while holding, has the missing word completed from the
 motion (`motion_completed`, `source="motion"`); a release while holding whose move shows two
 slow-downs or more has the release and the next grasp between completed, unless the aperture
@@ -184,7 +185,17 @@ class OnlineSegmenter:
         elif word == "release" and (t_g := self._motion_grasp(spans, te)) is not None:
             out.append(self._completed("grasp", t_g))
             out += self._checked_grasp(spans, t_g, source="motion")
-        return out + (self._checked_grasp(spans, te) if word == "grasp" else self._release(te))
+        return out + (self._heard_grasp(spans, te) if word == "grasp" else self._release(te))
+
+    def _heard_grasp(self, spans: np.ndarray, te: float) -> Output:
+        """A grasp heard near a slow-down, or placed back there when heard late
+        (`fusion.late_grasp`)."""
+        t_g = None if self._held else fu.late_grasp(spans, te, self._holds())
+        if t_g is None:
+            return self._checked_grasp(spans, te)
+        return [Notice(NoticeKind.FAR_FROM_MOTION, te, f"grasp at t={te:.3f} s after the hand "
+                       f"closed and set off: placed at t={t_g:.3f} s, where it came to rest"),
+                *self._checked_grasp(spans, t_g, source="motion")]
 
     def _checked_grasp(self, spans: np.ndarray, te: float, *, source: str = "voice",
                        flagged: bool = False) -> Output:

@@ -168,6 +168,30 @@ def test_a_grasp_while_the_hand_stays_open_is_not_acted_on():
     assert [s.t_start for s in out if isinstance(s, Segment) and s.discrete][2] == 7.1
 
 
+def test_a_grasp_heard_after_the_hand_closed_and_set_off_is_placed_where_it_rested():
+    """The first "grasp" missed and its repeat heard as the hand leaves with the object: the
+    grasp goes back where the hand came to rest and closed, told; the speed alone keeps it."""
+    t, v = _cycle()
+    spans = fu.slowdowns(t, v)
+    t_late = float(spans[1, 1]) + 0.2  # set off, still near that slow-down
+    words = [(t_late, "grasp"), (4.6, "release")]
+    out = _segment(v, t, words, _pinching(t))
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"]
+    assert segs[1].source == "motion" and abs(segs[1].t_start - 1.75) < 0.15
+    assert any("after the hand closed and set off" in o.message for o in out
+               if not isinstance(o, Segment))
+    out = _segment(v, t, words)  # the aperture not known
+    assert [s.t_start for s in out if isinstance(s, Segment) and s.discrete][0] == t_late
+    t, v = _two_cycles()  # the same after a missed release, which the late grasp completes
+    t_late = float(fu.slowdowns(t, v)[4, 1]) + 0.2
+    out = _segment(v, t, [(1.8, "grasp"), (t_late, "grasp"), (11.6, "release")], _pinching(t))
+    segs = [o for o in out if isinstance(o, Segment)]
+    assert [s.label for s in segs] == ["reach", "grasp", "move", "position", "release"] * 2
+    assert [s.source for s in segs if s.discrete] == ["voice", "motion", "motion", "voice"]
+    assert abs(segs[7].t_start - 8.75) < 0.15
+
+
 def test_a_release_far_from_motion_that_stays_the_only_one_ends_the_cycle_flagged():
     """A hand that never rests (a real 10 fps demonstration's noisy speed): both words are far
     from any slow-down, and the cycle is still taught, both words flagged."""
