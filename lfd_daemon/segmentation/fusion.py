@@ -148,17 +148,19 @@ def missing_release_and_grasp(spans: np.ndarray, t_grasp: float, t_release: floa
 
 
 def open_aperture(ap_reach_m: np.ndarray) -> float | None:
-    """The hand's open aperture: the 90th percentile of its aperture over a reach; None
-    when fewer than three are known."""
-    ap = ap_reach_m[np.isfinite(ap_reach_m)]
-    return float(np.percentile(ap, 90)) if ap.size >= 3 else None
+    """The hand's open aperture: the 90th percentile of its aperture over a reach."""
+    return _percentile(ap_reach_m, 90)
 
 
 def closed_aperture(ap_held_m: np.ndarray) -> float | None:
-    """The hand's closed aperture: the 10th percentile of its aperture while it held; None
-    when fewer than three are known."""
-    ap = ap_held_m[np.isfinite(ap_held_m)]
-    return float(np.percentile(ap, 10)) if ap.size >= 3 else None
+    """The hand's closed aperture: the 10th percentile of its aperture while it held."""
+    return _percentile(ap_held_m, 10)
+
+
+def _percentile(ap_m: np.ndarray, q: float) -> float | None:
+    """The q-th percentile of the known apertures; None when fewer than three are known."""
+    ap = ap_m[np.isfinite(ap_m)]
+    return float(np.percentile(ap, q)) if ap.size >= 3 else None
 
 
 def closes_near(ap_near_m: np.ndarray, closed_m: float | None, open_m: float | None) -> bool:
@@ -178,11 +180,11 @@ def let_go(ap_held_m: np.ndarray, ap_between_m: np.ndarray, open_m: float | None
     held) to open (`open_aperture` of the reach before). A hand that does not visibly close
     (closed above `HOLD_CONTRAST` × open, as for `holds`) or an aperture not known cannot
     tell: True, and the speed decides alone."""
-    held = ap_held_m[np.isfinite(ap_held_m)]
+    closed_m = closed_aperture(ap_held_m)
     between = ap_between_m[np.isfinite(ap_between_m)]
-    if open_m is None or held.size < 3 or between.size < 3:
+    if open_m is None or closed_m is None or between.size < 3:
         return True
-    mid = _closed_below(float(np.percentile(held, 10)), open_m)
+    mid = _closed_below(closed_m, open_m)
     return mid is None or bool(np.median(between) >= mid)
 
 

@@ -295,7 +295,11 @@ class OnlineSegmenter:
         its closed aperture in the last cycle and its open one in this reach."""
         ts, ap = self._apertures()
         return fu.closes_near(ap[np.abs(ts - te) <= fu.NEAR_S], self._closed_m,
-                              fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)]))
+                              self._open_in_reach(ts, ap, te))
+
+    def _open_in_reach(self, ts: np.ndarray, ap: np.ndarray, te: float) -> float | None:
+        """The hand's open aperture over the reach up to `te` (`fusion.open_aperture`)."""
+        return fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)])
 
     def _grasp(self, te: float, *, source: str = "voice", flagged: bool = False,
                reach: bool = True) -> Output:
@@ -304,8 +308,7 @@ class OnlineSegmenter:
                            f"holding since t={self._t_phase:.3f} s; dropped")]
         out = self._reach(te) if reach else []
         if self.fusion:  # the reach's states go at this grasp; `_let_go` needs its aperture
-            ts, ap = self._apertures()
-            self._open_m = fu.open_aperture(ap[(ts >= self._phase_start()) & (ts <= te)])
+            self._open_m = self._open_in_reach(*self._apertures(), te)
         out.append(Segment("grasp", te, te, self._cycle, source=source, flagged=flagged))
         self._held, self._t_phase, self._truncated = True, te, False
         self._far_release = self._far_grasp = None
